@@ -1,0 +1,18 @@
+//! Compiles schemas/*.proto with prost, using protox so no system `protoc` is needed, and
+//! writes the FileDescriptorSet that every MCAP channel carries as its schema data.
+
+use std::path::PathBuf;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let schemas = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../schemas");
+    let proto = schemas.join("laneplay.proto");
+    println!("cargo:rerun-if-changed={}", proto.display());
+    let fds = protox::compile([&proto], [&schemas])?;
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    std::fs::write(
+        out.join("laneplay_descriptor.bin"),
+        prost::Message::encode_to_vec(&fds),
+    )?;
+    prost_build::Config::new().compile_fds(fds)?;
+    Ok(())
+}

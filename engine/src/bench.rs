@@ -1,0 +1,101 @@
+//! `laneplay bench`: throughput of the whole step pipeline on a long 3-lane road of IDM
+//! drivers, with logging off and with every step logged. A benchmark, not a test: it prints
+//! figures (vehicle-steps per second, log MB per second) for README, and asserts nothing.
+
+use crate::record::{RecordOptions, Recorder};
+use crate::scenario::Scenario;
+use crate::sim::{SimError, SimOptions, Simulation};
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+/// A scenario of `n` IDM vehicles spread over 3 lanes, 50 m apart in each lane (above IDM's
+/// equilibrium gap of 39.5 m at 25 m/s, so the road starts in steady traffic), with desired
+/// speeds in a fixed 24-30 m/s pattern so drivers interact.
+pub fn scenario_text(n: usize, seconds: f64) -> String {
+    let per_lane = n.div_ceil(3);
+    let length = per_lane as f64 * 50.0 + 100.0 + seconds * 40.0;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "name = \"bench-{n}\"\nduration = {seconds}\nseed = 1\n[road]\nlanes = 3\nlength = {length}\n"
+    );
+    for i in 0..n {
+        let lane = i % 3 + 1;
+        let x = 50.0 + (i / 3) as f64 * 50.0;
+        let desired = 24.0 + (i * 7 % 13) as f64 * 0.5;
+        let _ = writeln!(
+            s,
+            "[[vehicle]]\nid = \"v{i}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\ndesired_speed = {desired}\nplugin = \"idm\"\n"
+        );
+    }
+    s
+}
+
+#[derive(Debug, Clone)]
+pub struct BenchRow {
+    pub vehicles: usize,
+    pub steps: u64,
+    pub off_vsps: f64,
+    pub on_vsps: f64,
+    pub log_mb: f64,
+    pub log_mb_per_s: f64,
+}
+
+/// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
+pub fn run_size(n: usize, seconds: f64, dir: &Path) -> Result<BenchRow, String> {
+    let text = scenario_text(n, seconds);
+    let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
+    let opts = SimOptions::default();
+    let e = |e: SimError| e.to_string();
+    let off = Simulation::new(&scenario, &opts)
+        .map_err(e)?
+        .run(None)
+        .map_err(e)?;
+    let sim = Simulation::new(&scenario, &opts).map_err(e)?;
+    let path = dir.join(format!("bench-{n}.mcap"));
+    let started = Instant::now();
+    let rec = Recorder::create(
+        &path,
+        &sim.run_info,
+        RecordOptions {
+            viewer_every: scenario.record.viewer_every,
+            icol_threshold: scenario.record.icol_log_threshold,
+        },
+        sim.world(),
+    )
+    .map_err(|e| e.to_string())?;
+    let on = sim.run(Some(rec)).map_err(e)?;
+    let wall = started.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64;
+    let _ = std::fs::remove_file(&path);
+    let vehicle_steps = on.steps as f64 * n as f64;
+    Ok(BenchRow {
+        vehicles: n,
+        steps: on.steps,
+        off_vsps: off.vehicle_steps_per_s,
+        on_vsps: vehicle_steps / wall,
+        log_mb: bytes / 1e6,
+        log_mb_per_s: bytes / 1e6 / wall,
+    })
+}
+
+pub fn render(rows: &[BenchRow]) -> String {
+    let mut s = String::from(
+        "vehicles  steps  logging off (veh-steps/s)  logging on (veh-steps/s)  on/off  log MB  log MB/s\n",
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:>8}  {:>5}  {:>25.3e}  {:>24.3e}  {:>6.2}  {:>6.1}  {:>8.1}",
+            r.vehicles,
+            r.steps,
+            r.off_vsps,
+            r.on_vsps,
+            r.on_vsps / r.off_vsps,
+            r.log_mb,
+            r.log_mb_per_s
+        );
+    }
+    s
+}

@@ -1,0 +1,276 @@
+//! Collisions: parry2d's exact intersection test of the vehicles' oriented rectangles, and the
+//! paper's collision possibility index I_col (eq. 6, 7, 8) for every pair in range.
+//!
+//! I_col comes from separating-axis gaps: for rectangle A with edge vectors v1, v2 from one
+//! corner, every corner of B (relative to that corner) is projected on each unit v_i; the gap
+//! on axis i is the distance from B's projection interval to [0, |v_i|] (eq. 6). D_col,v is the
+//! norm of the two gaps (eq. 7), D_col,u the same with A and B swapped, and
+//! I_col = exp(-sqrt((D_col,v² + D_col,u²) / 2)) (eq. 8). Two rectangles are disjoint exactly
+//! when one of their four edge normals separates them, so I_col = 1 exactly on overlap; parry2d
+//! confirms contact independently and the two are tested against each other.
+//!
+//! Broad phase: sort-and-sweep along x. Pairs whose centres are more than `BROAD_PHASE_M`
+//! apart are skipped: their gap exceeds 25 m, so I_col < e^-25 ≈ 1e-11.
+
+use nalgebra::{Isometry2, Vector2};
+use parry2d_f64::query;
+use parry2d_f64::shape::Cuboid;
+use std::collections::BTreeMap;
+
+pub const BROAD_PHASE_M: f64 = 30.0;
+/// Near crash: I_col above this (paper IV.D).
+pub const NEAR_CRASH_ICOL: f64 = 0.5;
+/// An event on a pair re-arms only once I_col has fallen below this (MODEL.md hysteresis).
+pub const REARM_ICOL: f64 = NEAR_CRASH_ICOL - 0.05;
+
+/// An oriented rectangle: centre, heading, full length (along heading) and width.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rect {
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+    pub length: f64,
+    pub width: f64,
+}
+
+impl Rect {
+    /// Scale both sides about the centre (the perception model's magnified rectangle, Fig. 4).
+    pub fn scaled(&self, k: f64) -> Rect {
+        Rect {
+            length: self.length * k,
+            width: self.width * k,
+            ..*self
+        }
+    }
+
+    /// Rear-right corner and the two edge vectors (along the length, along the width).
+    fn corner_and_edges(&self) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>) {
+        let (s, c) = self.heading.sin_cos();
+        let along = Vector2::new(c, s);
+        let across = Vector2::new(-s, c);
+        let origin = Vector2::new(self.x, self.y) - along * (self.length / 2.0) - across * (self.width / 2.0);
+        (origin, along * self.length, across * self.width)
+    }
+
+    pub fn corners(&self) -> [Vector2<f64>; 4] {
+        let (o, e1, e2) = self.corner_and_edges();
+        [o, o + e1, o + e1 + e2, o + e2]
+    }
+}
+
+/// Gap norm from A's frame (eq. 6, 7): D_col,v.
+fn axis_gap_norm(a: &Rect, b_corners: &[Vector2<f64>; 4]) -> f64 {
+    let (o, e1, e2) = a.corner_and_edges();
+    let mut sum = 0.0;
+    for (edge, len) in [(e1, a.length), (e2, a.width)] {
+        let unit = edge / len;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for c in b_corners {
+            let p = (c - o).dot(&unit);
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        let gap = (lo - len).max(-hi).max(0.0);
+        sum += gap * gap;
+    }
+    sum.sqrt()
+}
+
+/// The collision possibility index of a pair, with its two gap norms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairIndex {
+    pub icol: f64,
+    pub d_col_v: f64,
+    pub d_col_u: f64,
+}
+
+/// I_col of two rectangles (eq. 8); symmetric in A and B.
+pub fn collision_index(a: &Rect, b: &Rect) -> PairIndex {
+    let d_col_v = axis_gap_norm(a, &b.corners());
+    let d_col_u = axis_gap_norm(b, &a.corners());
+    let icol = (-((d_col_v * d_col_v + d_col_u * d_col_u) / 2.0).sqrt()).exp();
+    PairIndex {
+        icol,
+        d_col_v,
+        d_col_u,
+    }
+}
+
+/// Exact intersection of two rectangles (parry2d), touching counts.
+pub fn intersects(a: &Rect, b: &Rect) -> bool {
+    let shape_a = Cuboid::new(Vector2::new(a.length / 2.0, a.width / 2.0));
+    let shape_b = Cuboid::new(Vector2::new(b.length / 2.0, b.width / 2.0));
+    let iso_a = Isometry2::new(Vector2::new(a.x, a.y), a.heading);
+    let iso_b = Isometry2::new(Vector2::new(b.x, b.y), b.heading);
+    query::intersection_test(&iso_a, &shape_a, &iso_b, &shape_b).unwrap_or(false)
+}
+
+/// What happened to a pair this step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairEvent {
+    NearCrash,
+    Crash,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Episode {
+    near_counted: bool,
+    crash_counted: bool,
+}
+
+/// Counts crashes and near crashes per pair with hysteresis: an episode starts when I_col
+/// exceeds 0.5 and ends when it falls below 0.45; within one episode a pair gives at most one
+/// near-crash event and one crash event. An episode that reaches contact counts as a crash and
+/// not as a near crash (NHTSA's categories are exclusive).
+#[derive(Debug, Default)]
+pub struct EventCounter {
+    episodes: BTreeMap<(u32, u32), Episode>,
+    pub crashes: u64,
+    pub near_crashes: u64,
+}
+
+impl EventCounter {
+    pub fn update(&mut self, a: u32, b: u32, icol: f64, contact: bool) -> Option<PairEvent> {
+        let key = (a.min(b), a.max(b));
+        if icol < REARM_ICOL && !contact {
+            self.episodes.remove(&key);
+            return None;
+        }
+        if icol <= NEAR_CRASH_ICOL && !contact && !self.episodes.contains_key(&key) {
+            return None;
+        }
+        let ep = self.episodes.entry(key).or_default();
+        if contact && !ep.crash_counted {
+            ep.crash_counted = true;
+            self.crashes += 1;
+            if ep.near_counted {
+                self.near_crashes -= 1;
+            }
+            return Some(PairEvent::Crash);
+        }
+        if !ep.near_counted && !ep.crash_counted {
+            ep.near_counted = true;
+            self.near_crashes += 1;
+            return Some(PairEvent::NearCrash);
+        }
+        None
+    }
+}
+
+/// Sort-and-sweep broad phase over centres along x. `order` is a scratch buffer reused across
+/// steps (nearly sorted already, so the insertion sort is linear in practice and allocates
+/// nothing).
+pub fn sweep_pairs(xs: &[f64], order: &mut Vec<u32>, mut visit: impl FnMut(u32, u32)) {
+    if order.len() != xs.len() {
+        order.clear();
+        order.extend(0..xs.len() as u32);
+    }
+    for i in 1..order.len() {
+        let mut j = i;
+        while j > 0 && xs[order[j - 1] as usize] > xs[order[j] as usize] {
+            order.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    for i in 0..order.len() {
+        let a = order[i];
+        for &b in &order[i + 1..] {
+            if xs[b as usize] - xs[a as usize] > BROAD_PHASE_M {
+                break;
+            }
+            visit(a.min(b), a.max(b));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn car(x: f64, y: f64, heading: f64) -> Rect {
+        Rect {
+            x,
+            y,
+            heading,
+            length: 4.5,
+            width: 1.6,
+        }
+    }
+
+    #[test]
+    fn overlap_gives_exactly_one() {
+        let a = car(0.0, 0.0, 0.0);
+        let b = car(3.0, 0.5, 0.3);
+        assert!(intersects(&a, &b));
+        assert_eq!(collision_index(&a, &b).icol, 1.0);
+    }
+
+    #[test]
+    fn rear_end_gap_gives_exp_minus_gap() {
+        // Same lane, gap g bumper to bumper: both gap norms are g, so I_col = e^-g.
+        for g in [0.5, 2.0, 10.0] {
+            let a = car(0.0, 0.0, 0.0);
+            let b = car(4.5 + g, 0.0, 0.0);
+            let i = collision_index(&a, &b);
+            assert!((i.d_col_v - g).abs() < 1e-9 && (i.d_col_u - g).abs() < 1e-9);
+            assert!((i.icol - (-g).exp()).abs() < 1e-12);
+            assert!(!intersects(&a, &b));
+        }
+    }
+
+    #[test]
+    fn diagonal_gap_combines_both_axes() {
+        // Offset by 3 m along x beyond contact and 1 m across: D = sqrt(3² + 1²) both ways.
+        let a = car(0.0, 0.0, 0.0);
+        let b = car(4.5 + 3.0, 1.6 + 1.0, 0.0);
+        let i = collision_index(&a, &b);
+        let d = (9.0f64 + 1.0).sqrt();
+        assert!((i.icol - (-d).exp()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn symmetric_and_agrees_with_parry() {
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..2000 {
+            let a = car(rnd() * 10.0, rnd() * 4.0, (rnd() - 0.5) * 0.6);
+            let b = car(rnd() * 10.0, rnd() * 4.0, (rnd() - 0.5) * 0.6);
+            let ab = collision_index(&a, &b);
+            let ba = collision_index(&b, &a);
+            assert!((ab.icol - ba.icol).abs() < 1e-12);
+            assert_eq!(ab.icol == 1.0, intersects(&a, &b), "{a:?} {b:?} {ab:?}");
+        }
+    }
+
+    #[test]
+    fn events_count_once_per_episode() {
+        let mut c = EventCounter::default();
+        assert_eq!(c.update(0, 1, 0.4, false), None);
+        assert_eq!(c.update(0, 1, 0.6, false), Some(PairEvent::NearCrash));
+        assert_eq!(c.update(0, 1, 0.7, false), None);
+        assert_eq!(c.update(0, 1, 0.47, false), None); // inside the hysteresis band
+        assert_eq!(c.update(0, 1, 0.6, false), None);
+        assert_eq!(c.update(0, 1, 0.3, false), None); // re-armed
+        assert_eq!(c.update(1, 0, 0.55, false), Some(PairEvent::NearCrash));
+        assert_eq!((c.crashes, c.near_crashes), (0, 2));
+        assert_eq!(c.update(0, 1, 1.0, true), Some(PairEvent::Crash));
+        assert_eq!(c.update(0, 1, 1.0, true), None);
+        // The second episode became a crash, so it is no longer a near crash.
+        assert_eq!((c.crashes, c.near_crashes), (1, 1));
+    }
+
+    #[test]
+    fn sweep_finds_only_nearby_pairs() {
+        let xs = [0.0, 100.0, 10.0, 35.0];
+        let mut order = Vec::new();
+        let mut pairs = Vec::new();
+        sweep_pairs(&xs, &mut order, |a, b| pairs.push((a, b)));
+        pairs.sort();
+        assert_eq!(pairs, vec![(0, 2), (2, 3)]);
+    }
+}

@@ -1,0 +1,338 @@
+//! The driver's manipulation (paper eq. 3, 4, 5): a decision is executed by a smooth reference
+//! and two saturated PD controllers. A lane change follows a quintic lateral profile from the
+//! current lane centre to the target centre over T_lc(q); the lateral PD (eq. 4) tracks it with
+//! the steering angle; the longitudinal PD (eq. 3) blends a speed loop and a headway loop.
+//!
+//! Gains (MODEL.md asks for "slightly over-damped" and documented values):
+//! - lateral: ω = 2.0 rad/s, ζ = 1.2 on the lateral-position error, scheduled by (L + K v²)/v²
+//!   so the closed loop has the same poles at every speed, plus the reference's lateral
+//!   acceleration as feed-forward. Tracking a 4.5 s quintic at 100 km/h: worst error 4.0 cm
+//!   (ω = 1.0 gave 9.8 cm: the tyre lag the feed-forward ignores); no overshoot on a 3.3 m step.
+//! - longitudinal speed loop: k_v = 0.5 1/s (P only: the derivative of a speed error is the
+//!   acceleration itself, so a D term would be an algebraic loop).
+//! - longitudinal headway loop: k_p = 0.1 1/s², k_d = 0.7 1/s (ω_n = 0.32 rad/s, ζ = 1.1).
+
+use crate::vehicle::{VehicleParams, VehicleState};
+
+const G: f64 = 9.81;
+
+/// Disposition-dependent limits and times of MODEL.md. q ∈ [0, 1], 0 cautious, 1 aggressive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disposition {
+    pub q: f64,
+}
+
+impl Disposition {
+    /// T_lc(q) = 6 - 3q s, the duration of a lane change.
+    pub fn lane_change_time_s(&self) -> f64 {
+        6.0 - 3.0 * self.q
+    }
+    /// a_yl(q) = 0.2 + 0.3q, lateral acceleration limit in g (eq. 5).
+    pub fn lateral_accel_limit_g(&self) -> f64 {
+        0.2 + 0.3 * self.q
+    }
+    /// g_l(q) = 1 + 2q m/s², the driver's acceleration limit (eq. 3).
+    pub fn accel_limit_mps2(&self) -> f64 {
+        1.0 + 2.0 * self.q
+    }
+    /// b_l(q) = 3 + 3q m/s², the driver's braking limit (eq. 3).
+    pub fn brake_limit_mps2(&self) -> f64 {
+        3.0 + 3.0 * self.q
+    }
+    /// T_h(q) = 2.2 - 1.6q s, the headway time of d_ref (eq. 3).
+    pub fn headway_time_s(&self) -> f64 {
+        2.2 - 1.6 * self.q
+    }
+}
+
+/// A lane change in progress: a quintic lateral reference (zero lateral speed and acceleration
+/// at both ends).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneChange {
+    pub from_lane: u32,
+    pub to_lane: u32,
+    pub t_start_s: f64,
+    pub duration_s: f64,
+    pub y_from: f64,
+    pub y_to: f64,
+}
+
+impl LaneChange {
+    /// Progress in [0, 1].
+    pub fn progress(&self, t_s: f64) -> f64 {
+        ((t_s - self.t_start_s) / self.duration_s).clamp(0.0, 1.0)
+    }
+
+    pub fn is_complete(&self, t_s: f64) -> bool {
+        t_s >= self.t_start_s + self.duration_s - 1e-9
+    }
+
+    /// Reference (y, ẏ, ÿ) at time t.
+    pub fn reference(&self, t_s: f64) -> (f64, f64, f64) {
+        let tau = self.progress(t_s);
+        let d = self.y_to - self.y_from;
+        let big_t = self.duration_s;
+        let s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
+        let ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / big_t;
+        let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / (big_t * big_t);
+        if tau >= 1.0 {
+            return (self.y_to, 0.0, 0.0);
+        }
+        (self.y_from + d * s, d * ds, d * dds)
+    }
+}
+
+/// Lateral controller gains (see the module doc).
+#[derive(Debug, Clone, Copy)]
+pub struct LateralGains {
+    pub omega: f64,
+    pub zeta: f64,
+}
+
+impl Default for LateralGains {
+    fn default() -> Self {
+        LateralGains {
+            omega: 2.0,
+            zeta: 1.2,
+        }
+    }
+}
+
+/// Steering limit: ±min(δ_lat, δ_pl), δ_lat[deg] = a_yl[g] (57.3 L g + K_us v²) / v² (eq. 5,
+/// Gillespie), K_us in deg/g.
+pub fn steering_limit_rad(p: &VehicleParams, d: Disposition, v: f64) -> f64 {
+    if v < 1e-3 {
+        return p.max_steer_rad;
+    }
+    let k_us = p.understeer_deg_per_g();
+    let delta_lat_deg = d.lateral_accel_limit_g() * (57.3 * p.wheelbase_m() * G + k_us * v * v) / (v * v);
+    delta_lat_deg.to_radians().abs().min(p.max_steer_rad)
+}
+
+/// Lateral PD with feed-forward (eq. 4): steering angle that tracks the reference (y, ẏ, ÿ).
+/// The lateral acceleration of a steady turn is v² δ / (L + K v²), so scaling the PD output
+/// by (L + K v²)/v² makes the loop ÿ = ÿ_ref + ω² e + 2ζω ė at every speed.
+pub fn lateral_steer(
+    p: &VehicleParams,
+    d: Disposition,
+    gains: &LateralGains,
+    s: &VehicleState,
+    y_ref: (f64, f64, f64),
+) -> f64 {
+    let (_, y_dot) = s.world_velocity();
+    let v = s.v.max(1.0);
+    let e = y_ref.0 - s.y;
+    let e_dot = y_ref.1 - y_dot;
+    let demand = y_ref.2 + gains.omega * gains.omega * e + 2.0 * gains.zeta * gains.omega * e_dot;
+    let k = p.understeer_rad_per_mps2();
+    let delta = demand * (p.wheelbase_m() + k * v * v) / (v * v);
+    let limit = steering_limit_rad(p, d, s.v);
+    delta.clamp(-limit, limit)
+}
+
+/// Longitudinal PD gains (see the module doc).
+#[derive(Debug, Clone, Copy)]
+pub struct LongitudinalGains {
+    pub k_speed: f64,
+    pub kp_headway: f64,
+    pub kd_headway: f64,
+}
+
+impl Default for LongitudinalGains {
+    fn default() -> Self {
+        LongitudinalGains {
+            k_speed: 0.5,
+            kp_headway: 0.1,
+            kd_headway: 0.7,
+        }
+    }
+}
+
+/// The leader the headway loop follows: bumper gap and its speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeaderGap {
+    pub gap_m: f64,
+    pub speed_mps: f64,
+}
+
+/// Acceleration bounds of eq. 3 with both sides saturated (MODEL.md: the paper's `min` bounds
+/// only one side): a ∈ [max(-b_l(q), -g_pl_brake), min(g_l(q), g_pl)].
+pub fn driver_accel_bounds(p: &VehicleParams, d: Disposition) -> (f64, f64) {
+    (
+        -d.brake_limit_mps2().min(p.max_brake_mps2),
+        d.accel_limit_mps2().min(p.max_accel_mps2),
+    )
+}
+
+/// Longitudinal PD (eq. 3): weighted mean of a speed loop and a headway loop.
+/// d_ref = 2 m + v T_h(q); weight w = 1 when the leader is closer than d_ref, 0 beyond 2 d_ref,
+/// linear between.
+pub fn longitudinal_accel(
+    p: &VehicleParams,
+    d: Disposition,
+    gains: &LongitudinalGains,
+    v: f64,
+    v_desired: f64,
+    leader: Option<LeaderGap>,
+) -> f64 {
+    let a_speed = gains.k_speed * (v_desired - v);
+    let a = match leader {
+        None => a_speed,
+        Some(l) => {
+            let d_ref = 2.0 + v * d.headway_time_s();
+            let w = (2.0 - l.gap_m / d_ref).clamp(0.0, 1.0);
+            let a_headway = gains.kp_headway * (l.gap_m - d_ref) + gains.kd_headway * (l.speed_mps - v);
+            w * a_headway + (1.0 - w) * a_speed
+        }
+    };
+    let (lo, hi) = driver_accel_bounds(p, d);
+    a.clamp(lo, hi)
+}
+
+/// Clamp a plugin's direct acceleration command to the vehicle's physical limits only: a plugin
+/// that commands accelerations owns its comfort limits.
+pub fn physical_accel(p: &VehicleParams, a: f64) -> f64 {
+    a.clamp(-p.max_brake_mps2, p.max_accel_mps2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::integrate;
+
+    #[test]
+    fn quintic_reference_is_smooth_at_both_ends() {
+        let lc = LaneChange {
+            from_lane: 2,
+            to_lane: 3,
+            t_start_s: 1.0,
+            duration_s: 4.5,
+            y_from: -3.3,
+            y_to: -6.6,
+        };
+        assert_eq!(lc.reference(1.0), (-3.3, 0.0, 0.0));
+        let (y, dy, ddy) = lc.reference(5.5);
+        assert_eq!((y, dy, ddy), (-6.6, 0.0, 0.0));
+        let (ym, _, ddym) = lc.reference(3.25);
+        assert!((ym + 4.95).abs() < 1e-12);
+        assert!(ddym.abs() < 1e-12);
+    }
+
+    /// A 3.3 m lateral step (the reference jumps to the next lane centre): the PD must settle
+    /// without overshooting by more than 2 % (MODEL.md: slightly over-damped).
+    #[test]
+    fn lateral_step_response_overshoot_below_2_percent() {
+        let p = VehicleParams::default();
+        for (v, q) in [(27.78, 0.5), (36.11, 1.0), (15.0, 0.0)] {
+            let d = Disposition { q };
+            let gains = LateralGains::default();
+            let mut s = VehicleState {
+                v,
+                ..Default::default()
+            };
+            let target = -3.3;
+            let mut min_y: f64 = 0.0;
+            for _ in 0..3000 {
+                let delta = lateral_steer(&p, d, &gains, &s, (target, 0.0, 0.0));
+                integrate(&p, &mut s, 0.0, delta, 0.01);
+                min_y = min_y.min(s.y);
+            }
+            let overshoot = (target - min_y) / target.abs();
+            assert!(overshoot < 0.02, "v {v}: overshoot {:.2} %", overshoot * 100.0);
+            assert!((s.y - target).abs() < 0.01, "v {v}: settled at {}", s.y);
+        }
+    }
+
+    #[test]
+    fn lane_change_tracks_the_quintic() {
+        let p = VehicleParams::default();
+        let d = Disposition { q: 0.5 };
+        let lc = LaneChange {
+            from_lane: 2,
+            to_lane: 3,
+            t_start_s: 0.0,
+            duration_s: d.lane_change_time_s(),
+            y_from: -3.3,
+            y_to: -6.6,
+        };
+        let mut s = VehicleState {
+            y: -3.3,
+            v: 27.78,
+            ..Default::default()
+        };
+        let mut worst: f64 = 0.0;
+        for k in 0..800 {
+            let t = k as f64 * 0.01;
+            let r = lc.reference(t);
+            worst = worst.max((r.0 - s.y).abs());
+            let delta = lateral_steer(&p, d, &LateralGains::default(), &s, r);
+            integrate(&p, &mut s, 0.0, delta, 0.01);
+        }
+        assert!(worst < 0.05, "tracking error {worst} m");
+        assert!((s.y + 6.6).abs() < 0.01);
+    }
+
+    /// Speed step 25 -> 30 m/s on a free road: monotone approach (no overshoot beyond 2 %),
+    /// acceleration inside the driver's bounds.
+    #[test]
+    fn speed_loop_step_response() {
+        let p = VehicleParams::default();
+        let d = Disposition { q: 0.5 };
+        let g = LongitudinalGains::default();
+        let mut v: f64 = 25.0;
+        let mut max_v: f64 = v;
+        for _ in 0..6000 {
+            let a = longitudinal_accel(&p, d, &g, v, 30.0, None);
+            let (lo, hi) = driver_accel_bounds(&p, d);
+            assert!(a >= lo && a <= hi);
+            v += a * 0.01;
+            max_v = max_v.max(v);
+        }
+        assert!((v - 30.0).abs() < 0.01);
+        assert!(max_v <= 30.0 + 0.02 * 5.0);
+    }
+
+    /// Following a leader at constant speed from too close: the gap settles at d_ref without
+    /// overshooting by more than 2 % of the step.
+    #[test]
+    fn headway_loop_step_response() {
+        let p = VehicleParams::default();
+        let d = Disposition { q: 0.5 };
+        let g = LongitudinalGains::default();
+        let u = 25.0;
+        let d_ref = 2.0 + u * d.headway_time_s();
+        let (mut gap, mut v) = (d_ref * 0.7, u);
+        let step = d_ref - gap;
+        let mut max_gap: f64 = gap;
+        for _ in 0..20000 {
+            let a = longitudinal_accel(
+                &p,
+                d,
+                &g,
+                v,
+                40.0,
+                Some(LeaderGap {
+                    gap_m: gap,
+                    speed_mps: u,
+                }),
+            );
+            v += a * 0.01;
+            gap += (u - v) * 0.01;
+            max_gap = max_gap.max(gap);
+        }
+        assert!((gap - d_ref).abs() < 0.05, "gap {gap} d_ref {d_ref}");
+        assert!(max_gap - d_ref < 0.02 * step, "overshoot {}", max_gap - d_ref);
+    }
+
+    #[test]
+    fn steering_limit_shrinks_with_speed() {
+        let p = VehicleParams::default();
+        let d = Disposition { q: 0.5 };
+        assert_eq!(steering_limit_rad(&p, d, 0.0), p.max_steer_rad);
+        let fast = steering_limit_rad(&p, d, 30.0);
+        // a_y = 0.35 g at 30 m/s on a neutral car: δ = a_y L / v².
+        let expected = (0.35 * 57.3 * p.wheelbase_m() * 9.81 / 900.0f64).to_radians();
+        assert!((fast - expected).abs() / expected < 1e-3, "{fast} vs {expected}");
+        assert!(steering_limit_rad(&p, d, 10.0) > fast);
+    }
+}

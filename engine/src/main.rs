@@ -1,0 +1,240 @@
+//! The `laneplay` command line: run a scenario, list plugins, inspect a log, benchmark.
+//! Exit codes: 0 ok, 1 simulation or input error, 2 usage error (clap's own).
+
+use clap::{Parser, Subcommand};
+use laneplay::record::{RecordOptions, Recorder};
+use laneplay::scenario::Scenario;
+use laneplay::sim::{SimOptions, Simulation, Summary};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "laneplay",
+    version,
+    about = "Co-simulation of driver-decision models on multi-lane highways"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario and write its MCAP log (the bundled demo when no scenario is given).
+    Run {
+        /// Scenario file (TOML). Default: the bundled demo (the paper's unit-test layout, IDM drivers).
+        scenario: Option<PathBuf>,
+        /// Output log.
+        #[arg(short, long, default_value = "laneplay.mcap")]
+        out: PathBuf,
+        /// Do not write a log.
+        #[arg(long, conflicts_with = "out")]
+        no_log: bool,
+        /// Run seed (overrides the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Simulated seconds (overrides the scenario's).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Map a plugin name used in the scenario to a shared library: NAME=PATH. Repeatable.
+        #[arg(long = "plugin", value_name = "NAME=PATH", value_parser = parse_plugin_override)]
+        plugins: Vec<(String, PathBuf)>,
+        /// Also write the summary as JSON.
+        #[arg(long, value_name = "FILE")]
+        summary_json: Option<PathBuf>,
+    },
+    /// List plugins (the bundled ones, or the given files) with ABI version, id and version.
+    Plugins { paths: Vec<PathBuf> },
+    /// Show a log's metadata, topics, message counts and duration.
+    Inspect { log: PathBuf },
+    /// Measure throughput: IDM traffic on a long 3-lane road, logging off and on.
+    Bench {
+        /// Vehicle counts.
+        #[arg(long, value_delimiter = ',', default_values_t = [10usize, 100, 1000, 10000])]
+        sizes: Vec<usize>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Folder for the temporary logs (default: the system temp folder).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
+}
+
+fn parse_plugin_override(s: &str) -> Result<(String, PathBuf), String> {
+    match s.split_once('=') {
+        Some((name, path)) if !name.is_empty() && !path.is_empty() => {
+            Ok((name.to_string(), PathBuf::from(path)))
+        }
+        _ => Err(format!("expected NAME=PATH (e.g. idm=./libmy_idm.so), got `{s}`")),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match execute(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn execute(command: Command) -> Result<(), String> {
+    match command {
+        Command::Run {
+            scenario,
+            out,
+            no_log,
+            seed,
+            duration,
+            plugins,
+            summary_json,
+        } => {
+            let scenario = match &scenario {
+                Some(path) => Scenario::from_file(path).map_err(|e| e.to_string())?,
+                None => Scenario::from_str(laneplay::DEMO_SCENARIO, None)
+                    .map_err(|e| e.with_file("<bundled demo.toml>").to_string())?,
+            };
+            if let Some(d) = duration
+                && !(d.is_finite() && d > 0.0)
+            {
+                return Err(format!("--duration {d}: must be a positive number of seconds"));
+            }
+            let options = SimOptions {
+                seed,
+                duration_s: duration,
+                plugin_overrides: plugins.into_iter().collect::<BTreeMap<_, _>>(),
+            };
+            let sim = Simulation::new(&scenario, &options).map_err(|e| e.to_string())?;
+            let recorder = if no_log {
+                None
+            } else {
+                Some(
+                    Recorder::create(
+                        &out,
+                        &sim.run_info,
+                        RecordOptions {
+                            viewer_every: scenario.record.viewer_every,
+                            icol_threshold: scenario.record.icol_log_threshold,
+                        },
+                        sim.world(),
+                    )
+                    .map_err(|e| e.to_string())?,
+                )
+            };
+            let summary = sim.run(recorder).map_err(|e| e.to_string())?;
+            print_summary(&summary);
+            if let Some(path) = summary_json {
+                let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+                std::fs::write(&path, json + "\n")
+                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            }
+            Ok(())
+        }
+        Command::Plugins { paths } => {
+            let paths = if paths.is_empty() {
+                bundled_plugins()
+            } else {
+                paths
+            };
+            if paths.is_empty() {
+                return Err(format!(
+                    "no bundled plugins found in {}\n  help: build them with `cargo build --release`",
+                    laneplay::plugin::bundled_search_dirs()
+                        .iter()
+                        .map(|d| d.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+            println!("{:<10} {:<5} {:<36} {:<9} path", "name", "abi", "id", "version");
+            let mut failed = Vec::new();
+            for p in paths {
+                match laneplay::plugin::load(&p) {
+                    Ok(l) => println!(
+                        "{:<10} {:<5} {:<36} {:<9} {}",
+                        bundled_name(&p).unwrap_or("-"),
+                        format!("{}.{}", l.abi_major, l.abi_minor),
+                        l.id,
+                        l.version,
+                        p.display()
+                    ),
+                    Err(e) => failed.push(e.to_string()),
+                }
+            }
+            if failed.is_empty() {
+                Ok(())
+            } else {
+                Err(failed.join("\n"))
+            }
+        }
+        Command::Inspect { log } => {
+            let o = laneplay::inspect::overview(&log).map_err(|e| e.to_string())?;
+            print!("{}", o.render());
+            Ok(())
+        }
+        Command::Bench { sizes, seconds, dir } => {
+            let dir = dir.unwrap_or_else(std::env::temp_dir);
+            let mut rows = Vec::new();
+            for n in sizes {
+                eprintln!("bench: {n} vehicles, {seconds} s ...");
+                rows.push(laneplay::bench::run_size(n, seconds, &dir)?);
+            }
+            print!("{}", laneplay::bench::render(&rows));
+            Ok(())
+        }
+    }
+}
+
+fn bundled_name(p: &std::path::Path) -> Option<&str> {
+    p.file_name()?
+        .to_str()?
+        .strip_prefix("liblaneplay_")?
+        .strip_suffix(".so")
+}
+
+/// Every `liblaneplay_*.so` in the bundled search folders, first folder first.
+fn bundled_plugins() -> Vec<PathBuf> {
+    let mut found: BTreeMap<String, PathBuf> = BTreeMap::new();
+    for dir in laneplay::plugin::bundled_search_dirs() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        paths.sort();
+        for p in paths {
+            if let Some(name) = bundled_name(&p) {
+                found.entry(name.to_string()).or_insert(p);
+            }
+        }
+    }
+    found.into_values().collect()
+}
+
+fn print_summary(s: &Summary) {
+    println!("scenario      {} (seed {})", s.scenario, s.seed);
+    println!("vehicles      {}", s.vehicles);
+    println!("steps         {} ({:.2} s simulated)", s.steps, s.simulated_s);
+    println!("lane changes  {}", s.lane_changes.len());
+    for lc in &s.lane_changes {
+        let end = lc
+            .t_end
+            .map_or("(running at end)".to_string(), |t| format!("{t:.2} s"));
+        println!(
+            "  {:<8} {} -> {}  {:.2} s .. {end}",
+            lc.vehicle, lc.from, lc.to, lc.t_start
+        );
+    }
+    println!("crashes       {}", s.crashes);
+    println!("near crashes  {}", s.near_crashes);
+    println!("peak I_col    {:.4}", s.max_icol);
+    println!("wall time     {:.3} s", s.wall_time_s);
+    println!("throughput    {:.3e} vehicle-steps/s", s.vehicle_steps_per_s);
+    if let Some(log) = &s.log {
+        println!("log           {}", log.display());
+    }
+}

@@ -1,0 +1,693 @@
+//! The MCAP log: every physics step, streamed to disk with the `mcap` crate (zstd chunks, chunk
+//! and message indexes, summary, statistics), so viewers seek instantly and `laneplay replay`
+//! needs nothing else.
+//!
+//! Topics (all protobuf; each channel's schema is a FileDescriptorSet):
+//! - `/scene`   foxglove.SceneUpdate: vehicles as cubes coloured by plugin (hue) and
+//!   disposition (darker = more aggressive), with id labels. Every `viewer_every` steps.
+//! - `/road`    foxglove.SceneUpdate: road surface and lane lines, once a simulated second so a
+//!   viewer that seeks anywhere has it.
+//! - `/log`     foxglove.Log: lane change start/end, near crash, crash, for people.
+//! - `/laneplay/vehicles`   laneplay.VehicleStates: full state and controls, every step.
+//! - `/laneplay/decisions`  laneplay.DecisionTick: each decision with its observation.
+//! - `/laneplay/collision`  laneplay.CollisionPairs: pairs with I_col above the threshold.
+//! - `/laneplay/events`     laneplay.Event: the same events as `/log`, machine-readable.
+//!
+//! Log time is simulation time (ns); nothing from the wall clock enters the file, and zstd runs
+//! with a fixed worker count, so the same run gives the same bytes. The file is written as
+//! `NAME.partial` and renamed on success: a failed run never leaves a log that looks complete.
+
+use crate::clock::step_to_ns;
+use crate::road::Road;
+use crate::schema as pb;
+use crate::world::World;
+use foxglove::Encode;
+use foxglove::messages as fg;
+use laneplay_abi::ffi::{LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision, LpObservation};
+use mcap::records::{MessageHeader, Metadata};
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write log {path}: {cause}")]
+pub struct RecordError {
+    pub path: PathBuf,
+    pub cause: String,
+}
+
+/// What the log's metadata and attachment carry about the run.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    pub scenario_name: String,
+    pub scenario_file_name: String,
+    pub scenario_text: String,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub physics_dt_s: f64,
+    pub decision_period_s: f64,
+    /// (plugin id, version, sha256, path, abi "major.minor")
+    pub plugins: Vec<PluginInfo>,
+}
+
+#[derive(Debug, Clone)]
+pub struct PluginInfo {
+    pub reference: String,
+    pub id: String,
+    pub version: String,
+    pub sha256: String,
+    pub file_name: String,
+    pub abi: String,
+}
+
+/// Options from the scenario's `[record]` table.
+#[derive(Debug, Clone, Copy)]
+pub struct RecordOptions {
+    pub viewer_every: u32,
+    pub icol_threshold: f64,
+}
+
+/// A pair above the logging threshold this step.
+#[derive(Debug, Clone, Copy)]
+pub struct PairRecord {
+    pub a: u32,
+    pub b: u32,
+    pub icol: f64,
+    pub d_col_v: f64,
+    pub d_col_u: f64,
+    pub contact: bool,
+}
+
+/// An event the step produced, with vehicle indices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EventRecord {
+    pub step: u64,
+    pub kind: pb::event::Kind,
+    pub vehicle: u32,
+    pub other: Option<u32>,
+    pub from_lane: u32,
+    pub to_lane: u32,
+    pub icol: f64,
+}
+
+struct Channels {
+    scene: u16,
+    road: u16,
+    log: u16,
+    vehicles: u16,
+    decisions: u16,
+    collision: u16,
+    events: u16,
+}
+
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    final_path: PathBuf,
+    partial_path: PathBuf,
+    channels: Channels,
+    sequence: BTreeMap<u16, u32>,
+    options: RecordOptions,
+    dt_s: f64,
+    buf: Vec<u8>,
+    // Messages built once and updated in place every step, so recording a step allocates
+    // nothing per vehicle.
+    states: pb::VehicleStates,
+    scene: fg::SceneUpdate,
+    road_msg: fg::SceneUpdate,
+    ids: Vec<String>,
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
+    RecordError {
+        path: path.to_path_buf(),
+        cause: e.to_string(),
+    }
+}
+
+/// Timestamp of step `k` for foxglove messages.
+fn stamp(ns: u64) -> fg::Timestamp {
+    fg::Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+}
+
+/// Viewer colour: hue from the plugin label (stable hash), value from the disposition.
+pub fn vehicle_color(label: &str, q: f64, is_prop: bool) -> fg::Color {
+    if is_prop {
+        return fg::Color {
+            r: 0.6,
+            g: 0.6,
+            b: 0.6,
+            a: 1.0,
+        };
+    }
+    // FNV-1a: a fixed hash keeps colours identical across runs and machines.
+    let mut h: u32 = 0x811c_9dc5;
+    for b in label.bytes() {
+        h = (h ^ b as u32).wrapping_mul(0x0100_0193);
+    }
+    let hue = (h % 360) as f64;
+    let value = 1.0 - 0.5 * q.clamp(0.0, 1.0);
+    let (r, g, b) = hsv_to_rgb(hue, 0.75, value);
+    fg::Color { r, g, b, a: 1.0 }
+}
+
+fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
+    let c = v * s;
+    let hp = h / 60.0;
+    let x = c * (1.0 - (hp % 2.0 - 1.0).abs());
+    let (r, g, b) = match hp as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    (r + m, g + m, b + m)
+}
+
+fn quaternion_z(yaw: f64) -> fg::Quaternion {
+    let (s, c) = (yaw / 2.0).sin_cos();
+    fg::Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: s,
+        w: c,
+    }
+}
+
+fn pose(x: f64, y: f64, z: f64, yaw: f64) -> fg::Pose {
+    fg::Pose {
+        position: Some(fg::Vector3 { x, y, z }),
+        orientation: Some(quaternion_z(yaw)),
+    }
+}
+
+const VEHICLE_HEIGHT_M: f64 = 1.5;
+
+fn road_scene(road: &Road) -> fg::SceneUpdate {
+    let lane_line = |y: f64, dashed: bool| -> fg::LinePrimitive {
+        let mut points = Vec::new();
+        if dashed {
+            // 3 m dashes every 12 m, the usual highway pattern.
+            let mut x = 0.0;
+            while x < road.length_m {
+                points.push(fg::Point3 { x, y, z: 0.02 });
+                points.push(fg::Point3 {
+                    x: (x + 3.0).min(road.length_m),
+                    y,
+                    z: 0.02,
+                });
+                x += 12.0;
+            }
+        } else {
+            points.push(fg::Point3 { x: 0.0, y, z: 0.02 });
+            points.push(fg::Point3 {
+                x: road.length_m,
+                y,
+                z: 0.02,
+            });
+        }
+        fg::LinePrimitive {
+            r#type: fg::line_primitive::Type::LineList as i32,
+            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+            thickness: 0.15,
+            scale_invariant: false,
+            points,
+            color: Some(fg::Color {
+                r: 1.0,
+                g: 1.0,
+                b: 1.0,
+                a: 1.0,
+            }),
+            colors: vec![],
+            indices: vec![],
+        }
+    };
+    let mut lines = Vec::new();
+    for k in 0..=road.lanes {
+        let edge = k == 0 || k == road.lanes;
+        lines.push(lane_line(road.boundary_y(k), !edge));
+    }
+    let width = road.lanes as f64 * road.lane_width_m;
+    let surface = fg::CubePrimitive {
+        pose: Some(pose(
+            road.length_m / 2.0,
+            (road.left_edge_y() + road.right_edge_y()) / 2.0,
+            -0.05,
+            0.0,
+        )),
+        size: Some(fg::Vector3 {
+            x: road.length_m,
+            y: width,
+            z: 0.1,
+        }),
+        color: Some(fg::Color {
+            r: 0.22,
+            g: 0.22,
+            b: 0.24,
+            a: 1.0,
+        }),
+    };
+    fg::SceneUpdate {
+        deletions: vec![],
+        entities: vec![fg::SceneEntity {
+            timestamp: Some(stamp(0)),
+            frame_id: "world".into(),
+            id: "road".into(),
+            lifetime: None,
+            frame_locked: false,
+            metadata: vec![],
+            arrows: vec![],
+            cubes: vec![surface],
+            spheres: vec![],
+            cylinders: vec![],
+            lines,
+            triangles: vec![],
+            texts: vec![],
+            models: vec![],
+        }],
+    }
+}
+
+impl Recorder {
+    /// Open `path` (as `path.partial`) and write the header, channels, metadata and the
+    /// scenario attachment.
+    pub fn create(
+        path: &Path,
+        info: &RunInfo,
+        options: RecordOptions,
+        world: &World,
+    ) -> Result<Recorder, RecordError> {
+        let partial_path = {
+            let mut p = path.as_os_str().to_owned();
+            p.push(".partial");
+            PathBuf::from(p)
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| err(path, e))?;
+        }
+        let file = File::create(&partial_path).map_err(|e| err(path, e))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            // A fixed worker count keeps the compressed bytes identical on every machine.
+            .compression_threads(1)
+            .chunk_size(Some(4 * 1024 * 1024))
+            .library(format!("laneplay {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|e| err(path, e))?;
+
+        let fg_channel = |writer: &mut mcap::Writer<_>, topic: &str, schema: foxglove::Schema| {
+            let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
+            writer.add_channel(sid, topic, "protobuf", &BTreeMap::new())
+        };
+        let scene_schema = fg::SceneUpdate::get_schema().expect("foxglove ships the SceneUpdate schema");
+        let log_schema = fg::Log::get_schema().expect("foxglove ships the Log schema");
+        let scene = fg_channel(&mut writer, "/scene", scene_schema.clone()).map_err(|e| err(path, e))?;
+        let road_ch = fg_channel(&mut writer, "/road", scene_schema).map_err(|e| err(path, e))?;
+        let log = fg_channel(&mut writer, "/log", log_schema).map_err(|e| err(path, e))?;
+        let own = |writer: &mut mcap::Writer<_>, topic: &str, name: &str| {
+            let sid = writer.add_schema(name, "protobuf", pb::DESCRIPTOR_SET)?;
+            writer.add_channel(sid, topic, "protobuf", &BTreeMap::new())
+        };
+        let vehicles =
+            own(&mut writer, "/laneplay/vehicles", "laneplay.VehicleStates").map_err(|e| err(path, e))?;
+        let decisions =
+            own(&mut writer, "/laneplay/decisions", "laneplay.DecisionTick").map_err(|e| err(path, e))?;
+        let collision =
+            own(&mut writer, "/laneplay/collision", "laneplay.CollisionPairs").map_err(|e| err(path, e))?;
+        let events = own(&mut writer, "/laneplay/events", "laneplay.Event").map_err(|e| err(path, e))?;
+
+        let mut meta = BTreeMap::new();
+        meta.insert("engine".to_string(), "laneplay".to_string());
+        meta.insert(
+            "engine_version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
+        meta.insert("log_format".to_string(), "1".to_string());
+        meta.insert("scenario".to_string(), info.scenario_name.clone());
+        meta.insert("scenario_file".to_string(), info.scenario_file_name.clone());
+        meta.insert("seed".to_string(), info.seed.to_string());
+        meta.insert("duration_s".to_string(), info.duration_s.to_string());
+        meta.insert("physics_dt_s".to_string(), info.physics_dt_s.to_string());
+        meta.insert(
+            "decision_period_s".to_string(),
+            info.decision_period_s.to_string(),
+        );
+        meta.insert("vehicles".to_string(), world.vehicles.len().to_string());
+        meta.insert("plugins".to_string(), info.plugins.len().to_string());
+        writer
+            .write_metadata(&Metadata {
+                name: "laneplay".into(),
+                metadata: meta,
+            })
+            .map_err(|e| err(path, e))?;
+        for (i, p) in info.plugins.iter().enumerate() {
+            let mut m = BTreeMap::new();
+            m.insert("reference".to_string(), p.reference.clone());
+            m.insert("id".to_string(), p.id.clone());
+            m.insert("version".to_string(), p.version.clone());
+            m.insert("sha256".to_string(), p.sha256.clone());
+            m.insert("file".to_string(), p.file_name.clone());
+            m.insert("abi".to_string(), p.abi.clone());
+            writer
+                .write_metadata(&Metadata {
+                    name: format!("laneplay.plugin.{i}"),
+                    metadata: m,
+                })
+                .map_err(|e| err(path, e))?;
+        }
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: info.scenario_file_name.clone(),
+                media_type: "application/toml".into(),
+                data: Cow::Borrowed(info.scenario_text.as_bytes()),
+            })
+            .map_err(|e| err(path, e))?;
+
+        let ids: Vec<String> = world.vehicles.iter().map(|v| v.id.clone()).collect();
+        let states = pb::VehicleStates {
+            t: 0.0,
+            step: 0,
+            vehicles: world
+                .vehicles
+                .iter()
+                .map(|v| pb::VehicleState {
+                    id: v.id.clone(),
+                    q: v.disposition.q,
+                    plugin: v.label.clone(),
+                    ..Default::default()
+                })
+                .collect(),
+        };
+        let scene_msg = fg::SceneUpdate {
+            deletions: vec![],
+            entities: world
+                .vehicles
+                .iter()
+                .map(|v| {
+                    let color = vehicle_color(&v.label, v.disposition.q, v.is_prop());
+                    let label = if v.is_prop() {
+                        format!("{} (prop)", v.id)
+                    } else {
+                        format!(
+                            "{} {} q={}",
+                            v.id,
+                            v.label.rsplit('.').next().unwrap_or(&v.label),
+                            v.disposition.q
+                        )
+                    };
+                    fg::SceneEntity {
+                        timestamp: Some(stamp(0)),
+                        frame_id: "world".into(),
+                        id: format!("vehicle/{}", v.id),
+                        lifetime: None,
+                        frame_locked: false,
+                        metadata: vec![fg::KeyValuePair {
+                            key: "plugin".into(),
+                            value: v.label.clone(),
+                        }],
+                        arrows: vec![],
+                        cubes: vec![fg::CubePrimitive {
+                            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+                            size: Some(fg::Vector3 {
+                                x: v.params.length_m,
+                                y: v.params.width_m,
+                                z: VEHICLE_HEIGHT_M,
+                            }),
+                            color: Some(color),
+                        }],
+                        spheres: vec![],
+                        cylinders: vec![],
+                        lines: vec![],
+                        triangles: vec![],
+                        texts: vec![fg::TextPrimitive {
+                            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+                            billboard: true,
+                            font_size: 14.0,
+                            scale_invariant: true,
+                            color: Some(fg::Color {
+                                r: 1.0,
+                                g: 1.0,
+                                b: 1.0,
+                                a: 1.0,
+                            }),
+                            text: label,
+                        }],
+                        models: vec![],
+                    }
+                })
+                .collect(),
+        };
+        Ok(Recorder {
+            writer,
+            final_path: path.to_path_buf(),
+            partial_path,
+            channels: Channels {
+                scene,
+                road: road_ch,
+                log,
+                vehicles,
+                decisions,
+                collision,
+                events,
+            },
+            sequence: BTreeMap::new(),
+            options,
+            dt_s: info.physics_dt_s,
+            buf: Vec::with_capacity(1 << 16),
+            states,
+            scene: scene_msg,
+            road_msg: road_scene(&world.road),
+            ids,
+        })
+    }
+
+    fn write(&mut self, channel: u16, log_time: u64, msg: &impl prost::Message) -> Result<(), RecordError> {
+        self.buf.clear();
+        msg.encode(&mut self.buf).map_err(|e| err(&self.final_path, e))?;
+        let seq = self.sequence.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time,
+            publish_time: log_time,
+        };
+        self.writer
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| err(&self.final_path, e))
+    }
+
+    /// Record the world's state at `step`, with the pairs above the threshold.
+    pub fn record_step(
+        &mut self,
+        step: u64,
+        world: &World,
+        pairs: &[PairRecord],
+        max_icol: f64,
+    ) -> Result<(), RecordError> {
+        let ns = step_to_ns(step, self.dt_s);
+        let t = ns as f64 * 1e-9;
+        self.states.t = t;
+        self.states.step = step;
+        for (m, v) in self.states.vehicles.iter_mut().zip(&world.vehicles) {
+            m.lane = v.lane;
+            m.target_lane = v.target_lane();
+            m.x = v.state.x;
+            m.y = v.state.y;
+            m.heading = v.state.heading;
+            m.speed = v.state.v;
+            m.lateral_speed = v.state.v_lat;
+            m.yaw_rate = v.state.r;
+            m.accel = v.state.accel;
+            m.steer = v.state.steer;
+            m.lane_change_active = v.lane_change.is_some();
+            m.lane_change_progress = v.lane_change.map_or(0.0, |lc| lc.progress(t));
+            m.icol = v.icol;
+            m.peak_icol = v.peak_icol;
+        }
+        let states = std::mem::take(&mut self.states);
+        let r = self.write(self.channels.vehicles, ns, &states);
+        self.states = states;
+        r?;
+
+        let collision = pb::CollisionPairs {
+            t,
+            step,
+            max_icol,
+            pairs: pairs
+                .iter()
+                .filter(|p| p.icol > self.options.icol_threshold)
+                .map(|p| pb::CollisionPair {
+                    a: self.ids[p.a as usize].clone(),
+                    b: self.ids[p.b as usize].clone(),
+                    icol: p.icol,
+                    d_col_v: p.d_col_v,
+                    d_col_u: p.d_col_u,
+                    contact: p.contact,
+                })
+                .collect(),
+        };
+        self.write(self.channels.collision, ns, &collision)?;
+
+        if step.is_multiple_of(self.options.viewer_every as u64) {
+            let ts = stamp(ns);
+            for (e, v) in self.scene.entities.iter_mut().zip(&world.vehicles) {
+                e.timestamp = Some(ts);
+                let p = pose(v.state.x, v.state.y, VEHICLE_HEIGHT_M / 2.0, v.state.heading);
+                e.cubes[0].pose = Some(p);
+                e.texts[0].pose = Some(pose(v.state.x, v.state.y, VEHICLE_HEIGHT_M + 1.0, 0.0));
+            }
+            let scene = std::mem::take(&mut self.scene);
+            let r = self.write(self.channels.scene, ns, &scene);
+            self.scene = scene;
+            r?;
+        }
+        // Once a simulated second (and at t = 0), so every seek position has a road.
+        let per_second = (1.0 / self.dt_s).round().max(1.0) as u64;
+        if step.is_multiple_of(per_second) {
+            for e in &mut self.road_msg.entities {
+                e.timestamp = Some(stamp(ns));
+            }
+            let road = std::mem::take(&mut self.road_msg);
+            let r = self.write(self.channels.road, ns, &road);
+            self.road_msg = road;
+            r?;
+        }
+        Ok(())
+    }
+
+    /// Record one decision tick: each decision with the observation it answered.
+    pub fn record_decisions(
+        &mut self,
+        step: u64,
+        world: &World,
+        vehicle_of: &[u32],
+        observations: &[LpObservation],
+        decisions: &[LpDecision],
+    ) -> Result<(), RecordError> {
+        let ns = step_to_ns(step, self.dt_s);
+        let msg = pb::DecisionTick {
+            t: ns as f64 * 1e-9,
+            step,
+            decisions: vehicle_of
+                .iter()
+                .zip(observations.iter().zip(decisions))
+                .map(|(&vi, (o, d))| {
+                    let v = &world.vehicles[vi as usize];
+                    pb::Decision {
+                        vehicle: v.id.clone(),
+                        plugin: v.label.clone(),
+                        target_lane: d.target_lane,
+                        long_mode: if d.long_mode == LP_LONG_SPEED {
+                            pb::decision::LongMode::Speed as i32
+                        } else {
+                            pb::decision::LongMode::Accel as i32
+                        },
+                        long_value: d.long_value,
+                        lane_change_duration: d.lane_change_duration_s,
+                        observation: Some(pb::Observation {
+                            lane: o.lane,
+                            target_lane: o.target_lane,
+                            lane_change_active: o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0,
+                            x: o.x_m,
+                            y: o.y_m,
+                            heading: o.heading_rad,
+                            speed: o.speed_mps,
+                            accel: o.accel_mps2,
+                            q: o.disposition_q,
+                            desired_speed: o.desired_speed_mps,
+                            visibility: o.visibility_m,
+                            neighbors: o
+                                .neighbors
+                                .iter()
+                                .enumerate()
+                                .filter(|(_, n)| n.is_present())
+                                .map(|(slot, n)| pb::Neighbor {
+                                    slot: slot as i32,
+                                    vehicle: self.ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
+                                    lane: n.lane,
+                                    gap: n.gap_m,
+                                    rel_x: n.rel_x_m,
+                                    rel_y: n.rel_y_m,
+                                    speed: n.speed_mps,
+                                    accel: n.accel_mps2,
+                                })
+                                .collect(),
+                        }),
+                    }
+                })
+                .collect(),
+        };
+        self.write(self.channels.decisions, ns, &msg)
+    }
+
+    /// Record an event on both the machine-readable and the human topic.
+    pub fn record_event(&mut self, e: &EventRecord) -> Result<(), RecordError> {
+        let ns = step_to_ns(e.step, self.dt_s);
+        let id = self.ids[e.vehicle as usize].clone();
+        let other = e.other.map(|o| self.ids[o as usize].clone()).unwrap_or_default();
+        let msg = pb::Event {
+            t: ns as f64 * 1e-9,
+            step: e.step,
+            kind: e.kind as i32,
+            vehicle: id.clone(),
+            other: other.clone(),
+            from_lane: e.from_lane,
+            to_lane: e.to_lane,
+            icol: e.icol,
+        };
+        self.write(self.channels.events, ns, &msg)?;
+        use pb::event::Kind;
+        let (level, text) = match e.kind {
+            Kind::LaneChangeStart => (
+                fg::log::Level::Info,
+                format!("{id}: lane change {} -> {} started", e.from_lane, e.to_lane),
+            ),
+            Kind::LaneChangeEnd => (
+                fg::log::Level::Info,
+                format!("{id}: lane change {} -> {} completed", e.from_lane, e.to_lane),
+            ),
+            Kind::NearCrash => (
+                fg::log::Level::Warning,
+                format!("near crash: {id} and {other}, I_col {:.3}", e.icol),
+            ),
+            Kind::Crash => (
+                fg::log::Level::Error,
+                format!("crash: {id} and {other} in contact"),
+            ),
+        };
+        let log = fg::Log {
+            timestamp: Some(stamp(ns)),
+            level: level as i32,
+            message: text,
+            name: "laneplay".into(),
+            file: String::new(),
+            line: 0,
+        };
+        self.write(self.channels.log, ns, &log)
+    }
+
+    /// Write the summary and indexes, then move the file into place.
+    pub fn finish(mut self) -> Result<PathBuf, RecordError> {
+        self.writer.finish().map_err(|e| err(&self.final_path, e))?;
+        let inner = self.writer.into_inner();
+        let file = inner.into_inner().map_err(|e| err(&self.final_path, e.error()))?;
+        file.sync_all().map_err(|e| err(&self.final_path, e))?;
+        std::fs::rename(&self.partial_path, &self.final_path).map_err(|e| err(&self.final_path, e))?;
+        Ok(self.final_path)
+    }
+
+    /// Remove the partial file of a run that failed.
+    pub fn abandon(self) {
+        let partial = self.partial_path.clone();
+        drop(self);
+        let _ = std::fs::remove_file(partial);
+    }
+}

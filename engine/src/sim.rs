@@ -1,0 +1,769 @@
+//! The step pipeline. Data flows one way each physics step (DESIGN.md):
+//!
+//! ```text
+//! clock tick -> perception (per driver) -> plugin decide (batched per plugin instance)
+//!            -> control (trajectory + PD) -> dynamics integrate -> collision/metrics -> record
+//! ```
+//!
+//! Vehicles are kept in a fixed order (the scenario's `[[vehicle]]` entries in file order, then
+//! its `[[prop]]` entries) and every loop runs in that order, so a run is a pure function of
+//! scenario, seed and binaries. One plugin instance drives every vehicle that names the same
+//! plugin file with the same config; it gets all of them in one call per tick.
+
+use crate::clock::Clock;
+use crate::collision::{self, EventCounter, PairEvent, Rect};
+use crate::control::{self, Disposition, LaneChange, LateralGains, LeaderGap, LongitudinalGains};
+use crate::perception::{self, DEFAULT_VISIBILITY_M, LaneIndex};
+use crate::plugin::{self, CreateParams, PluginError, PluginInstance};
+use crate::record::{EventRecord, PairRecord, PluginInfo, RecordError, Recorder, RunInfo};
+use crate::road::Road;
+use crate::scenario::{Scenario, SourceSpan};
+use crate::schema::event::Kind;
+use crate::vehicle::{VehicleState, integrate};
+use crate::world::{Driver, PluginDriver, PropPath, Vehicle, World};
+use laneplay_abi::ffi::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Why a run stopped. Each message says what, where and what to do.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("{file}:{line}:{column}: vehicle `{vehicle}`: {source}")]
+    PluginLoad {
+        file: String,
+        line: usize,
+        column: usize,
+        vehicle: String,
+        source: Box<PluginError>,
+    },
+    #[error(
+        "{file}:{line}:{column}: plugin {plugin} refused the config of vehicle `{vehicle}`: {message}\n  help: fix the vehicle's `config` table"
+    )]
+    PluginCreate {
+        file: String,
+        line: usize,
+        column: usize,
+        plugin: String,
+        vehicle: String,
+        message: String,
+    },
+    #[error("plugin {plugin} failed at step {step} (t = {t_s:.2} s): {message}")]
+    PluginDecide {
+        plugin: String,
+        step: u64,
+        t_s: f64,
+        message: String,
+    },
+    #[error(
+        "plugin {plugin} gave an invalid decision for vehicle `{vehicle}` at step {step} (t = {t_s:.2} s): {message}\n  help: this is a bug in the plugin; the run was stopped before physics used the value"
+    )]
+    BadDecision {
+        plugin: String,
+        vehicle: String,
+        step: u64,
+        t_s: f64,
+        message: String,
+    },
+    #[error(transparent)]
+    Record(#[from] RecordError),
+}
+
+/// Overrides from the command line.
+#[derive(Debug, Clone, Default)]
+pub struct SimOptions {
+    pub seed: Option<u64>,
+    pub duration_s: Option<f64>,
+    /// `--plugin NAME=PATH`
+    pub plugin_overrides: BTreeMap<String, PathBuf>,
+}
+
+/// One lane change in the summary (scenario ids and lane numbers).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LaneChangeSummary {
+    pub vehicle: String,
+    pub from: u32,
+    pub to: u32,
+    pub t_start: f64,
+    /// None when the run ended mid-change.
+    pub t_end: Option<f64>,
+}
+
+/// What `laneplay run` prints and writes with `--summary-json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub seed: u64,
+    pub vehicles: usize,
+    pub steps: u64,
+    pub simulated_s: f64,
+    pub lane_changes: Vec<LaneChangeSummary>,
+    pub crashes: u64,
+    pub near_crashes: u64,
+    pub max_icol: f64,
+    /// Per vehicle: the highest I_col it had with any other vehicle.
+    pub peak_icol: BTreeMap<String, f64>,
+    pub wall_time_s: f64,
+    pub vehicle_steps_per_s: f64,
+    pub log: Option<PathBuf>,
+}
+
+struct InstanceSlot {
+    instance: PluginInstance,
+    vehicles: Vec<u32>,
+    observations: Vec<LpObservation>,
+    decisions: Vec<LpDecision>,
+}
+
+pub struct Simulation {
+    world: World,
+    clock: Clock,
+    slots: Vec<InstanceSlot>,
+    lane_index: LaneIndex,
+    sweep_order: Vec<u32>,
+    xs: Vec<f64>,
+    candidates: Vec<(u32, u32)>,
+    pairs: Vec<PairRecord>,
+    events: Vec<EventRecord>,
+    counter: EventCounter,
+    lateral: LateralGains,
+    longitudinal: LongitudinalGains,
+    visibility_m: f64,
+    lane_changes: Vec<LaneChangeSummary>,
+    max_icol: f64,
+    step_max_icol: f64,
+    pub run_info: RunInfo,
+}
+
+/// SplitMix64: derives independent seeds from the run seed, so each plugin instance's stream
+/// depends only on (run seed, instance index), never on creation order elsewhere.
+pub fn derive_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn spanned_file(s: &Scenario) -> String {
+    s.source
+        .path
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| format!("<{}>", s.name))
+}
+
+impl Simulation {
+    /// Build the world and load every plugin the scenario names.
+    pub fn new(scenario: &Scenario, options: &SimOptions) -> Result<Simulation, SimError> {
+        let seed = options.seed.unwrap_or(scenario.seed);
+        let duration_s = options.duration_s.unwrap_or(scenario.duration_s);
+        let road = Road {
+            lanes: scenario.road.lanes,
+            lane_width_m: scenario.road.lane_width_m,
+            length_m: scenario.road.length_m,
+        };
+        let file = spanned_file(scenario);
+        let base_dir = scenario
+            .source
+            .path
+            .as_ref()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."));
+        let at = |span: &SourceSpan| (span.line, span.column);
+
+        let mut vehicles = Vec::with_capacity(scenario.vehicles.len() + scenario.props.len());
+        let mut slots: Vec<InstanceSlot> = Vec::new();
+        let mut slot_keys: Vec<(PathBuf, String)> = Vec::new();
+        let mut plugins: Vec<PluginInfo> = Vec::new();
+        for spec in &scenario.vehicles {
+            let (line, column) = at(&spec.span);
+            let load_err = |source| SimError::PluginLoad {
+                file: file.clone(),
+                line,
+                column,
+                vehicle: spec.id.clone(),
+                source: Box::new(source),
+            };
+            let path =
+                plugin::resolve(&spec.plugin, &options.plugin_overrides, &base_dir).map_err(load_err)?;
+            let loaded = plugin::load(&path).map_err(load_err)?;
+            if !plugins
+                .iter()
+                .any(|p| p.sha256 == loaded.sha256 && p.reference == spec.plugin)
+            {
+                plugins.push(PluginInfo {
+                    reference: spec.plugin.clone(),
+                    id: loaded.id.clone(),
+                    version: loaded.version.clone(),
+                    sha256: loaded.sha256.clone(),
+                    file_name: loaded
+                        .path
+                        .file_name()
+                        .map(|f| f.to_string_lossy().into_owned())
+                        .unwrap_or_default(),
+                    abi: format!("{}.{}", loaded.abi_major, loaded.abi_minor),
+                });
+            }
+            let key = (loaded.path.clone(), spec.config_json.clone());
+            let instance = match slot_keys.iter().position(|k| *k == key) {
+                Some(i) => i,
+                None => {
+                    let params = CreateParams {
+                        seed: derive_seed(seed, slots.len() as u64 + 1),
+                        lane_count: road.lanes,
+                        lane_width_m: road.lane_width_m,
+                        decision_period_s: scenario.decision_period_s,
+                        physics_dt_s: scenario.physics_dt_s,
+                    };
+                    let inst =
+                        PluginInstance::create(loaded, &spec.config_json, params).map_err(|message| {
+                            SimError::PluginCreate {
+                                file: file.clone(),
+                                line,
+                                column,
+                                plugin: loaded.id.clone(),
+                                vehicle: spec.id.clone(),
+                                message,
+                            }
+                        })?;
+                    slot_keys.push(key);
+                    slots.push(InstanceSlot {
+                        instance: inst,
+                        vehicles: Vec::new(),
+                        observations: Vec::new(),
+                        decisions: Vec::new(),
+                    });
+                    slots.len() - 1
+                }
+            };
+            slots[instance].vehicles.push(vehicles.len() as u32);
+            vehicles.push(Vehicle {
+                id: spec.id.clone(),
+                label: loaded.id.clone(),
+                params: spec.params,
+                state: VehicleState {
+                    x: spec.x_m,
+                    y: road.lane_center_y(spec.lane),
+                    v: spec.speed_mps,
+                    ..Default::default()
+                },
+                disposition: Disposition { q: spec.q },
+                desired_speed_mps: spec.desired_speed_mps,
+                lane: spec.lane,
+                lane_change: None,
+                driver: Driver::Plugin(PluginDriver {
+                    instance,
+                    target_lane: spec.lane,
+                    long_mode: LP_LONG_SPEED,
+                    long_value: spec.desired_speed_mps,
+                    lane_change_duration_s: 0.0,
+                    leader: None,
+                }),
+                icol: 0.0,
+                peak_icol: 0.0,
+            });
+        }
+        for spec in &scenario.props {
+            vehicles.push(Vehicle {
+                id: spec.id.clone(),
+                label: "prop".into(),
+                params: spec.params,
+                state: VehicleState {
+                    x: spec.x_m,
+                    y: road.lane_center_y(spec.lane),
+                    v: spec.speed_mps,
+                    ..Default::default()
+                },
+                disposition: Disposition { q: 0.0 },
+                desired_speed_mps: spec.speed_mps,
+                lane: spec.lane,
+                lane_change: None,
+                driver: Driver::Prop(PropPath {
+                    speed_mps: spec.speed_mps,
+                    lane_changes: spec
+                        .lane_changes
+                        .iter()
+                        .map(|c| (c.t_s, c.to_lane, c.duration_s))
+                        .collect(),
+                    next: 0,
+                }),
+                icol: 0.0,
+                peak_icol: 0.0,
+            });
+        }
+        for slot in &mut slots {
+            let n = slot.vehicles.len();
+            slot.observations = vec![LpObservation::default(); n];
+            slot.decisions = vec![LpDecision::default(); n];
+        }
+        let n = vehicles.len();
+        let mut world = World {
+            road,
+            vehicles,
+            bodies: Vec::with_capacity(n),
+        };
+        world.refresh_bodies();
+        let run_info = RunInfo {
+            scenario_name: scenario.name.clone(),
+            scenario_file_name: scenario
+                .source
+                .path
+                .as_ref()
+                .and_then(|p| p.file_name())
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_else(|| format!("{}.toml", scenario.name)),
+            scenario_text: scenario.source.text.clone(),
+            seed,
+            duration_s,
+            physics_dt_s: scenario.physics_dt_s,
+            decision_period_s: scenario.decision_period_s,
+            plugins,
+        };
+        Ok(Simulation {
+            world,
+            clock: Clock::new(scenario.physics_dt_s, scenario.decision_period_s, duration_s),
+            slots,
+            lane_index: LaneIndex::default(),
+            sweep_order: Vec::with_capacity(n),
+            xs: Vec::with_capacity(n),
+            candidates: Vec::with_capacity(4 * n),
+            pairs: Vec::with_capacity(n),
+            events: Vec::new(),
+            counter: EventCounter::default(),
+            lateral: LateralGains::default(),
+            longitudinal: LongitudinalGains::default(),
+            visibility_m: DEFAULT_VISIBILITY_M,
+            lane_changes: Vec::new(),
+            max_icol: 0.0,
+            step_max_icol: 0.0,
+            run_info,
+        })
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Run to the end, recording into `recorder` when given.
+    pub fn run(mut self, mut recorder: Option<Recorder>) -> Result<Summary, SimError> {
+        let started = Instant::now();
+        let result = self.run_steps(recorder.as_mut());
+        if let Err(e) = result {
+            if let Some(r) = recorder {
+                r.abandon();
+            }
+            return Err(e);
+        }
+        let log = match recorder {
+            Some(r) => Some(r.finish()?),
+            None => None,
+        };
+        let wall = started.elapsed().as_secs_f64();
+        let steps = self.clock.total_steps;
+        let vehicle_steps = steps as f64 * self.world.vehicles.len() as f64;
+        Ok(Summary {
+            scenario: self.run_info.scenario_name.clone(),
+            seed: self.run_info.seed,
+            vehicles: self.world.vehicles.len(),
+            steps,
+            simulated_s: self.clock.t_s(),
+            lane_changes: self.lane_changes.clone(),
+            crashes: self.counter.crashes,
+            near_crashes: self.counter.near_crashes,
+            max_icol: self.max_icol,
+            peak_icol: self
+                .world
+                .vehicles
+                .iter()
+                .map(|v| (v.id.clone(), v.peak_icol))
+                .collect(),
+            wall_time_s: wall,
+            vehicle_steps_per_s: if wall > 0.0 { vehicle_steps / wall } else { 0.0 },
+            log,
+        })
+    }
+
+    fn run_steps(&mut self, mut recorder: Option<&mut Recorder>) -> Result<(), SimError> {
+        self.collide();
+        self.flush(recorder.as_deref_mut())?;
+        while !self.clock.finished() {
+            self.step(recorder.as_deref_mut())?;
+        }
+        Ok(())
+    }
+
+    /// One physics step: decide (on ticks), control, integrate, collide, record.
+    pub fn step(&mut self, mut recorder: Option<&mut Recorder>) -> Result<(), SimError> {
+        if self.clock.is_decision_tick() {
+            self.decide(recorder.as_deref_mut())?;
+        }
+        let t = self.clock.t_s();
+        let dt = self.clock.dt_s;
+        self.control_and_integrate(t, dt);
+        self.clock.advance();
+        self.update_lanes();
+        self.world.refresh_bodies();
+        self.collide();
+        self.flush(recorder)
+    }
+
+    fn flush(&mut self, recorder: Option<&mut Recorder>) -> Result<(), SimError> {
+        if let Some(r) = recorder {
+            r.record_step(self.clock.step, &self.world, &self.pairs, self.step_max_icol)?;
+            for e in &self.events {
+                r.record_event(e)?;
+            }
+        }
+        self.events.clear();
+        Ok(())
+    }
+
+    fn decide(&mut self, mut recorder: Option<&mut Recorder>) -> Result<(), SimError> {
+        let step = self.clock.step;
+        let t = self.clock.t_s();
+        let Simulation {
+            world,
+            slots,
+            lane_index,
+            visibility_m,
+            events,
+            lane_changes,
+            ..
+        } = self;
+        lane_index.rebuild(&world.road, &world.bodies);
+        for slot in slots.iter_mut() {
+            for (k, &vi) in slot.vehicles.iter().enumerate() {
+                let v = &world.vehicles[vi as usize];
+                let obs = &mut slot.observations[k];
+                fill_own_state(obs, v, vi, &world.road, t, *visibility_m);
+                perception::observe_neighbors(
+                    &world.road,
+                    lane_index,
+                    &world.bodies,
+                    vi as usize,
+                    *visibility_m,
+                    obs,
+                );
+            }
+            let plugin_id = slot.instance.plugin.id.clone();
+            slot.instance
+                .decide(step, t, &slot.observations, &mut slot.decisions)
+                .map_err(|message| SimError::PluginDecide {
+                    plugin: plugin_id.clone(),
+                    step,
+                    t_s: t,
+                    message,
+                })?;
+            for (k, &vi) in slot.vehicles.iter().enumerate() {
+                let (obs, d) = (&slot.observations[k], &slot.decisions[k]);
+                plugin::check_decision(obs, d).map_err(|message| SimError::BadDecision {
+                    plugin: plugin_id.clone(),
+                    vehicle: world.vehicles[vi as usize].id.clone(),
+                    step,
+                    t_s: t,
+                    message,
+                })?;
+                let road = world.road;
+                let v = &mut world.vehicles[vi as usize];
+                apply_decision(v, vi, obs, d, &road, t, step, events, lane_changes);
+            }
+            if let Some(r) = recorder.as_deref_mut() {
+                r.record_decisions(step, world, &slot.vehicles, &slot.observations, &slot.decisions)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn control_and_integrate(&mut self, t: f64, dt: f64) {
+        let World {
+            road,
+            vehicles,
+            bodies,
+        } = &mut self.world;
+        for (i, v) in vehicles.iter_mut().enumerate() {
+            match &mut v.driver {
+                Driver::Plugin(d) => {
+                    let y_ref = match &v.lane_change {
+                        Some(lc) => lc.reference(t),
+                        None => (road.lane_center_y(v.lane), 0.0, 0.0),
+                    };
+                    let steer =
+                        control::lateral_steer(&v.params, v.disposition, &self.lateral, &v.state, y_ref);
+                    let accel = if d.long_mode == LP_LONG_ACCEL {
+                        control::physical_accel(&v.params, d.long_value)
+                    } else {
+                        let leader = d.leader.and_then(|l| {
+                            let b = bodies[l as usize];
+                            let gap = b.x - v.state.x - (b.length + v.params.length_m) / 2.0;
+                            // A leader that fell behind (we passed it) is no longer followed.
+                            (b.x > v.state.x && l as usize != i).then_some(LeaderGap {
+                                gap_m: gap,
+                                speed_mps: b.speed_x,
+                            })
+                        });
+                        control::longitudinal_accel(
+                            &v.params,
+                            v.disposition,
+                            &self.longitudinal,
+                            v.state.v,
+                            d.long_value,
+                            leader,
+                        )
+                    };
+                    integrate(&v.params, &mut v.state, accel, steer, dt);
+                }
+                Driver::Prop(path) => {
+                    advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
+                }
+            }
+        }
+    }
+
+    fn update_lanes(&mut self) {
+        let t = self.clock.t_s();
+        let step = self.clock.step;
+        let road = self.world.road;
+        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            v.lane = road.lane_at(v.state.y);
+            if let Some(lc) = v.lane_change
+                && lc.is_complete(t)
+            {
+                v.lane_change = None;
+                v.lane = lc.to_lane;
+                self.events.push(EventRecord {
+                    step,
+                    kind: Kind::LaneChangeEnd,
+                    vehicle: i as u32,
+                    other: None,
+                    from_lane: lc.from_lane,
+                    to_lane: lc.to_lane,
+                    icol: 0.0,
+                });
+                if let Some(s) = self
+                    .lane_changes
+                    .iter_mut()
+                    .rev()
+                    .find(|s| s.vehicle == v.id && s.t_end.is_none())
+                {
+                    s.t_end = Some(t);
+                }
+            }
+        }
+    }
+
+    /// Broad phase, I_col for every pair in range, exact contact for close pairs, events.
+    fn collide(&mut self) {
+        let step = self.clock.step;
+        self.xs.clear();
+        self.xs.extend(self.world.bodies.iter().map(|b| b.x));
+        self.candidates.clear();
+        let candidates = &mut self.candidates;
+        collision::sweep_pairs(&self.xs, &mut self.sweep_order, |a, b| candidates.push((a, b)));
+        // Deterministic pair order, independent of how the sweep visited them.
+        self.candidates.sort_unstable();
+        self.pairs.clear();
+        for v in &mut self.world.vehicles {
+            v.icol = 0.0;
+        }
+        self.step_max_icol = 0.0;
+        for &(a, b) in &self.candidates {
+            let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
+            let ra = Rect {
+                x: ba.x,
+                y: ba.y,
+                heading: ba.heading,
+                length: ba.length,
+                width: ba.width,
+            };
+            let rb = Rect {
+                x: bb.x,
+                y: bb.y,
+                heading: bb.heading,
+                length: bb.length,
+                width: bb.width,
+            };
+            let idx = collision::collision_index(&ra, &rb);
+            let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
+            let icol = if contact { 1.0 } else { idx.icol };
+            for vi in [a, b] {
+                let v = &mut self.world.vehicles[vi as usize];
+                v.icol = v.icol.max(icol);
+                v.peak_icol = v.peak_icol.max(icol);
+            }
+            self.step_max_icol = self.step_max_icol.max(icol);
+            if let Some(kind) = self.counter.update(a, b, icol, contact) {
+                self.events.push(EventRecord {
+                    step,
+                    kind: match kind {
+                        PairEvent::NearCrash => Kind::NearCrash,
+                        PairEvent::Crash => Kind::Crash,
+                    },
+                    vehicle: a,
+                    other: Some(b),
+                    from_lane: self.world.vehicles[a as usize].lane,
+                    to_lane: self.world.vehicles[b as usize].lane,
+                    icol,
+                });
+            }
+            self.pairs.push(PairRecord {
+                a,
+                b,
+                icol,
+                d_col_v: idx.d_col_v,
+                d_col_u: idx.d_col_u,
+                contact,
+            });
+        }
+        self.max_icol = self.max_icol.max(self.step_max_icol);
+    }
+}
+
+fn fill_own_state(obs: &mut LpObservation, v: &Vehicle, vi: u32, road: &Road, t: f64, visibility: f64) {
+    let s = &v.state;
+    obs.struct_size = std::mem::size_of::<LpObservation>() as u32;
+    obs.flags = if v.lane_change.is_some() {
+        LP_OBS_LANE_CHANGE_ACTIVE
+    } else {
+        0
+    };
+    obs.vehicle_id = vi as u64;
+    obs.lane = v.lane;
+    obs.target_lane = v.target_lane();
+    obs.lane_count = road.lanes;
+    obs.t_s = t;
+    obs.x_m = s.x;
+    obs.y_m = s.y;
+    obs.heading_rad = s.heading;
+    obs.speed_mps = s.v;
+    obs.lateral_speed_mps = s.v_lat;
+    obs.yaw_rate_radps = s.r;
+    obs.accel_mps2 = s.accel;
+    obs.length_m = v.params.length_m;
+    obs.width_m = v.params.width_m;
+    obs.disposition_q = v.disposition.q;
+    obs.desired_speed_mps = v.desired_speed_mps;
+    obs.lane_width_m = road.lane_width_m;
+    obs.lane_center_y_m = road.lane_center_y(v.lane);
+    obs.visibility_m = visibility;
+}
+
+#[allow(clippy::too_many_arguments)]
+fn apply_decision(
+    v: &mut Vehicle,
+    vi: u32,
+    obs: &LpObservation,
+    d: &LpDecision,
+    road: &Road,
+    t: f64,
+    step: u64,
+    events: &mut Vec<EventRecord>,
+    lane_changes: &mut Vec<LaneChangeSummary>,
+) {
+    let Driver::Plugin(driver) = &mut v.driver else {
+        return;
+    };
+    driver.target_lane = d.target_lane;
+    driver.long_mode = d.long_mode;
+    driver.long_value = d.long_value;
+    driver.lane_change_duration_s = d.lane_change_duration_s;
+    // A lane change runs to completion; a new one starts only from a settled lane. A target more
+    // than one lane away is approached one lane at a time.
+    if v.lane_change.is_none() && d.target_lane != v.lane {
+        let to = if d.target_lane > v.lane {
+            v.lane + 1
+        } else {
+            v.lane - 1
+        };
+        let duration = if d.lane_change_duration_s > 0.0 {
+            d.lane_change_duration_s
+        } else {
+            v.disposition.lane_change_time_s()
+        };
+        v.lane_change = Some(LaneChange {
+            from_lane: v.lane,
+            to_lane: to,
+            t_start_s: t,
+            duration_s: duration,
+            y_from: v.state.y,
+            y_to: road.lane_center_y(to),
+        });
+        events.push(EventRecord {
+            step,
+            kind: Kind::LaneChangeStart,
+            vehicle: vi,
+            other: None,
+            from_lane: v.lane,
+            to_lane: to,
+            icol: 0.0,
+        });
+        lane_changes.push(LaneChangeSummary {
+            vehicle: v.id.clone(),
+            from: v.lane,
+            to,
+            t_start: t,
+            t_end: None,
+        });
+    }
+    // The headway loop follows the perceived own-lane leader; during a lane change the nearer
+    // of the leaders in the current and target lanes (MODEL.md, experiments item 1).
+    let own = &obs.neighbors[LP_SLOT_OWN_LEADER];
+    let mut leader = own.is_present().then_some(*own);
+    if let Some(lc) = v.lane_change {
+        let slot = if lc.to_lane < v.lane {
+            LP_SLOT_LEFT_LEADER
+        } else if lc.to_lane > v.lane {
+            LP_SLOT_RIGHT_LEADER
+        } else {
+            LP_SLOT_OWN_LEADER
+        };
+        let other = obs.neighbors[slot];
+        if other.is_present() && leader.is_none_or(|l| other.gap_m < l.gap_m) {
+            leader = Some(other);
+        }
+    }
+    driver.leader = leader.map(|n| n.vehicle_id as u32);
+}
+
+/// Props follow their lane at a set speed, with scheduled quintic lane changes.
+#[allow(clippy::too_many_arguments)]
+fn advance_prop(
+    state: &mut VehicleState,
+    lane_change: &mut Option<LaneChange>,
+    lane: u32,
+    road: &Road,
+    path: &mut PropPath,
+    t: f64,
+    dt: f64,
+) {
+    if lane_change.is_none()
+        && let Some(&(at, to, duration)) = path.lane_changes.get(path.next)
+        && t >= at - 1e-9
+    {
+        path.next += 1;
+        *lane_change = Some(LaneChange {
+            from_lane: lane,
+            to_lane: to,
+            t_start_s: t,
+            duration_s: duration,
+            y_from: state.y,
+            y_to: road.lane_center_y(to),
+        });
+    }
+    let t1 = t + dt;
+    state.x += path.speed_mps * dt;
+    let (y, y_dot) = match lane_change {
+        Some(lc) => {
+            let (y, y_dot, _) = lc.reference(t1);
+            (y, y_dot)
+        }
+        None => (road.lane_center_y(lane), 0.0),
+    };
+    state.y = y;
+    state.heading = y_dot.atan2(path.speed_mps.max(1e-6));
+    state.v = path.speed_mps;
+    state.v_lat = 0.0;
+    state.r = 0.0;
+    state.accel = 0.0;
+    state.steer = 0.0;
+}

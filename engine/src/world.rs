@@ -1,0 +1,93 @@
+//! The simulated world at one instant: the road and every vehicle with its driver state. The
+//! step pipeline (`sim`) advances it; perception, collision and the recorder read it.
+
+use crate::control::{Disposition, LaneChange};
+use crate::road::Road;
+use crate::vehicle::{Body, VehicleParams, VehicleState};
+
+/// How a vehicle is driven.
+#[derive(Debug, Clone)]
+pub enum Driver {
+    /// Driven by a plugin instance (index into the simulation's instances).
+    Plugin(PluginDriver),
+    /// A prop: a set path at a set speed, no plugin.
+    Prop(PropPath),
+}
+
+/// The standing command of a plugin-driven vehicle between decision ticks.
+#[derive(Debug, Clone)]
+pub struct PluginDriver {
+    pub instance: usize,
+    pub target_lane: u32,
+    pub long_mode: u32,
+    pub long_value: f64,
+    pub lane_change_duration_s: f64,
+    /// The leader the PD headway loop follows in LP_LONG_SPEED mode (vehicle index).
+    pub leader: Option<u32>,
+}
+
+/// A prop's schedule of lane changes; its speed is constant.
+#[derive(Debug, Clone)]
+pub struct PropPath {
+    pub speed_mps: f64,
+    pub lane_changes: Vec<(f64, u32, f64)>,
+    pub next: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    pub id: String,
+    /// Plugin id, or "prop": what the viewer colours by and the log names.
+    pub label: String,
+    pub params: VehicleParams,
+    pub state: VehicleState,
+    pub disposition: Disposition,
+    pub desired_speed_mps: f64,
+    /// Lane containing the centre.
+    pub lane: u32,
+    pub lane_change: Option<LaneChange>,
+    pub driver: Driver,
+    /// Highest I_col with any other vehicle at the current step.
+    pub icol: f64,
+    /// Highest I_col so far.
+    pub peak_icol: f64,
+}
+
+impl Vehicle {
+    pub fn target_lane(&self) -> u32 {
+        self.lane_change.map_or(self.lane, |lc| lc.to_lane)
+    }
+
+    pub fn is_prop(&self) -> bool {
+        matches!(self.driver, Driver::Prop(_))
+    }
+
+    pub fn body(&self) -> Body {
+        let (vx, _) = self.state.world_velocity();
+        Body {
+            x: self.state.x,
+            y: self.state.y,
+            heading: self.state.heading,
+            speed_x: vx,
+            accel: self.state.accel,
+            length: self.params.length_m,
+            width: self.params.width_m,
+            lane: self.lane,
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct World {
+    pub road: Road,
+    pub vehicles: Vec<Vehicle>,
+    /// `vehicles[i].body()`, refreshed once per step.
+    pub bodies: Vec<Body>,
+}
+
+impl World {
+    pub fn refresh_bodies(&mut self) {
+        self.bodies.clear();
+        self.bodies.extend(self.vehicles.iter().map(Vehicle::body));
+    }
+}

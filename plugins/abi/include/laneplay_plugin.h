@@ -1,0 +1,207 @@
+/*
+ * laneplay_plugin.h -- the laneplay driver-decision plugin ABI, major version 1.
+ *
+ * This header is the contract. A plugin is a shared library that exports exactly one symbol,
+ * `laneplay_plugin_entry_v1`, returning a pointer to a static descriptor. The engine (the host)
+ * owns time, physics, perception and collisions; a plugin only turns observations into decisions.
+ *
+ * Read it top to bottom: types first, then the descriptor, then the rules.
+ *
+ * Rules that hold everywhere
+ * --------------------------
+ * - Units are SI (m, s, m/s, m/s^2, rad). World frame: x along the road in the direction of
+ *   travel, y to the left, z up. Lanes are numbered from 1 = leftmost.
+ * - Every struct that may grow starts with `struct_size` (its size in bytes as the writer knew
+ *   it). Fields are only ever appended within a major version; a reader ignores bytes past the
+ *   fields it knows and treats fields the writer did not have as zero. Padding is explicit.
+ * - Discrete values are fixed-width integers plus #define constants, never C enums or bool.
+ * - Memory: whoever allocates frees. The host owns every buffer it passes (observations,
+ *   decisions, the error buffer) and they are valid only during the call. The plugin owns its
+ *   instance and its static strings. No pointer is ever freed by the other side.
+ * - Threads: `laneplay_plugin_entry_v1` may be called from any thread. The host never calls one
+ *   instance from two threads at once, but may call different instances concurrently, from any
+ *   thread (do not rely on thread identity or thread-local storage). A plugin must not keep
+ *   mutable globals shared between instances.
+ * - Determinism: a plugin must not read wall-clock time or global random generators. Use the
+ *   `seed` from create and the simulation time `t_s` of each batch.
+ * - A plugin must not touch process-global state (FP control word, locale, signal handlers) and
+ *   must not let an exception or panic escape a call: report it as LP_STATUS_ERROR instead.
+ * - The host loads plugins with RTLD_NOW | RTLD_LOCAL and never unloads them.
+ */
+#ifndef LANEPLAY_PLUGIN_H
+#define LANEPLAY_PLUGIN_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define LP_ABI_MAJOR 1
+#define LP_ABI_MINOR 0
+
+#if defined(_WIN32)
+#define LP_EXPORT __declspec(dllexport)
+#else
+#define LP_EXPORT __attribute__((visibility("default")))
+#endif
+
+/* ---- status codes (returned by create and decide) ---------------------------------------- */
+typedef int32_t lp_status;
+#define LP_STATUS_OK 0    /* success; outputs are valid */
+#define LP_STATUS_ERROR 1 /* failure; the message is in the error buffer; the run stops */
+
+/* ---- the host-owned error buffer ---------------------------------------------------------- */
+/* On failure the plugin writes a NUL-terminated UTF-8 message of at most `capacity` bytes
+ * (including the NUL) into `message`. The host copies it out before its next call. On success
+ * the plugin leaves it untouched. */
+typedef struct lp_error_buf {
+    char *message;
+    uint32_t capacity;
+    uint32_t _pad;
+} lp_error_buf;
+
+/* ---- create ------------------------------------------------------------------------------- */
+/* One instance drives every vehicle that uses the same plugin with the same config. */
+typedef struct lp_create_info {
+    uint32_t struct_size;
+    uint32_t lane_count;       /* lanes on the road, numbered 1..lane_count from the left */
+    const char *config_json;   /* UTF-8 JSON object from the scenario, NUL-terminated; "{}" if none */
+    uint64_t config_len;       /* bytes in config_json, excluding the NUL */
+    uint64_t seed;             /* derived from the run seed and the instance; use it for any randomness */
+    double decision_period_s;  /* time between two decide calls */
+    double lane_width_m;
+    double physics_dt_s;       /* the engine's integration step, for information */
+} lp_create_info;
+
+/* ---- observation: what one driver perceives at a decision tick ----------------------------- */
+/* Neighbour slots: leader (ahead) and follower (behind) in the lane to the left, the own lane
+ * and the lane to the right, nearest first, within the driver's visibility. */
+#define LP_SLOT_LEFT_LEADER 0
+#define LP_SLOT_LEFT_FOLLOWER 1
+#define LP_SLOT_OWN_LEADER 2
+#define LP_SLOT_OWN_FOLLOWER 3
+#define LP_SLOT_RIGHT_LEADER 4
+#define LP_SLOT_RIGHT_FOLLOWER 5
+#define LP_NEIGHBOR_SLOTS 6
+
+/* lp_neighbor.flags */
+#define LP_NEIGHBOR_PRESENT 1u /* the slot holds a vehicle; when clear every other field is 0 */
+
+/* A perceived neighbour. Values are what the driver perceives (the engine's perception model may
+ * add noise and decides in which lane a vehicle that straddles a boundary is seen), not ground
+ * truth. */
+typedef struct lp_neighbor {
+    uint32_t flags;
+    uint32_t lane;           /* lane the driver perceives it in */
+    uint64_t vehicle_id;     /* the host's id for that vehicle (see lp_observation.vehicle_id) */
+    double gap_m;            /* bumper-to-bumper gap along x (>= 0 unless the two overlap) */
+    double rel_x_m;          /* its centre minus the driver's centre, along x */
+    double rel_y_m;          /* its centre minus the driver's centre, along y */
+    double speed_mps;        /* its speed along x */
+    double accel_mps2;       /* its acceleration along x */
+    double length_m;
+    double width_m;
+} lp_neighbor;
+
+/* lp_observation.flags */
+#define LP_OBS_LANE_CHANGE_ACTIVE 1u /* a lane change is under way towards target_lane */
+
+typedef struct lp_observation {
+    uint32_t struct_size;
+    uint32_t flags;
+    uint64_t vehicle_id;        /* stable for the whole run; echo it in the decision */
+    uint32_t lane;              /* lane containing the vehicle's centre */
+    uint32_t target_lane;       /* lane being changed to, == lane when none is under way */
+    uint32_t lane_count;
+    uint32_t _pad;
+    double t_s;                 /* simulation time */
+    double x_m;                 /* ground truth own state */
+    double y_m;
+    double heading_rad;
+    double speed_mps;           /* longitudinal speed in the body frame */
+    double lateral_speed_mps;   /* lateral speed in the body frame */
+    double yaw_rate_radps;
+    double accel_mps2;
+    double length_m;
+    double width_m;
+    double disposition_q;       /* 0 = cautious/attentive .. 1 = aggressive/inattentive */
+    double desired_speed_mps;
+    double lane_width_m;
+    double lane_center_y_m;     /* centre line of `lane` */
+    double visibility_m;        /* the perception range used for the neighbour slots */
+    lp_neighbor neighbors[LP_NEIGHBOR_SLOTS];
+} lp_observation;
+
+/* ---- decision: what one driver wants ------------------------------------------------------ */
+/* lp_decision.long_mode */
+#define LP_LONG_ACCEL 0u /* long_value is the commanded acceleration (m/s^2), held until the next tick */
+#define LP_LONG_SPEED 1u /* long_value is a desired speed (m/s); the engine's PD controller tracks it
+                          * and keeps a headway to the perceived leader (paper eq. 3) */
+
+typedef struct lp_decision {
+    uint32_t struct_size;
+    uint32_t target_lane;          /* 1..lane_count; the current lane to keep it. A change starts only
+                                    * when none is under way and runs to completion */
+    uint64_t vehicle_id;           /* must echo lp_observation.vehicle_id of the same index */
+    uint32_t long_mode;
+    uint32_t _pad;
+    double long_value;
+    double lane_change_duration_s; /* 0 = the engine's default for the driver's disposition */
+} lp_decision;
+
+/* ---- one decide call: every vehicle of the instance at this tick --------------------------- */
+typedef struct lp_batch_in {
+    uint32_t struct_size;
+    uint32_t count;                     /* number of observations (may be 0) */
+    uint64_t step;                      /* physics step index of this tick */
+    double t_s;                         /* simulation time of this tick */
+    const lp_observation *observations; /* count entries, observation_stride bytes apart */
+    uint32_t observation_stride;        /* >= the size of the lp_observation the host knows */
+    uint32_t _pad;
+} lp_batch_in;
+
+typedef struct lp_batch_out {
+    uint32_t struct_size;
+    uint32_t count;               /* == lp_batch_in.count; fill every entry */
+    lp_decision *decisions;       /* zeroed by the host, with struct_size and vehicle_id preset */
+    uint32_t decision_stride;     /* bytes between entries */
+    uint32_t _pad;
+} lp_batch_out;
+
+/* ---- the descriptor ----------------------------------------------------------------------- */
+typedef struct lp_plugin_v1 {
+    uint32_t struct_size;
+    uint32_t abi_major;          /* LP_ABI_MAJOR the plugin was built with */
+    uint32_t abi_minor;          /* LP_ABI_MINOR the plugin was built with */
+    uint32_t _pad;
+    const char *plugin_id;       /* NUL-terminated, static: e.g. "org.laneplay.idm" */
+    const char *plugin_version;  /* NUL-terminated, static: e.g. "0.1.0" */
+    const char *description;     /* NUL-terminated, static, one line; may be NULL */
+
+    /* [any thread] Make an instance from a config. On success store an opaque pointer in
+     * *out_instance and return LP_STATUS_OK. On failure write the error buffer (say what in the
+     * config is wrong and what to do) and return LP_STATUS_ERROR. */
+    lp_status (*create)(const lp_create_info *info, void **out_instance, lp_error_buf *err);
+
+    /* [one thread at a time per instance] Decide for every observation in `in`, writing
+     * out->decisions[i] for observation i. Called once per decision tick. */
+    lp_status (*decide)(void *instance, const lp_batch_in *in, lp_batch_out *out,
+                        lp_error_buf *err);
+
+    /* [one thread at a time per instance] Free an instance. Never called twice. */
+    void (*destroy)(void *instance);
+} lp_plugin_v1;
+
+/* The one exported symbol. Returns a pointer to a static descriptor that lives as long as the
+ * library (the host never unloads it), or NULL to refuse to load. */
+typedef const lp_plugin_v1 *(*lp_plugin_entry_v1_fn)(void);
+LP_EXPORT const lp_plugin_v1 *laneplay_plugin_entry_v1(void);
+
+#define LP_ENTRY_SYMBOL_V1 "laneplay_plugin_entry_v1"
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* LANEPLAY_PLUGIN_H */

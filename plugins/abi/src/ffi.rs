@@ -1,0 +1,160 @@
+//! `#[repr(C)]` mirror of `include/laneplay_plugin.h`. The header is the contract; the test
+//! `tests/layout.rs` compiles a C program against it and checks every size and offset here.
+//! Discrete values are plain integers plus constants (never Rust enums: a C side may send a
+//! value we do not know yet).
+
+use std::ffi::{c_char, c_void};
+
+pub const LP_ABI_MAJOR: u32 = 1;
+pub const LP_ABI_MINOR: u32 = 0;
+/// Name of the exported entry symbol, NUL-terminated for `dlsym`.
+pub const LP_ENTRY_SYMBOL_V1: &[u8] = b"laneplay_plugin_entry_v1\0";
+
+pub type LpStatus = i32;
+pub const LP_STATUS_OK: LpStatus = 0;
+pub const LP_STATUS_ERROR: LpStatus = 1;
+
+pub const LP_SLOT_LEFT_LEADER: usize = 0;
+pub const LP_SLOT_LEFT_FOLLOWER: usize = 1;
+pub const LP_SLOT_OWN_LEADER: usize = 2;
+pub const LP_SLOT_OWN_FOLLOWER: usize = 3;
+pub const LP_SLOT_RIGHT_LEADER: usize = 4;
+pub const LP_SLOT_RIGHT_FOLLOWER: usize = 5;
+pub const LP_NEIGHBOR_SLOTS: usize = 6;
+
+pub const LP_NEIGHBOR_PRESENT: u32 = 1;
+pub const LP_OBS_LANE_CHANGE_ACTIVE: u32 = 1;
+
+pub const LP_LONG_ACCEL: u32 = 0;
+pub const LP_LONG_SPEED: u32 = 1;
+
+#[repr(C)]
+#[derive(Debug)]
+pub struct LpErrorBuf {
+    pub message: *mut c_char,
+    pub capacity: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct LpCreateInfo {
+    pub struct_size: u32,
+    pub lane_count: u32,
+    pub config_json: *const c_char,
+    pub config_len: u64,
+    pub seed: u64,
+    pub decision_period_s: f64,
+    pub lane_width_m: f64,
+    pub physics_dt_s: f64,
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LpNeighbor {
+    pub flags: u32,
+    pub lane: u32,
+    pub vehicle_id: u64,
+    pub gap_m: f64,
+    pub rel_x_m: f64,
+    pub rel_y_m: f64,
+    pub speed_mps: f64,
+    pub accel_mps2: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+}
+
+impl LpNeighbor {
+    pub fn is_present(&self) -> bool {
+        self.flags & LP_NEIGHBOR_PRESENT != 0
+    }
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LpObservation {
+    pub struct_size: u32,
+    pub flags: u32,
+    pub vehicle_id: u64,
+    pub lane: u32,
+    pub target_lane: u32,
+    pub lane_count: u32,
+    pub _pad: u32,
+    pub t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+    pub lateral_speed_mps: f64,
+    pub yaw_rate_radps: f64,
+    pub accel_mps2: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+    pub disposition_q: f64,
+    pub desired_speed_mps: f64,
+    pub lane_width_m: f64,
+    pub lane_center_y_m: f64,
+    pub visibility_m: f64,
+    pub neighbors: [LpNeighbor; LP_NEIGHBOR_SLOTS],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LpDecision {
+    pub struct_size: u32,
+    pub target_lane: u32,
+    pub vehicle_id: u64,
+    pub long_mode: u32,
+    pub _pad: u32,
+    pub long_value: f64,
+    pub lane_change_duration_s: f64,
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct LpBatchIn {
+    pub struct_size: u32,
+    pub count: u32,
+    pub step: u64,
+    pub t_s: f64,
+    pub observations: *const LpObservation,
+    pub observation_stride: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Debug)]
+pub struct LpBatchOut {
+    pub struct_size: u32,
+    pub count: u32,
+    pub decisions: *mut LpDecision,
+    pub decision_stride: u32,
+    pub _pad: u32,
+}
+
+pub type LpCreateFn =
+    unsafe extern "C" fn(*const LpCreateInfo, *mut *mut c_void, *mut LpErrorBuf) -> LpStatus;
+pub type LpDecideFn =
+    unsafe extern "C" fn(*mut c_void, *const LpBatchIn, *mut LpBatchOut, *mut LpErrorBuf) -> LpStatus;
+pub type LpDestroyFn = unsafe extern "C" fn(*mut c_void);
+
+#[repr(C)]
+#[derive(Debug)]
+pub struct LpPluginV1 {
+    pub struct_size: u32,
+    pub abi_major: u32,
+    pub abi_minor: u32,
+    pub _pad: u32,
+    pub plugin_id: *const c_char,
+    pub plugin_version: *const c_char,
+    pub description: *const c_char,
+    pub create: Option<LpCreateFn>,
+    pub decide: Option<LpDecideFn>,
+    pub destroy: Option<LpDestroyFn>,
+}
+
+// SAFETY: the descriptor is immutable static data (its pointers are to static strings and
+// functions), so sharing it between threads is sound.
+unsafe impl Sync for LpPluginV1 {}
+
+pub type LpEntryV1Fn = unsafe extern "C" fn() -> *const LpPluginV1;

@@ -1,0 +1,109 @@
+//! The laneplay plugin ABI, version 1, seen from Rust.
+//!
+//! Driver-decision models are shared libraries loaded by the engine at run time, so that
+//! anyone can write one, in any language, without rebuilding the engine. The contract is the
+//! hand-written C header `include/laneplay_plugin.h`; this crate holds
+//!
+//! - [`ffi`]: its `#[repr(C)]` mirror (checked field by field against the header by
+//!   `tests/layout.rs`), used by the engine to call plugins, and
+//! - [`sdk`]: a safe layer for writing plugins in Rust. Implement [`DriverModel`], invoke
+//!   [`export_plugin!`] once and build the crate as a `cdylib`; the SDK owns every `unsafe`
+//!   line, catches panics, checks pointers and strides, and writes errors into the host's
+//!   buffer.
+//!
+//! A complete plugin (`Cargo.toml`: `crate-type = ["cdylib"]`, dependencies `laneplay-abi`,
+//! `serde`):
+//!
+//! ```
+//! use laneplay_abi::{CreateContext, DriverModel, LP_LONG_SPEED, LpDecision, LpObservation, Tick};
+//!
+//! /// Cruise at a fraction of each driver's desired speed, in the current lane.
+//! struct Cruise {
+//!     fraction: f64,
+//! }
+//!
+//! #[derive(serde::Deserialize)]
+//! #[serde(default, deny_unknown_fields)]
+//! struct Config {
+//!     fraction: f64,
+//! }
+//!
+//! impl Default for Config {
+//!     fn default() -> Self {
+//!         Config { fraction: 0.9 }
+//!     }
+//! }
+//!
+//! impl DriverModel for Cruise {
+//!     fn create(ctx: &CreateContext) -> Result<Self, String> {
+//!         let config: Config = ctx.config()?;
+//!         if !(config.fraction > 0.0 && config.fraction <= 1.0) {
+//!             return Err(format!("config key `fraction` must be in (0, 1], got {}", config.fraction));
+//!         }
+//!         Ok(Cruise { fraction: config.fraction })
+//!     }
+//!
+//!     fn decide(&mut self, _tick: &Tick, obs: &[LpObservation], out: &mut [LpDecision]) -> Result<(), String> {
+//!         for (o, d) in obs.iter().zip(out) {
+//!             // target_lane is preset to the current lane: leaving it keeps the lane.
+//!             d.long_mode = LP_LONG_SPEED;
+//!             d.long_value = self.fraction * o.desired_speed_mps;
+//!         }
+//!         Ok(())
+//!     }
+//! }
+//!
+//! laneplay_abi::export_plugin!(Cruise, id = "org.example.cruise", version = env!("CARGO_PKG_VERSION"),
+//!     description = "cruise at a fraction of the desired speed, keep the lane");
+//! # let d = unsafe { &*laneplay_plugin_entry_v1() };
+//! # assert_eq!(d.abi_major, laneplay_abi::LP_ABI_MAJOR);
+//! ```
+//!
+//! `docs/plugins.md` in the repository covers the whole contract (lifecycle, fields, rules,
+//! building and loading) for Rust and C authors.
+
+pub mod ffi;
+pub mod sdk;
+
+pub use ffi::*;
+pub use sdk::{CreateContext, DriverModel, Tick};
+
+/// Export a [`DriverModel`] as this library's plugin.
+///
+/// ```text
+/// laneplay_abi::export_plugin!(MyModel, id = "org.example.my_model",
+///     version = env!("CARGO_PKG_VERSION"), description = "one line");
+/// ```
+///
+/// Emits the one exported symbol, `laneplay_plugin_entry_v1`, returning a static descriptor
+/// whose strings are NUL-terminated at compile time and whose function table is the SDK's
+/// trampolines instantiated for the model. `id`, `version` and `description` must be string
+/// literals or macros that expand to one (`env!`, `concat!`); `description` is optional. Use
+/// it once per library: the symbol name is fixed, so a second use does not link.
+///
+/// It works in crates with `#![deny(unsafe_code)]` (it allows the one `no_mangle` it needs).
+#[macro_export]
+macro_rules! export_plugin {
+    (@description) => {
+        ::core::option::Option::None
+    };
+    (@description $description:expr) => {
+        ::core::option::Option::Some($crate::sdk::__static_cstr(::core::concat!(
+            $description,
+            "\0"
+        )))
+    };
+    ($model:ty, id = $id:expr, version = $version:expr $(, description = $description:expr)? $(,)?) => {
+        /// The laneplay plugin entry point (ABI v1).
+        #[allow(unsafe_code)]
+        #[unsafe(no_mangle)]
+        pub extern "C" fn laneplay_plugin_entry_v1() -> *const $crate::ffi::LpPluginV1 {
+            static DESCRIPTOR: $crate::ffi::LpPluginV1 = $crate::sdk::descriptor::<$model>(
+                $crate::sdk::__static_cstr(::core::concat!($id, "\0")),
+                $crate::sdk::__static_cstr(::core::concat!($version, "\0")),
+                $crate::export_plugin!(@description $($description)?),
+            );
+            &DESCRIPTOR
+        }
+    };
+}
