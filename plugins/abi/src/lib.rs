@@ -37,13 +37,19 @@
 //! impl DriverModel for Cruise {
 //!     fn create(ctx: &CreateContext) -> Result<Self, String> {
 //!         let config: Config = ctx.config()?;
-//!         if !(config.fraction > 0.0 && config.fraction <= 1.0) {
-//!             return Err(format!("config key `fraction` must be in (0, 1], got {}", config.fraction));
+//!         let fraction = config.fraction;
+//!         if !(fraction > 0.0 && fraction <= 1.0) {
+//!             return Err(format!("config key `fraction` must be in (0, 1], got {fraction}"));
 //!         }
-//!         Ok(Cruise { fraction: config.fraction })
+//!         Ok(Cruise { fraction })
 //!     }
 //!
-//!     fn decide(&mut self, _tick: &Tick, obs: &[LpObservation], out: &mut [LpDecision]) -> Result<(), String> {
+//!     fn decide(
+//!         &mut self,
+//!         _tick: &Tick,
+//!         obs: &[LpObservation],
+//!         out: &mut [LpDecision],
+//!     ) -> Result<(), String> {
 //!         for (o, d) in obs.iter().zip(out) {
 //!             // target_lane is preset to the current lane: leaving it keeps the lane.
 //!             d.long_mode = LP_LONG_SPEED;
@@ -53,8 +59,12 @@
 //!     }
 //! }
 //!
-//! laneplay_abi::export_plugin!(Cruise, id = "org.example.cruise", version = env!("CARGO_PKG_VERSION"),
-//!     description = "cruise at a fraction of the desired speed, keep the lane");
+//! laneplay_abi::export_plugin!(
+//!     Cruise,
+//!     id = "org.example.cruise",
+//!     version = env!("CARGO_PKG_VERSION"),
+//!     description = "cruise at a fraction of the desired speed, keep the lane",
+//! );
 //! # let d = unsafe { &*laneplay_plugin_entry_v1() };
 //! # assert_eq!(d.abi_major, laneplay_abi::LP_ABI_MAJOR);
 //! ```

@@ -314,10 +314,14 @@ pub unsafe extern "C" fn destroy_trampoline<T: DriverModel>(instance: *mut c_voi
         return;
     }
     // destroy returns nothing, so a panicking Drop can only be contained, not reported.
-    let _ = catch_unwind(AssertUnwindSafe(|| {
+    let result = catch_unwind(AssertUnwindSafe(|| {
         // SAFETY: made by Box::into_raw in create_trampoline::<T>; the host destroys it once.
         drop(unsafe { Box::from_raw(instance) });
     }));
+    if let Err(payload) = result {
+        // See `finish`: dropping a payload may itself panic.
+        std::mem::forget(payload);
+    }
 }
 
 /// # Safety

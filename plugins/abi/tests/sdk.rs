@@ -22,7 +22,7 @@ struct Probe {
 #[derive(serde::Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 struct ProbeConfig {
-    /// "ok", "err" or "panic" in decide
+    /// "ok", "err" or "panic" in decide; "panic_in_drop" in destroy
     mode: String,
     /// "err" or "panic" in create
     create: String,
@@ -64,6 +64,14 @@ impl DriverModel for Probe {
             d.lane_change_duration_s = tick.t_s + tick.step as f64;
         }
         Ok(())
+    }
+}
+
+impl Drop for Probe {
+    fn drop(&mut self) {
+        if self.mode == "panic_in_drop" {
+            panic!("{}", self.message);
+        }
     }
 }
 
@@ -503,4 +511,11 @@ fn bad_host_input_is_an_error_not_a_crash() {
         (plugin().destroy.unwrap())(ptr::null_mut());
     }
     destroy(instance);
+}
+
+#[test]
+fn a_panic_in_destroy_is_contained() {
+    let (status, instance, _) = create(r#"{"mode": "panic_in_drop", "message": "drop"}"#);
+    assert_eq!(status, LP_STATUS_OK);
+    destroy(instance); // must return, not abort the process
 }

@@ -1,0 +1,110 @@
+//! A plugin written in plain C and a Rust plugin drive on the same road in one run, and
+//! `laneplay plugins` lists them.
+
+use laneplay::schema as pb;
+use laneplay_tests::*;
+use prost::Message;
+
+#[test]
+fn c_and_rust_plugins_share_a_road() {
+    let dir = scratch("mixed");
+    let so = build_lane_keeper(&dir);
+    let scenario = scenario_with(
+        10.0,
+        r#"
+[[vehicle]]
+id = "rust-idm"
+lane = 2
+x = 100.0
+speed = 25.0
+plugin = "idm"
+
+[[vehicle]]
+id = "c-keeper"
+lane = 1
+x = 100.0
+speed = 25.0
+plugin = "lane_keeper"
+config = { speed = 30.0 }
+
+[[vehicle]]
+id = "c-by-path"
+lane = 3
+x = 100.0
+speed = 25.0
+plugin = "./liblane_keeper.so"
+"#,
+    );
+    std::fs::write(dir.join("mixed.toml"), scenario).unwrap();
+    let map = format!("lane_keeper={}", so.display());
+    let out = laneplay(
+        &dir,
+        &[
+            "run",
+            "mixed.toml",
+            "-o",
+            "mixed.mcap",
+            "--plugin",
+            &map,
+            "--summary-json",
+            "s.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    let bytes = std::fs::read(dir.join("mixed.mcap")).unwrap();
+    let mut last = None;
+    let mut plugins_seen = std::collections::BTreeSet::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/laneplay/vehicles" {
+            last = Some(pb::VehicleStates::decode(&m.data[..]).unwrap());
+        }
+        if m.channel.topic == "/laneplay/decisions" {
+            for d in pb::DecisionTick::decode(&m.data[..]).unwrap().decisions {
+                plugins_seen.insert((d.vehicle, d.plugin));
+            }
+        }
+    }
+    let last = last.unwrap();
+    let get = |id: &str| last.vehicles.iter().find(|v| v.id == id).unwrap().clone();
+    // The C lane keeper tracks its configured 30 m/s with the engine's PD; the one without a
+    // config keeps its desired (initial) speed; the IDM driver heads for its v0 = 25 m/s.
+    assert!(
+        (get("c-keeper").speed - 30.0).abs() < 0.5,
+        "{:?}",
+        get("c-keeper")
+    );
+    assert!((get("c-by-path").speed - 25.0).abs() < 0.1);
+    assert!((get("rust-idm").speed - 25.0).abs() < 0.1);
+    assert_eq!(get("c-keeper").lane, 1);
+    assert!(plugins_seen.contains(&("c-keeper".into(), "org.laneplay.examples.lane_keeper".into())));
+    assert!(plugins_seen.contains(&("rust-idm".into(), "org.laneplay.idm".into())));
+
+    let o = laneplay(&dir, &["inspect", "mixed.mcap"]);
+    let t = stdout(&o);
+    assert!(
+        t.contains("org.laneplay.examples.lane_keeper") && t.contains("org.laneplay.idm"),
+        "{t}"
+    );
+}
+
+#[test]
+fn plugins_subcommand_lists_bundled_and_given() {
+    let dir = scratch("list");
+    let o = laneplay(&dir, &["plugins"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = stdout(&o);
+    assert!(
+        t.contains("idm") && t.contains("org.laneplay.idm") && t.contains("1.0"),
+        "{t}"
+    );
+    let so = build_lane_keeper(&dir);
+    let o = laneplay(&dir, &["plugins", so.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("org.laneplay.examples.lane_keeper"),
+        "{}",
+        stdout(&o)
+    );
+}
