@@ -71,13 +71,13 @@ fn scenario_errors_name_file_line_column() {
 fn plugin_load_errors_name_the_file_and_cause() {
     let dir = scratch("load-errors");
     let src = repo_root().join("tests/fixtures/bad_plugin.c");
-    compile_c_plugin(&[src.clone()], &dir.join("libnoentry.so"), &["-DBAD_NO_ENTRY"]);
+    compile_c_plugin(&src, &dir.join("libnoentry.so"), &["-DBAD_NO_ENTRY"]);
     compile_c_plugin(
-        &[src.clone()],
+        &src,
         &dir.join("libv2.so"),
         &["-DBAD_ENTRY_NAME=laneplay_plugin_entry_v2"],
     );
-    compile_c_plugin(&[src], &dir.join("libv2field.so"), &["-DBAD_ABI_FIELD"]);
+    compile_c_plugin(&src, &dir.join("libv2field.so"), &["-DBAD_ABI_FIELD"]);
     write(&dir, "libtext.so", "not a library");
     let cases: &[(&str, &[&str])] = &[
         (

@@ -54,8 +54,8 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// Compile C sources into a shared library with the system compiler (`$CC`, else `cc`).
-pub fn compile_c_plugin(sources: &[PathBuf], out: &Path, extra: &[&str]) {
+/// Compile a C source into a shared library with the system compiler (`$CC`, else `cc`).
+pub fn compile_c_plugin(source: &Path, out: &Path, extra: &[&str]) {
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let include = repo_root().join("plugins/abi/include");
     let status = Command::new(&cc)
@@ -72,25 +72,25 @@ pub fn compile_c_plugin(sources: &[PathBuf], out: &Path, extra: &[&str]) {
         .arg("-I")
         .arg(&include)
         .args(extra)
-        .args(sources)
+        .arg(source)
         .arg("-o")
         .arg(out)
         .status()
         .unwrap_or_else(|e| panic!("cannot run the C compiler `{cc}`: {e}"));
-    assert!(status.success(), "{cc} failed on {sources:?}");
+    assert!(status.success(), "{cc} failed on {}", source.display());
 }
 
 /// The C example plugin of plugins/examples, built into `dir`.
 pub fn build_lane_keeper(dir: &Path) -> PathBuf {
     let out = dir.join("liblane_keeper.so");
-    compile_c_plugin(&[repo_root().join("plugins/examples/lane_keeper.c")], &out, &[]);
+    compile_c_plugin(&repo_root().join("plugins/examples/lane_keeper.c"), &out, &[]);
     out
 }
 
 /// The misbehaving fixture plugin (tests/fixtures/bad_plugin.c), built into `dir`.
 pub fn build_bad_plugin(dir: &Path) -> PathBuf {
     let out = dir.join("libbad_plugin.so");
-    compile_c_plugin(&[repo_root().join("tests/fixtures/bad_plugin.c")], &out, &[]);
+    compile_c_plugin(&repo_root().join("tests/fixtures/bad_plugin.c"), &out, &[]);
     out
 }
 
