@@ -44,7 +44,7 @@ fn demo_run_writes_a_complete_log() {
         .unwrap()
         .expect("summary section");
     let stats = s.stats.clone().expect("statistics");
-    assert!(s.chunk_indexes.len() >= 1, "chunk indexes");
+    assert!(!s.chunk_indexes.is_empty(), "chunk indexes");
     let topics: BTreeMap<u16, String> = s.channels.iter().map(|(id, c)| (*id, c.topic.clone())).collect();
     for ch in s.channels.values() {
         let schema = ch
