@@ -62,7 +62,7 @@ fn demo_run_writes_a_complete_log() {
 
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
     let mut last_vehicles = None;
-    let mut events = Vec::new();
+    let mut events: Vec<pb::Event> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let topic = m.channel.topic.as_str();
@@ -72,6 +72,10 @@ fn demo_run_writes_a_complete_log() {
         match schema {
             "foxglove.SceneUpdate" => {
                 foxglove::messages::SceneUpdate::decode(data).unwrap();
+            }
+            "foxglove.FrameTransforms" => {
+                let tf = foxglove::messages::FrameTransforms::decode(data).unwrap();
+                assert_eq!(tf.transforms.len(), 5);
             }
             "foxglove.Log" => {
                 foxglove::messages::Log::decode(data).unwrap();
@@ -98,10 +102,15 @@ fn demo_run_writes_a_complete_log() {
     // Every physics step is recorded: 2000 steps plus the initial state.
     assert_eq!(counts["/laneplay/vehicles"], 2001);
     assert_eq!(counts["/laneplay/collision"], 2001);
-    assert_eq!(counts["/scene"], 2001);
+    assert_eq!(counts["/tf"], 2001);
+    assert_eq!(counts["/scene"], 21, "entities are frame-locked and republished once a second");
+    assert_eq!(counts["/log"], 2, "run start and run end");
     assert_eq!(counts["/laneplay/decisions"], 200);
     assert_eq!(counts["/road"], 21);
     assert_eq!(stats.message_end_time, 20_000_000_000);
+    assert_eq!(events.len(), 2);
+    assert!(events[0].text.contains("run started: scenario demo, seed 1, 5 vehicles"), "{:?}", events[0]);
+    assert!(events[1].text.contains("run ended at 20.00 s"), "{:?}", events[1]);
     let last = last_vehicles.unwrap();
     assert_eq!(last.vehicles.len(), 5);
     assert_eq!(last.step, 2000);

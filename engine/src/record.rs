@@ -3,10 +3,14 @@
 //! needs nothing else.
 //!
 //! Topics (all protobuf; each channel's schema is a FileDescriptorSet):
+//! - `/tf`     foxglove.FrameTransforms: the pose of each vehicle's frame `vehicle/<id>` in
+//!   `world`, every `viewer_every` steps.
 //! - `/scene`   foxglove.SceneUpdate: vehicles as cubes coloured by plugin (hue) and
-//!   disposition (darker = more aggressive), with id labels. Every `viewer_every` steps.
-//! - `/road`    foxglove.SceneUpdate: road surface and lane lines, once a simulated second so a
-//!   viewer that seeks anywhere has it.
+//!   disposition (darker = more aggressive), with id labels, frame-locked to their
+//!   `vehicle/<id>` frames, so the viewer moves them with `/tf` and the entities themselves
+//!   only need publishing once a simulated second (so a viewer that seeks anywhere has them).
+//!   Sending whole entities every step instead doubled the cost of logging.
+//! - `/road`    foxglove.SceneUpdate: road surface and lane lines, once a simulated second.
 //! - `/log`     foxglove.Log: lane change start/end, near crash, crash, for people.
 //! - `/laneplay/vehicles`   laneplay.VehicleStates: full state and controls, every step.
 //! - `/laneplay/decisions`  laneplay.DecisionTick: each decision with its observation.
@@ -93,6 +97,7 @@ pub struct EventRecord {
 }
 
 struct Channels {
+    tf: u16,
     scene: u16,
     road: u16,
     log: u16,
@@ -114,6 +119,9 @@ pub struct Recorder {
     // Messages built once and updated in place every step, so recording a step allocates
     // nothing per vehicle.
     states: pb::VehicleStates,
+    transforms: fg::FrameTransforms,
+    collision: pb::CollisionPairs,
+    spare_pairs: Vec<pb::CollisionPair>,
     scene: fg::SceneUpdate,
     road_msg: fg::SceneUpdate,
     ids: Vec<String>,
@@ -186,6 +194,11 @@ fn pose(x: f64, y: f64, z: f64, yaw: f64) -> fg::Pose {
 }
 
 const VEHICLE_HEIGHT_M: f64 = 1.5;
+
+/// The viewer frame a vehicle's entity is locked to.
+pub fn vehicle_frame(id: &str) -> String {
+    format!("vehicle/{id}")
+}
 
 fn road_scene(road: &Road) -> fg::SceneUpdate {
     let lane_line = |y: f64, dashed: bool| -> fg::LinePrimitive {
@@ -300,27 +313,9 @@ impl Recorder {
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|e| err(path, e))?;
 
-        let fg_channel = |writer: &mut mcap::Writer<_>, topic: &str, schema: foxglove::Schema| {
-            let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
-            writer.add_channel(sid, topic, "protobuf", &BTreeMap::new())
-        };
-        let scene_schema = fg::SceneUpdate::get_schema().expect("foxglove ships the SceneUpdate schema");
-        let log_schema = fg::Log::get_schema().expect("foxglove ships the Log schema");
-        let scene = fg_channel(&mut writer, "/scene", scene_schema.clone()).map_err(|e| err(path, e))?;
-        let road_ch = fg_channel(&mut writer, "/road", scene_schema).map_err(|e| err(path, e))?;
-        let log = fg_channel(&mut writer, "/log", log_schema).map_err(|e| err(path, e))?;
-        let own = |writer: &mut mcap::Writer<_>, topic: &str, name: &str| {
-            let sid = writer.add_schema(name, "protobuf", pb::DESCRIPTOR_SET)?;
-            writer.add_channel(sid, topic, "protobuf", &BTreeMap::new())
-        };
-        let vehicles =
-            own(&mut writer, "/laneplay/vehicles", "laneplay.VehicleStates").map_err(|e| err(path, e))?;
-        let decisions =
-            own(&mut writer, "/laneplay/decisions", "laneplay.DecisionTick").map_err(|e| err(path, e))?;
-        let collision =
-            own(&mut writer, "/laneplay/collision", "laneplay.CollisionPairs").map_err(|e| err(path, e))?;
-        let events = own(&mut writer, "/laneplay/events", "laneplay.Event").map_err(|e| err(path, e))?;
-
+        // Metadata and attachments live outside chunks; writing them first keeps the first chunk
+        // from holding only schema and channel records, which has no message index (Foxglove
+        // refuses such a chunk).
         let mut meta = BTreeMap::new();
         meta.insert("engine".to_string(), "laneplay".to_string());
         meta.insert(
@@ -370,6 +365,29 @@ impl Recorder {
             })
             .map_err(|e| err(path, e))?;
 
+        let fg_channel = |writer: &mut mcap::Writer<_>, topic: &str, schema: foxglove::Schema| {
+            let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
+            writer.add_channel(sid, topic, "protobuf", &BTreeMap::new())
+        };
+        let scene_schema = fg::SceneUpdate::get_schema().expect("foxglove ships the SceneUpdate schema");
+        let log_schema = fg::Log::get_schema().expect("foxglove ships the Log schema");
+        let tf_schema = fg::FrameTransforms::get_schema().expect("foxglove ships the FrameTransforms schema");
+        let tf = fg_channel(&mut writer, "/tf", tf_schema).map_err(|e| err(path, e))?;
+        let scene = fg_channel(&mut writer, "/scene", scene_schema.clone()).map_err(|e| err(path, e))?;
+        let road_ch = fg_channel(&mut writer, "/road", scene_schema).map_err(|e| err(path, e))?;
+        let log = fg_channel(&mut writer, "/log", log_schema).map_err(|e| err(path, e))?;
+        let own = |writer: &mut mcap::Writer<_>, topic: &str, name: &str| {
+            let sid = writer.add_schema(name, "protobuf", pb::DESCRIPTOR_SET)?;
+            writer.add_channel(sid, topic, "protobuf", &BTreeMap::new())
+        };
+        let vehicles =
+            own(&mut writer, "/laneplay/vehicles", "laneplay.VehicleStates").map_err(|e| err(path, e))?;
+        let decisions =
+            own(&mut writer, "/laneplay/decisions", "laneplay.DecisionTick").map_err(|e| err(path, e))?;
+        let collision =
+            own(&mut writer, "/laneplay/collision", "laneplay.CollisionPairs").map_err(|e| err(path, e))?;
+        let events = own(&mut writer, "/laneplay/events", "laneplay.Event").map_err(|e| err(path, e))?;
+
         let ids: Vec<String> = world.vehicles.iter().map(|v| v.id.clone()).collect();
         let states = pb::VehicleStates {
             t: 0.0,
@@ -404,17 +422,17 @@ impl Recorder {
                     };
                     fg::SceneEntity {
                         timestamp: Some(stamp(0)),
-                        frame_id: "world".into(),
-                        id: format!("vehicle/{}", v.id),
+                        frame_id: vehicle_frame(&v.id),
+                        id: vehicle_frame(&v.id),
                         lifetime: None,
-                        frame_locked: false,
+                        frame_locked: true,
                         metadata: vec![fg::KeyValuePair {
                             key: "plugin".into(),
                             value: v.label.clone(),
                         }],
                         arrows: vec![],
                         cubes: vec![fg::CubePrimitive {
-                            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+                            pose: Some(pose(0.0, 0.0, VEHICLE_HEIGHT_M / 2.0, 0.0)),
                             size: Some(fg::Vector3 {
                                 x: v.params.length_m,
                                 y: v.params.width_m,
@@ -427,7 +445,7 @@ impl Recorder {
                         lines: vec![],
                         triangles: vec![],
                         texts: vec![fg::TextPrimitive {
-                            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+                            pose: Some(pose(0.0, 0.0, VEHICLE_HEIGHT_M + 1.0, 0.0)),
                             billboard: true,
                             font_size: 14.0,
                             scale_invariant: true,
@@ -449,6 +467,7 @@ impl Recorder {
             final_path: path.to_path_buf(),
             partial_path,
             channels: Channels {
+                tf,
                 scene,
                 road: road_ch,
                 log,
@@ -462,6 +481,21 @@ impl Recorder {
             dt_s: info.physics_dt_s,
             buf: Vec::with_capacity(1 << 16),
             states,
+            transforms: fg::FrameTransforms {
+                transforms: world
+                    .vehicles
+                    .iter()
+                    .map(|v| fg::FrameTransform {
+                        timestamp: Some(stamp(0)),
+                        parent_frame_id: "world".into(),
+                        child_frame_id: vehicle_frame(&v.id),
+                        translation: None,
+                        rotation: None,
+                    })
+                    .collect(),
+            },
+            collision: pb::CollisionPairs::default(),
+            spare_pairs: Vec::new(),
             scene: scene_msg,
             road_msg: road_scene(&world.road),
             ids,
@@ -517,36 +551,26 @@ impl Recorder {
         self.states = states;
         r?;
 
-        let collision = pb::CollisionPairs {
-            t,
-            step,
-            max_icol,
-            pairs: pairs
-                .iter()
-                .filter(|p| p.icol > self.options.icol_threshold)
-                .map(|p| pb::CollisionPair {
-                    a: self.ids[p.a as usize].clone(),
-                    b: self.ids[p.b as usize].clone(),
-                    icol: p.icol,
-                    d_col_v: p.d_col_v,
-                    d_col_u: p.d_col_u,
-                    contact: p.contact,
-                })
-                .collect(),
-        };
-        self.write(self.channels.collision, ns, &collision)?;
+        self.fill_collision(t, step, max_icol, pairs);
+        let collision = std::mem::take(&mut self.collision);
+        let r = self.write(self.channels.collision, ns, &collision);
+        self.collision = collision;
+        r?;
 
         if step.is_multiple_of(self.options.viewer_every as u64) {
             let ts = stamp(ns);
-            for (e, v) in self.scene.entities.iter_mut().zip(&world.vehicles) {
-                e.timestamp = Some(ts);
-                let p = pose(v.state.x, v.state.y, VEHICLE_HEIGHT_M / 2.0, v.state.heading);
-                e.cubes[0].pose = Some(p);
-                e.texts[0].pose = Some(pose(v.state.x, v.state.y, VEHICLE_HEIGHT_M + 1.0, 0.0));
+            for (tf, v) in self.transforms.transforms.iter_mut().zip(&world.vehicles) {
+                tf.timestamp = Some(ts);
+                tf.translation = Some(fg::Vector3 {
+                    x: v.state.x,
+                    y: v.state.y,
+                    z: 0.0,
+                });
+                tf.rotation = Some(quaternion_z(v.state.heading));
             }
-            let scene = std::mem::take(&mut self.scene);
-            let r = self.write(self.channels.scene, ns, &scene);
-            self.scene = scene;
+            let transforms = std::mem::take(&mut self.transforms);
+            let r = self.write(self.channels.tf, ns, &transforms);
+            self.transforms = transforms;
             r?;
         }
         // Once a simulated second (and at t = 0), so every seek position has a road.
@@ -559,8 +583,46 @@ impl Recorder {
             let r = self.write(self.channels.road, ns, &road);
             self.road_msg = road;
             r?;
+            for e in &mut self.scene.entities {
+                e.timestamp = Some(stamp(ns));
+            }
+            let scene = std::mem::take(&mut self.scene);
+            let r = self.write(self.channels.scene, ns, &scene);
+            self.scene = scene;
+            r?;
         }
         Ok(())
+    }
+
+    /// Update the reused CollisionPairs message in place. Pair entries beyond this step's count
+    /// move to a spare pool instead of being dropped, so their id strings keep their buffers and
+    /// a steady run allocates nothing here.
+    fn fill_collision(&mut self, t: f64, step: u64, max_icol: f64, pairs: &[PairRecord]) {
+        let c = &mut self.collision;
+        c.t = t;
+        c.step = step;
+        c.max_icol = max_icol;
+        let mut n = 0;
+        for p in pairs.iter().filter(|p| p.icol > self.options.icol_threshold) {
+            if n == c.pairs.len() {
+                c.pairs.push(self.spare_pairs.pop().unwrap_or_default());
+            }
+            let m = &mut c.pairs[n];
+            m.a.clear();
+            m.a.push_str(&self.ids[p.a as usize]);
+            m.b.clear();
+            m.b.push_str(&self.ids[p.b as usize]);
+            m.icol = p.icol;
+            m.d_col_v = p.d_col_v;
+            m.d_col_u = p.d_col_u;
+            m.contact = p.contact;
+            n += 1;
+        }
+        while c.pairs.len() > n {
+            if let Some(extra) = c.pairs.pop() {
+                self.spare_pairs.push(extra);
+            }
+        }
     }
 
     /// Record one decision tick: each decision with the observation it answered.
@@ -628,23 +690,11 @@ impl Recorder {
         self.write(self.channels.decisions, ns, &msg)
     }
 
-    /// Record an event on both the machine-readable and the human topic.
+    /// Record a vehicle event on both the machine-readable and the human topic.
     pub fn record_event(&mut self, e: &EventRecord) -> Result<(), RecordError> {
-        let ns = step_to_ns(e.step, self.dt_s);
+        use pb::event::Kind;
         let id = self.ids[e.vehicle as usize].clone();
         let other = e.other.map(|o| self.ids[o as usize].clone()).unwrap_or_default();
-        let msg = pb::Event {
-            t: ns as f64 * 1e-9,
-            step: e.step,
-            kind: e.kind as i32,
-            vehicle: id.clone(),
-            other: other.clone(),
-            from_lane: e.from_lane,
-            to_lane: e.to_lane,
-            icol: e.icol,
-        };
-        self.write(self.channels.events, ns, &msg)?;
-        use pb::event::Kind;
         let (level, text) = match e.kind {
             Kind::LaneChangeStart => (
                 fg::log::Level::Info,
@@ -662,11 +712,46 @@ impl Recorder {
                 fg::log::Level::Error,
                 format!("crash: {id} and {other} in contact"),
             ),
+            Kind::RunStart | Kind::RunEnd | Kind::Unspecified => (fg::log::Level::Info, String::new()),
         };
+        let msg = pb::Event {
+            t: step_to_ns(e.step, self.dt_s) as f64 * 1e-9,
+            step: e.step,
+            kind: e.kind as i32,
+            vehicle: id,
+            other,
+            from_lane: e.from_lane,
+            to_lane: e.to_lane,
+            icol: e.icol,
+            text,
+        };
+        self.write_event(msg, level)
+    }
+
+    /// Record the start or end of the run with a sentence for the viewer's log panel.
+    pub fn record_run_note(
+        &mut self,
+        step: u64,
+        kind: pb::event::Kind,
+        text: String,
+    ) -> Result<(), RecordError> {
+        let msg = pb::Event {
+            t: step_to_ns(step, self.dt_s) as f64 * 1e-9,
+            step,
+            kind: kind as i32,
+            text,
+            ..Default::default()
+        };
+        self.write_event(msg, fg::log::Level::Info)
+    }
+
+    fn write_event(&mut self, msg: pb::Event, level: fg::log::Level) -> Result<(), RecordError> {
+        let ns = step_to_ns(msg.step, self.dt_s);
+        self.write(self.channels.events, ns, &msg)?;
         let log = fg::Log {
             timestamp: Some(stamp(ns)),
             level: level as i32,
-            message: text,
+            message: msg.text,
             name: "laneplay".into(),
             file: String::new(),
             line: 0,

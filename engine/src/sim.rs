@@ -386,9 +386,32 @@ impl Simulation {
 
     fn run_steps(&mut self, mut recorder: Option<&mut Recorder>) -> Result<(), SimError> {
         self.collide();
+        if let Some(r) = recorder.as_deref_mut() {
+            let props = self.world.vehicles.iter().filter(|v| v.is_prop()).count();
+            let text = format!(
+                "run started: scenario {}, seed {}, {} vehicles ({} plugin-driven, {props} props), {} s",
+                self.run_info.scenario_name,
+                self.run_info.seed,
+                self.world.vehicles.len(),
+                self.world.vehicles.len() - props,
+                self.run_info.duration_s
+            );
+            r.record_run_note(0, Kind::RunStart, text)?;
+        }
         self.flush(recorder.as_deref_mut())?;
         while !self.clock.finished() {
             self.step(recorder.as_deref_mut())?;
+        }
+        if let Some(r) = recorder {
+            let text = format!(
+                "run ended at {:.2} s: {} lane changes, {} crashes, {} near crashes, peak I_col {:.4}",
+                self.clock.t_s(),
+                self.lane_changes.len(),
+                self.counter.crashes,
+                self.counter.near_crashes,
+                self.max_icol
+            );
+            r.record_run_note(self.clock.step, Kind::RunEnd, text)?;
         }
         Ok(())
     }

@@ -27,6 +27,7 @@
  * - A plugin must not touch process-global state (FP control word, locale, signal handlers) and
  *   must not let an exception or panic escape a call: report it as LP_STATUS_ERROR instead.
  * - The host loads plugins with RTLD_NOW | RTLD_LOCAL and never unloads them.
+ * - The ABI is defined for 64-bit targets (LP64): the explicit padding assumes 8-byte pointers.
  */
 #ifndef LANEPLAY_PLUGIN_H
 #define LANEPLAY_PLUGIN_H
@@ -37,6 +38,9 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* The layout below assumes 8-byte pointers; refuse to compile elsewhere rather than mislay. */
+typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 
 #define LP_ABI_MAJOR 1
 #define LP_ABI_MINOR 0
@@ -165,7 +169,8 @@ typedef struct lp_batch_in {
 typedef struct lp_batch_out {
     uint32_t struct_size;
     uint32_t count;               /* == lp_batch_in.count; fill every entry */
-    lp_decision *decisions;       /* zeroed by the host, with struct_size and vehicle_id preset */
+    lp_decision *decisions;       /* zeroed by the host, with struct_size, vehicle_id and
+                                   * target_lane (= the current lane) preset */
     uint32_t decision_stride;     /* bytes between entries */
     uint32_t _pad;
 } lp_batch_out;
