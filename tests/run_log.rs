@@ -103,13 +103,22 @@ fn demo_run_writes_a_complete_log() {
     assert_eq!(counts["/laneplay/vehicles"], 2001);
     assert_eq!(counts["/laneplay/collision"], 2001);
     assert_eq!(counts["/tf"], 2001);
-    assert_eq!(counts["/scene"], 21, "entities are frame-locked and republished once a second");
+    assert_eq!(
+        counts["/scene"], 21,
+        "entities are frame-locked and republished once a second"
+    );
     assert_eq!(counts["/log"], 2, "run start and run end");
     assert_eq!(counts["/laneplay/decisions"], 200);
     assert_eq!(counts["/road"], 21);
     assert_eq!(stats.message_end_time, 20_000_000_000);
     assert_eq!(events.len(), 2);
-    assert!(events[0].text.contains("run started: scenario demo, seed 1, 5 vehicles"), "{:?}", events[0]);
+    assert!(
+        events[0]
+            .text
+            .contains("run started: scenario demo, seed 1, 5 vehicles"),
+        "{:?}",
+        events[0]
+    );
     assert!(events[1].text.contains("run ended at 20.00 s"), "{:?}", events[1]);
     let last = last_vehicles.unwrap();
     assert_eq!(last.vehicles.len(), 5);
@@ -177,4 +186,30 @@ fn python_reader_decodes_every_message() {
         stderr(&check)
     );
     assert!(stdout(&check).contains("decoded"), "{}", stdout(&check));
+}
+
+/// The log is streamed, never held in memory: 1 M vehicle-steps (1000 vehicles, 1000 steps)
+/// with every step logged stays under 200 MB of resident memory.
+#[test]
+fn one_million_vehicle_steps_stream_in_bounded_memory() {
+    let dir = scratch("rss");
+    std::fs::write(dir.join("big.toml"), laneplay::bench::scenario_text(1000, 10.0)).unwrap();
+    let out = laneplay(
+        &dir,
+        &["run", "big.toml", "-o", "big.mcap", "--summary-json", "s.json"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    assert_eq!(
+        s["steps"].as_u64().unwrap() * s["vehicles"].as_u64().unwrap(),
+        1_000_000
+    );
+    let rss = s["peak_rss_mb"].as_f64().expect("peak_rss_mb on Linux");
+    let log_mb = std::fs::metadata(dir.join("big.mcap")).unwrap().len() as f64 / 1e6;
+    assert!(
+        rss < 200.0,
+        "peak RSS {rss:.1} MB for 1 M vehicle-steps (log {log_mb:.1} MB)"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

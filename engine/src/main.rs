@@ -234,6 +234,9 @@ fn print_summary(s: &Summary) {
     println!("peak I_col    {:.4}", s.max_icol);
     println!("wall time     {:.3} s", s.wall_time_s);
     println!("throughput    {:.3e} vehicle-steps/s", s.vehicle_steps_per_s);
+    if let Some(mb) = s.peak_rss_mb {
+        println!("peak memory   {mb:.1} MB");
+    }
     if let Some(log) = &s.log {
         println!("log           {}", log.display());
     }

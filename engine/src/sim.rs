@@ -106,7 +106,17 @@ pub struct Summary {
     pub peak_icol: BTreeMap<String, f64>,
     pub wall_time_s: f64,
     pub vehicle_steps_per_s: f64,
+    /// Peak resident memory of the process so far (Linux: VmHWM), MB.
+    pub peak_rss_mb: Option<f64>,
     pub log: Option<PathBuf>,
+}
+
+/// Peak resident set size of this process in MB, from /proc (None where that is unavailable).
+pub fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 struct InstanceSlot {
@@ -380,6 +390,7 @@ impl Simulation {
                 .collect(),
             wall_time_s: wall,
             vehicle_steps_per_s: if wall > 0.0 { vehicle_steps / wall } else { 0.0 },
+            peak_rss_mb: peak_rss_mb(),
             log,
         })
     }
@@ -469,11 +480,11 @@ impl Simulation {
                     obs,
                 );
             }
-            let plugin_id = slot.instance.plugin.id.clone();
+            let plugin = slot.instance.plugin;
             slot.instance
                 .decide(step, t, &slot.observations, &mut slot.decisions)
                 .map_err(|message| SimError::PluginDecide {
-                    plugin: plugin_id.clone(),
+                    plugin: plugin.id.clone(),
                     step,
                     t_s: t,
                     message,
@@ -481,7 +492,7 @@ impl Simulation {
             for (k, &vi) in slot.vehicles.iter().enumerate() {
                 let (obs, d) = (&slot.observations[k], &slot.decisions[k]);
                 plugin::check_decision(obs, d).map_err(|message| SimError::BadDecision {
-                    plugin: plugin_id.clone(),
+                    plugin: plugin.id.clone(),
                     vehicle: world.vehicles[vi as usize].id.clone(),
                     step,
                     t_s: t,

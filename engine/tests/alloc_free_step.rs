@@ -1,0 +1,49 @@
+//! The step allocates nothing per vehicle (issue: performance). A counting global allocator
+//! sees every allocation the engine makes in this test binary (plugins are separate shared
+//! libraries and are not counted); after a warm-up, stepping 300 IDM vehicles through ten
+//! decision ticks with logging off must not allocate at all.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+struct Counting;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn stepping_allocates_nothing_after_warm_up() {
+    let text = laneplay::bench::scenario_text(300, 5.0);
+    let scenario = laneplay::scenario::Scenario::from_str(&text, None).unwrap();
+    let mut sim = match laneplay::sim::Simulation::new(&scenario, &Default::default()) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}\n(build the workspace first: `cargo build --workspace`)"),
+    };
+    for _ in 0..50 {
+        sim.step(None).unwrap();
+    }
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for _ in 0..100 {
+        sim.step(None).unwrap();
+    }
+    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    assert_eq!(
+        allocations, 0,
+        "100 steps of 300 vehicles allocated {allocations} times"
+    );
+}
