@@ -108,3 +108,55 @@ fn plugins_subcommand_lists_bundled_and_given() {
         stdout(&o)
     );
 }
+
+/// ABI 1.1 traces: a C plugin declares a JSON trace channel and emits one message per tick; the
+/// log carries them on its topic with its schema. The same plugin presenting a 1.0-sized
+/// descriptor still loads and drives, without traces.
+#[test]
+fn plugin_traces_reach_the_log_and_abi_1_0_descriptors_still_load() {
+    let dir = scratch("traces");
+    let src = repo_root().join("tests/fixtures/trace_plugin.c");
+    compile_c_plugin(&src, &dir.join("libtrace.so"), &[]);
+    compile_c_plugin(&src, &dir.join("libtrace10.so"), &["-DAS_ABI_1_0"]);
+    for (lib, expect_traces) in [("./libtrace.so", true), ("./libtrace10.so", false)] {
+        let v = format!(
+            "[[vehicle]]\nid = \"a\"\nlane = 1\nx = 10.0\nspeed = 20.0\nplugin = \"{lib}\"\n\n[[vehicle]]\nid = \"b\"\nlane = 2\nx = 10.0\nspeed = 22.0\nplugin = \"{lib}\"\n"
+        );
+        std::fs::write(dir.join("t.toml"), scenario_with(2.0, &v)).unwrap();
+        let out = laneplay(&dir, &["run", "t.toml", "-o", "t.mcap"]);
+        assert!(out.status.success(), "{lib}: {}", stderr(&out));
+        let bytes = std::fs::read(dir.join("t.mcap")).unwrap();
+        let mut traces = Vec::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic == "/fixture/trace" {
+                let schema = m.channel.schema.as_ref().unwrap();
+                assert_eq!(
+                    (schema.name.as_str(), schema.encoding.as_str()),
+                    ("fixture.Trace", "jsonschema")
+                );
+                assert_eq!(m.channel.message_encoding, "json");
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                assert_eq!(v["vehicles"], 2);
+                assert_eq!(m.log_time, v["step"].as_u64().unwrap() * 10_000_000);
+                traces.push(v);
+            }
+        }
+        if expect_traces {
+            assert_eq!(traces.len(), 20, "one trace per decision tick over 2 s");
+        } else {
+            assert!(traces.is_empty(), "a 1.0 descriptor has no trace channel");
+        }
+    }
+    // Logging off: the plugin is told not to trace, and nothing breaks.
+    std::fs::write(
+        dir.join("t.toml"),
+        scenario_with(
+            1.0,
+            "[[vehicle]]\nid = \"a\"\nlane = 1\nx = 10.0\nspeed = 20.0\nplugin = \"./libtrace.so\"\n",
+        ),
+    )
+    .unwrap();
+    let out = laneplay(&dir, &["run", "t.toml", "--no-log"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}

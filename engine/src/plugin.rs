@@ -68,6 +68,8 @@ pub struct LoadedPlugin {
     pub abi_major: u32,
     pub abi_minor: u32,
     pub sha256: String,
+    /// The trace channel the plugin declares (ABI 1.1), if any.
+    pub trace: Option<TraceSpec>,
     create: LpCreateFn,
     decide: LpDecideFn,
     destroy: LpDestroyFn,
@@ -79,6 +81,16 @@ pub struct LoadedPlugin {
 // the ABI's rules, and the strings were copied out; the Library handle itself is thread-safe.
 unsafe impl Sync for LoadedPlugin {}
 unsafe impl Send for LoadedPlugin {}
+
+/// A plugin's trace channel: where its `emit_trace` messages go in the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceSpec {
+    pub topic: String,
+    pub schema_name: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub schema: Vec<u8>,
+}
 
 fn registry() -> &'static Mutex<BTreeMap<PathBuf, &'static LoadedPlugin>> {
     static REGISTRY: OnceLock<Mutex<BTreeMap<PathBuf, &'static LoadedPlugin>>> = OnceLock::new();
@@ -220,8 +232,8 @@ pub fn load(path: &Path) -> Result<&'static LoadedPlugin, PluginError> {
             "laneplay_plugin_entry_v1 returned NULL (the plugin refused to load)",
         ));
     }
-    // Read the fixed v1.0 prefix only after checking struct_size, so a short descriptor from a
-    // broken plugin is never read past its end.
+    // A descriptor may come from an older (shorter) or newer (longer) header: read only the
+    // bytes both sides know and take the rest as zero (OBS-style size-stamped structs).
     // SAFETY: a non-null descriptor starts with at least struct_size and abi_major.
     let (struct_size, abi_major) = unsafe { ((*desc_ptr).struct_size, (*desc_ptr).abi_major) };
     if abi_major != LP_ABI_MAJOR {
@@ -231,14 +243,21 @@ pub fn load(path: &Path) -> Result<&'static LoadedPlugin, PluginError> {
             host_major: LP_ABI_MAJOR,
         });
     }
-    if (struct_size as usize) < std::mem::size_of::<LpPluginV1>() {
+    if (struct_size as usize) < LP_PLUGIN_V1_0_SIZE {
         return Err(bad(&format!(
-            "struct_size is {struct_size}, lp_plugin_v1 needs at least {}",
-            std::mem::size_of::<LpPluginV1>()
+            "struct_size is {struct_size}, lp_plugin_v1 needs at least {LP_PLUGIN_V1_0_SIZE} (ABI 1.0)"
         )));
     }
-    // SAFETY: struct_size covers the whole v1.0 descriptor.
-    let desc = unsafe { &*desc_ptr };
+    let desc = {
+        let mut d = std::mem::MaybeUninit::<LpPluginV1>::zeroed();
+        let n = (struct_size as usize).min(std::mem::size_of::<LpPluginV1>());
+        // SAFETY: the plugin promises struct_size readable bytes; all-zero is a valid descriptor
+        // (null pointers, no functions).
+        unsafe {
+            std::ptr::copy_nonoverlapping(desc_ptr.cast::<u8>(), d.as_mut_ptr().cast::<u8>(), n);
+            d.assume_init()
+        }
+    };
     let (Some(create), Some(decide), Some(destroy)) = (desc.create, desc.decide, desc.destroy) else {
         return Err(bad("create, decide and destroy must all be set"));
     };
@@ -246,6 +265,30 @@ pub fn load(path: &Path) -> Result<&'static LoadedPlugin, PluginError> {
     if id.is_empty() {
         return Err(bad("plugin_id is empty"));
     }
+    let trace = if desc.trace_topic.is_null() {
+        None
+    } else {
+        let spec = TraceSpec {
+            topic: c_string(desc.trace_topic),
+            schema_name: c_string(desc.trace_schema_name),
+            schema_encoding: c_string(desc.trace_schema_encoding),
+            message_encoding: c_string(desc.trace_message_encoding),
+            schema: if desc.trace_schema_data.is_null() {
+                Vec::new()
+            } else {
+                // SAFETY: the descriptor promises trace_schema_len static bytes.
+                unsafe { std::slice::from_raw_parts(desc.trace_schema_data, desc.trace_schema_len as usize) }
+                    .to_vec()
+            },
+        };
+        if !spec.topic.starts_with('/') || spec.schema_name.is_empty() || spec.message_encoding.is_empty() {
+            return Err(bad(&format!(
+                "trace channel needs a topic starting with '/', a schema name and a message encoding (got topic `{}`, schema `{}`, encoding `{}`)",
+                spec.topic, spec.schema_name, spec.message_encoding
+            )));
+        }
+        Some(spec)
+    };
     let loaded: &'static LoadedPlugin = Box::leak(Box::new(LoadedPlugin {
         path: canonical.clone(),
         id,
@@ -254,6 +297,7 @@ pub fn load(path: &Path) -> Result<&'static LoadedPlugin, PluginError> {
         abi_major: desc.abi_major,
         abi_minor: desc.abi_minor,
         sha256,
+        trace,
         create,
         decide,
         destroy,
@@ -280,6 +324,55 @@ pub struct PluginInstance {
     pub plugin: &'static LoadedPlugin,
     handle: *mut c_void,
     error: Vec<u8>,
+    /// Trace messages emitted during the last decide call (reused buffers).
+    traces: TraceBuffer,
+}
+
+/// Collects `emit_trace` calls. Buffers are kept between ticks so a steady run reuses them.
+#[derive(Debug, Default)]
+pub struct TraceBuffer {
+    messages: Vec<Vec<u8>>,
+    used: usize,
+}
+
+impl TraceBuffer {
+    fn clear(&mut self) {
+        self.used = 0;
+    }
+
+    fn push(&mut self, bytes: &[u8]) {
+        if self.used == self.messages.len() {
+            self.messages.push(Vec::new());
+        }
+        let m = &mut self.messages[self.used];
+        m.clear();
+        m.extend_from_slice(bytes);
+        self.used += 1;
+    }
+
+    /// The messages of the last decide call, in emission order.
+    pub fn messages(&self) -> impl Iterator<Item = &[u8]> {
+        self.messages[..self.used].iter().map(Vec::as_slice)
+    }
+}
+
+/// The host side of `lp_batch_out.emit_trace`: copy the plugin's bytes into the instance's
+/// buffer. Never unwinds into the plugin.
+unsafe extern "C" fn emit_trace(host_ctx: *mut c_void, data: *const u8, len: u64) {
+    if host_ctx.is_null() || (data.is_null() && len > 0) {
+        return;
+    }
+    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        // SAFETY: host_ctx is the &mut TraceBuffer this host passed for the current call.
+        let buf = unsafe { &mut *host_ctx.cast::<TraceBuffer>() };
+        let bytes = if len == 0 {
+            &[][..]
+        } else {
+            // SAFETY: the plugin promises `len` readable bytes for the call.
+            unsafe { std::slice::from_raw_parts(data, len as usize) }
+        };
+        buf.push(bytes);
+    }));
 }
 
 impl std::fmt::Debug for PluginInstance {
@@ -327,6 +420,7 @@ impl PluginInstance {
             plugin,
             handle,
             error,
+            traces: TraceBuffer::default(),
         })
     }
 
@@ -338,6 +432,7 @@ impl PluginInstance {
         t_s: f64,
         observations: &[LpObservation],
         decisions: &mut [LpDecision],
+        want_traces: bool,
     ) -> Result<(), String> {
         debug_assert_eq!(observations.len(), decisions.len());
         for (o, d) in observations.iter().zip(decisions.iter_mut()) {
@@ -356,13 +451,23 @@ impl PluginInstance {
             observations: observations.as_ptr(),
             observation_stride: std::mem::size_of::<LpObservation>() as u32,
             _pad: 0,
+            flags: if want_traces { LP_BATCH_TRACE_WANTED } else { 0 },
+            _pad2: 0,
         };
+        self.traces.clear();
+        let tracing = want_traces && self.plugin.trace.is_some();
         let mut output = LpBatchOut {
             struct_size: std::mem::size_of::<LpBatchOut>() as u32,
             count: decisions.len() as u32,
             decisions: decisions.as_mut_ptr(),
             decision_stride: std::mem::size_of::<LpDecision>() as u32,
             _pad: 0,
+            host_ctx: if tracing {
+                (&mut self.traces as *mut TraceBuffer).cast()
+            } else {
+                std::ptr::null_mut()
+            },
+            emit_trace: if tracing { Some(emit_trace) } else { None },
         };
         self.error[0] = 0;
         let mut buf = LpErrorBuf {
@@ -376,6 +481,11 @@ impl PluginInstance {
             return Err(take_message(&mut self.error, status));
         }
         Ok(())
+    }
+
+    /// Trace messages the plugin emitted during the last `decide`.
+    pub fn traces(&self) -> &TraceBuffer {
+        &self.traces
     }
 }
 

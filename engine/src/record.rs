@@ -58,6 +58,8 @@ pub struct RunInfo {
 
 #[derive(Debug, Clone)]
 pub struct PluginInfo {
+    /// The trace channel the plugin declares (ABI 1.1).
+    pub trace: Option<crate::plugin::TraceSpec>,
     pub reference: String,
     pub id: String,
     pub version: String,
@@ -113,6 +115,8 @@ pub struct Recorder {
     partial_path: PathBuf,
     channels: Channels,
     sequence: BTreeMap<u16, u32>,
+    /// plugin id -> channel of its trace topic
+    trace_channels: BTreeMap<String, u16>,
     options: RecordOptions,
     dt_s: f64,
     buf: Vec<u8>,
@@ -388,6 +392,32 @@ impl Recorder {
             own(&mut writer, "/laneplay/collision", "laneplay.CollisionPairs").map_err(|e| err(path, e))?;
         let events = own(&mut writer, "/laneplay/events", "laneplay.Event").map_err(|e| err(path, e))?;
 
+        let mut trace_channels = BTreeMap::new();
+        let mut trace_topics: BTreeMap<String, String> = BTreeMap::new();
+        for p in &info.plugins {
+            let Some(t) = &p.trace else { continue };
+            if trace_channels.contains_key(&p.id) {
+                continue;
+            }
+            if let Some(other) = trace_topics.get(&t.topic) {
+                return Err(err(
+                    path,
+                    format!(
+                        "plugins {other} and {} both declare the trace topic {}; give one of them another topic",
+                        p.id, t.topic
+                    ),
+                ));
+            }
+            let sid = writer
+                .add_schema(&t.schema_name, &t.schema_encoding, &t.schema)
+                .map_err(|e| err(path, e))?;
+            let cid = writer
+                .add_channel(sid, &t.topic, &t.message_encoding, &BTreeMap::new())
+                .map_err(|e| err(path, e))?;
+            trace_topics.insert(t.topic.clone(), p.id.clone());
+            trace_channels.insert(p.id.clone(), cid);
+        }
+
         let ids: Vec<String> = world.vehicles.iter().map(|v| v.id.clone()).collect();
         let states = pb::VehicleStates {
             t: 0.0,
@@ -477,6 +507,7 @@ impl Recorder {
                 events,
             },
             sequence: BTreeMap::new(),
+            trace_channels,
             options,
             dt_s: info.physics_dt_s,
             buf: Vec::with_capacity(1 << 16),
@@ -688,6 +719,33 @@ impl Recorder {
                 .collect(),
         };
         self.write(self.channels.decisions, ns, &msg)
+    }
+
+    /// Record the trace messages a plugin emitted at decision tick `step`, on its trace topic.
+    pub fn record_traces<'m>(
+        &mut self,
+        step: u64,
+        plugin_id: &str,
+        messages: impl Iterator<Item = &'m [u8]>,
+    ) -> Result<(), RecordError> {
+        let Some(&channel) = self.trace_channels.get(plugin_id) else {
+            return Ok(());
+        };
+        let ns = step_to_ns(step, self.dt_s);
+        for m in messages {
+            let seq = self.sequence.entry(channel).or_insert(0);
+            *seq += 1;
+            let header = MessageHeader {
+                channel_id: channel,
+                sequence: *seq,
+                log_time: ns,
+                publish_time: ns,
+            };
+            self.writer
+                .write_to_known_channel(&header, m)
+                .map_err(|e| err(&self.final_path, e))?;
+        }
+        Ok(())
     }
 
     /// Record a vehicle event on both the machine-readable and the human topic.

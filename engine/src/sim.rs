@@ -203,6 +203,7 @@ impl Simulation {
                 .any(|p| p.sha256 == loaded.sha256 && p.reference == spec.plugin)
             {
                 plugins.push(PluginInfo {
+                    trace: loaded.trace.clone(),
                     reference: spec.plugin.clone(),
                     id: loaded.id.clone(),
                     version: loaded.version.clone(),
@@ -466,6 +467,7 @@ impl Simulation {
             ..
         } = self;
         lane_index.rebuild(&world.road, &world.bodies);
+        let want_traces = recorder.is_some();
         for slot in slots.iter_mut() {
             for (k, &vi) in slot.vehicles.iter().enumerate() {
                 let v = &world.vehicles[vi as usize];
@@ -482,7 +484,7 @@ impl Simulation {
             }
             let plugin = slot.instance.plugin;
             slot.instance
-                .decide(step, t, &slot.observations, &mut slot.decisions)
+                .decide(step, t, &slot.observations, &mut slot.decisions, want_traces)
                 .map_err(|message| SimError::PluginDecide {
                     plugin: plugin.id.clone(),
                     step,
@@ -504,6 +506,7 @@ impl Simulation {
             }
             if let Some(r) = recorder.as_deref_mut() {
                 r.record_decisions(step, world, &slot.vehicles, &slot.observations, &slot.decisions)?;
+                r.record_traces(step, &plugin.id, slot.instance.traces().messages())?;
             }
         }
         Ok(())

@@ -43,13 +43,22 @@ extern "C" {
 typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 
 #define LP_ABI_MAJOR 1
-#define LP_ABI_MINOR 0
+#define LP_ABI_MINOR 1 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace, lp_plugin_v1.trace_* */
 
 #if defined(_WIN32)
 #define LP_EXPORT __declspec(dllexport)
 #else
 #define LP_EXPORT __attribute__((visibility("default")))
 #endif
+
+/* Sizes of the ABI 1.0 structs: the smallest struct_size (and stride) a reader must accept.
+ * A reader copies min(struct_size, what it knows) bytes and treats the rest as zero. */
+#define LP_CREATE_INFO_V1_0_SIZE 56
+#define LP_OBSERVATION_V1_0_SIZE 584
+#define LP_DECISION_V1_0_SIZE 40
+#define LP_BATCH_IN_V1_0_SIZE 40
+#define LP_BATCH_OUT_V1_0_SIZE 24
+#define LP_PLUGIN_V1_0_SIZE 64
 
 /* ---- status codes (returned by create and decide) ---------------------------------------- */
 typedef int32_t lp_status;
@@ -156,6 +165,9 @@ typedef struct lp_decision {
 } lp_decision;
 
 /* ---- one decide call: every vehicle of the instance at this tick --------------------------- */
+/* lp_batch_in.flags (1.1) */
+#define LP_BATCH_TRACE_WANTED 1u /* the run is logged: emit traces. When clear, skip the work */
+
 typedef struct lp_batch_in {
     uint32_t struct_size;
     uint32_t count;                     /* number of observations (may be 0) */
@@ -164,6 +176,9 @@ typedef struct lp_batch_in {
     const lp_observation *observations; /* count entries, observation_stride bytes apart */
     uint32_t observation_stride;        /* >= the size of the lp_observation the host knows */
     uint32_t _pad;
+    /* 1.1 */
+    uint32_t flags;                     /* LP_BATCH_* */
+    uint32_t _pad2;
 } lp_batch_in;
 
 typedef struct lp_batch_out {
@@ -173,6 +188,12 @@ typedef struct lp_batch_out {
                                    * target_lane (= the current lane) preset */
     uint32_t decision_stride;     /* bytes between entries */
     uint32_t _pad;
+    /* 1.1: traces. emit_trace is NULL when the host does not record them (or is 1.0). */
+    void *host_ctx;               /* pass it back to emit_trace */
+    /* [during this decide call, on its thread] Record one trace message of `len` bytes in the
+     * descriptor's trace_message_encoding. The host copies the bytes before returning and logs
+     * them on the descriptor's trace_topic at this tick's time, in call order. */
+    void (*emit_trace)(void *host_ctx, const uint8_t *data, uint64_t len);
 } lp_batch_out;
 
 /* ---- the descriptor ----------------------------------------------------------------------- */
@@ -197,11 +218,22 @@ typedef struct lp_plugin_v1 {
 
     /* [one thread at a time per instance] Free an instance. Never called twice. */
     void (*destroy)(void *instance);
+
+    /* 1.1: an optional trace channel, so a model can log why it decided (the Stackelberg model
+     * logs its payoff tables). trace_topic NULL = no traces. All static, NUL-terminated except
+     * the schema data. */
+    const char *trace_topic;            /* MCAP topic, e.g. "/game" */
+    const char *trace_schema_name;      /* e.g. "laneplay.stackelberg.GameTick" */
+    const char *trace_schema_encoding;  /* MCAP schema encoding: "protobuf" or "jsonschema" */
+    const char *trace_message_encoding; /* MCAP message encoding: "protobuf" or "json" */
+    const uint8_t *trace_schema_data;   /* protobuf: a serialized google.protobuf.FileDescriptorSet */
+    uint64_t trace_schema_len;
 } lp_plugin_v1;
 
 /* The one exported symbol. Returns a pointer to a static descriptor that lives as long as the
  * library (the host never unloads it), or NULL to refuse to load. */
 typedef const lp_plugin_v1 *(*lp_plugin_entry_v1_fn)(void);
+typedef void (*lp_emit_trace_fn)(void *host_ctx, const uint8_t *data, uint64_t len);
 LP_EXPORT const lp_plugin_v1 *laneplay_plugin_entry_v1(void);
 
 #define LP_ENTRY_SYMBOL_V1 "laneplay_plugin_entry_v1"

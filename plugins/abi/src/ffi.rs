@@ -6,7 +6,18 @@
 use std::ffi::{c_char, c_void};
 
 pub const LP_ABI_MAJOR: u32 = 1;
-pub const LP_ABI_MINOR: u32 = 0;
+pub const LP_ABI_MINOR: u32 = 1;
+
+/// Sizes of the ABI 1.0 structs: the smallest struct_size (and stride) a reader accepts.
+pub const LP_CREATE_INFO_V1_0_SIZE: usize = 56;
+pub const LP_OBSERVATION_V1_0_SIZE: usize = 584;
+pub const LP_DECISION_V1_0_SIZE: usize = 40;
+pub const LP_BATCH_IN_V1_0_SIZE: usize = 40;
+pub const LP_BATCH_OUT_V1_0_SIZE: usize = 24;
+pub const LP_PLUGIN_V1_0_SIZE: usize = 64;
+
+/// lp_batch_in.flags (1.1): the run is logged, so traces are wanted.
+pub const LP_BATCH_TRACE_WANTED: u32 = 1;
 /// Name of the exported entry symbol, NUL-terminated for `dlsym`.
 pub const LP_ENTRY_SYMBOL_V1: &[u8] = b"laneplay_plugin_entry_v1\0";
 
@@ -120,6 +131,9 @@ pub struct LpBatchIn {
     pub observations: *const LpObservation,
     pub observation_stride: u32,
     pub _pad: u32,
+    // 1.1
+    pub flags: u32,
+    pub _pad2: u32,
 }
 
 #[repr(C)]
@@ -130,7 +144,12 @@ pub struct LpBatchOut {
     pub decisions: *mut LpDecision,
     pub decision_stride: u32,
     pub _pad: u32,
+    // 1.1
+    pub host_ctx: *mut c_void,
+    pub emit_trace: Option<LpEmitTraceFn>,
 }
+
+pub type LpEmitTraceFn = unsafe extern "C" fn(*mut c_void, *const u8, u64);
 
 pub type LpCreateFn =
     unsafe extern "C" fn(*const LpCreateInfo, *mut *mut c_void, *mut LpErrorBuf) -> LpStatus;
@@ -151,6 +170,13 @@ pub struct LpPluginV1 {
     pub create: Option<LpCreateFn>,
     pub decide: Option<LpDecideFn>,
     pub destroy: Option<LpDestroyFn>,
+    // 1.1
+    pub trace_topic: *const c_char,
+    pub trace_schema_name: *const c_char,
+    pub trace_schema_encoding: *const c_char,
+    pub trace_message_encoding: *const c_char,
+    pub trace_schema_data: *const u8,
+    pub trace_schema_len: u64,
 }
 
 // SAFETY: the descriptor is immutable static data (its pointers are to static strings and

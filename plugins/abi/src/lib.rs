@@ -76,7 +76,7 @@ pub mod ffi;
 pub mod sdk;
 
 pub use ffi::*;
-pub use sdk::{CreateContext, DriverModel, Tick};
+pub use sdk::{CreateContext, DriverModel, Tick, TraceChannel};
 
 /// Export a [`DriverModel`] as this library's plugin.
 ///
@@ -91,6 +91,15 @@ pub use sdk::{CreateContext, DriverModel, Tick};
 /// literals or macros that expand to one (`env!`, `concat!`); `description` is optional. Use
 /// it once per library: the symbol name is fixed, so a second use does not link.
 ///
+/// A model that logs why it decided declares a trace channel (ABI 1.1) and calls
+/// [`Tick::emit_trace`] from `decide` when [`Tick::trace_wanted`]:
+///
+/// ```ignore
+/// laneplay_abi::export_plugin!(Model, id = "org.example.m", version = "1.0.0",
+///     trace = { topic = "/m/why", schema_name = "example.Why", schema_encoding = "protobuf",
+///               message_encoding = "protobuf", schema = FILE_DESCRIPTOR_SET_BYTES });
+/// ```
+///
 /// It works in crates with `#![deny(unsafe_code)]` (it allows the one `no_mangle` it needs).
 #[macro_export]
 macro_rules! export_plugin {
@@ -103,7 +112,22 @@ macro_rules! export_plugin {
             "\0"
         )))
     };
-    ($model:ty, id = $id:expr, version = $version:expr $(, description = $description:expr)? $(,)?) => {
+    (@trace) => {
+        ::core::option::Option::None
+    };
+    (@trace $topic:expr, $schema_name:expr, $schema_encoding:expr, $message_encoding:expr, $schema:expr) => {
+        ::core::option::Option::Some($crate::sdk::TraceChannel {
+            topic: $crate::sdk::__static_cstr(::core::concat!($topic, "\0")),
+            schema_name: $crate::sdk::__static_cstr(::core::concat!($schema_name, "\0")),
+            schema_encoding: $crate::sdk::__static_cstr(::core::concat!($schema_encoding, "\0")),
+            message_encoding: $crate::sdk::__static_cstr(::core::concat!($message_encoding, "\0")),
+            schema: $schema,
+        })
+    };
+    ($model:ty, id = $id:expr, version = $version:expr $(, description = $description:expr)?
+     $(, trace = { topic = $topic:expr, schema_name = $schema_name:expr,
+                   schema_encoding = $schema_encoding:expr, message_encoding = $message_encoding:expr,
+                   schema = $schema:expr $(,)? })? $(,)?) => {
         /// The laneplay plugin entry point (ABI v1).
         #[allow(unsafe_code)]
         #[unsafe(no_mangle)]
@@ -112,6 +136,7 @@ macro_rules! export_plugin {
                 $crate::sdk::__static_cstr(::core::concat!($id, "\0")),
                 $crate::sdk::__static_cstr(::core::concat!($version, "\0")),
                 $crate::export_plugin!(@description $($description)?),
+                $crate::export_plugin!(@trace $($topic, $schema_name, $schema_encoding, $message_encoding, $schema)?),
             );
             &DESCRIPTOR
         }

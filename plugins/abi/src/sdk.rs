@@ -32,21 +32,22 @@ use std::ptr;
 use serde::de::DeserializeOwned;
 
 use crate::ffi::{
-    LP_ABI_MAJOR, LP_ABI_MINOR, LP_STATUS_ERROR, LP_STATUS_OK, LpBatchIn, LpBatchOut, LpCreateFn,
-    LpCreateInfo, LpDecideFn, LpDecision, LpDestroyFn, LpErrorBuf, LpObservation, LpPluginV1, LpStatus,
+    LP_ABI_MAJOR, LP_ABI_MINOR, LP_BATCH_TRACE_WANTED, LP_STATUS_ERROR, LP_STATUS_OK, LpBatchIn, LpBatchOut,
+    LpCreateFn, LpCreateInfo, LpDecideFn, LpDecision, LpDestroyFn, LpEmitTraceFn, LpErrorBuf, LpObservation,
+    LpPluginV1, LpStatus,
 };
 
-/// Sizes of the structs as ABI v1.0 defined them: the smallest a conforming host can send.
-/// They equal today's `size_of`; when a minor version appends fields, these stay put.
-pub const CREATE_INFO_V1_0_SIZE: usize = 56;
+/// Sizes of the structs as ABI v1.0 defined them (the header's `LP_*_V1_0_SIZE`): the smallest
+/// a conforming host can send. Minor versions append fields; these stay put.
+pub const CREATE_INFO_V1_0_SIZE: usize = crate::ffi::LP_CREATE_INFO_V1_0_SIZE;
 /// See [`CREATE_INFO_V1_0_SIZE`].
-pub const OBSERVATION_V1_0_SIZE: usize = 584;
+pub const OBSERVATION_V1_0_SIZE: usize = crate::ffi::LP_OBSERVATION_V1_0_SIZE;
 /// See [`CREATE_INFO_V1_0_SIZE`].
-pub const DECISION_V1_0_SIZE: usize = 40;
+pub const DECISION_V1_0_SIZE: usize = crate::ffi::LP_DECISION_V1_0_SIZE;
 /// See [`CREATE_INFO_V1_0_SIZE`].
-pub const BATCH_IN_V1_0_SIZE: usize = 40;
+pub const BATCH_IN_V1_0_SIZE: usize = crate::ffi::LP_BATCH_IN_V1_0_SIZE;
 /// See [`CREATE_INFO_V1_0_SIZE`].
-pub const BATCH_OUT_V1_0_SIZE: usize = 24;
+pub const BATCH_OUT_V1_0_SIZE: usize = crate::ffi::LP_BATCH_OUT_V1_0_SIZE;
 
 /// A driver-decision model. One value is one plugin instance: the host creates one per
 /// (plugin, config) pair and it drives every vehicle that uses them, one batch per tick.
@@ -130,20 +131,74 @@ impl<'a> CreateContext<'a> {
     }
 }
 
-/// The tick a batch belongs to.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The tick a batch belongs to, and the way to log traces from it.
+#[derive(Debug, Clone, Copy)]
 #[non_exhaustive]
 pub struct Tick {
     /// Physics step index of this tick.
     pub step: u64,
     /// Simulation time of this tick (s).
     pub t_s: f64,
+    trace_wanted: bool,
+    host_ctx: *mut c_void,
+    emit: Option<LpEmitTraceFn>,
 }
 
 impl Tick {
-    /// A tick, for tests.
+    /// A tick, for tests (no traces wanted).
     pub fn new(step: u64, t_s: f64) -> Self {
-        Tick { step, t_s }
+        Tick {
+            step,
+            t_s,
+            trace_wanted: false,
+            host_ctx: ptr::null_mut(),
+            emit: None,
+        }
+    }
+
+    /// True when the host records traces this run (ABI 1.1 and the log is on). Build a trace only
+    /// then: it costs time the unlogged run should not pay.
+    pub fn trace_wanted(&self) -> bool {
+        self.trace_wanted
+    }
+
+    /// Log one trace message (bytes in the encoding declared with `export_plugin!`'s `trace`).
+    /// Does nothing when no trace is wanted.
+    pub fn emit_trace(&self, bytes: &[u8]) {
+        if let (true, Some(emit)) = (self.trace_wanted, self.emit) {
+            // SAFETY: the host gave this callback and context for the duration of this decide
+            // call, which is the only time a Tick exists; it copies the bytes before returning.
+            unsafe { emit(self.host_ctx, bytes.as_ptr(), bytes.len() as u64) };
+        }
+    }
+}
+
+/// The trace channel a plugin declares (ABI 1.1): MCAP topic, schema and encodings.
+#[derive(Debug, Clone, Copy)]
+pub struct TraceChannel {
+    /// MCAP topic, e.g. `/game`.
+    pub topic: &'static CStr,
+    /// Schema name, e.g. `laneplay.stackelberg.GameTick`.
+    pub schema_name: &'static CStr,
+    /// MCAP schema encoding: `protobuf` or `jsonschema`.
+    pub schema_encoding: &'static CStr,
+    /// MCAP message encoding: `protobuf` or `json`.
+    pub message_encoding: &'static CStr,
+    /// For protobuf, a serialized FileDescriptorSet.
+    pub schema: &'static [u8],
+}
+
+/// Read a host struct whose `struct_size` is `size`: copy what both sides know, zero the rest.
+///
+/// # Safety
+/// `p` points to at least `size` readable bytes, and all-zero is a valid `T`.
+unsafe fn read_prefix<T>(p: *const T, size: usize) -> T {
+    let mut out = std::mem::MaybeUninit::<T>::zeroed();
+    let n = size.min(size_of::<T>());
+    // SAFETY: n bytes are readable at p and writable in out; they do not overlap.
+    unsafe {
+        ptr::copy_nonoverlapping(p.cast::<u8>(), out.as_mut_ptr().cast::<u8>(), n);
+        out.assume_init()
     }
 }
 
@@ -197,6 +252,7 @@ pub const fn descriptor<T: DriverModel>(
     plugin_id: &'static CStr,
     plugin_version: &'static CStr,
     description: Option<&'static CStr>,
+    trace: Option<TraceChannel>,
 ) -> LpPluginV1 {
     LpPluginV1 {
         struct_size: size_of::<LpPluginV1>() as u32,
@@ -212,6 +268,30 @@ pub const fn descriptor<T: DriverModel>(
         create: Some(create_trampoline::<T> as LpCreateFn),
         decide: Some(decide_trampoline::<T> as LpDecideFn),
         destroy: Some(destroy_trampoline::<T> as LpDestroyFn),
+        trace_topic: match trace {
+            Some(t) => t.topic.as_ptr(),
+            None => ptr::null(),
+        },
+        trace_schema_name: match trace {
+            Some(t) => t.schema_name.as_ptr(),
+            None => ptr::null(),
+        },
+        trace_schema_encoding: match trace {
+            Some(t) => t.schema_encoding.as_ptr(),
+            None => ptr::null(),
+        },
+        trace_message_encoding: match trace {
+            Some(t) => t.message_encoding.as_ptr(),
+            None => ptr::null(),
+        },
+        trace_schema_data: match trace {
+            Some(t) => t.schema.as_ptr(),
+            None => ptr::null(),
+        },
+        trace_schema_len: match trace {
+            Some(t) => t.schema.len() as u64,
+            None => 0,
+        },
     }
 }
 
@@ -375,8 +455,14 @@ unsafe fn decide_batch<T: DriverModel>(
     // SAFETY: as above.
     let out_size = unsafe { ptr::addr_of!((*output).struct_size).read() } as usize;
     check_struct_size("batch_out", out_size, BATCH_OUT_V1_0_SIZE)?;
-    // SAFETY: both are at least v1.0-sized, which is all we read.
-    let (input, output) = unsafe { (input.read(), &*output) };
+    // SAFETY: each is at least v1.0-sized; read_prefix reads only what the host wrote and
+    // zero-fills fields a 1.0 host does not have (flags, host_ctx, emit_trace).
+    let (input, output) = unsafe {
+        (
+            read_prefix(input, in_size),
+            read_prefix(output.cast_const(), out_size),
+        )
+    };
     if output.count != input.count {
         return Err(format!(
             "decide: batch_out.count {} differs from batch_in.count {}",
@@ -411,6 +497,9 @@ unsafe fn decide_batch<T: DriverModel>(
         &Tick {
             step: input.step,
             t_s: input.t_s,
+            trace_wanted: input.flags & LP_BATCH_TRACE_WANTED != 0 && output.emit_trace.is_some(),
+            host_ctx: output.host_ctx,
+            emit: output.emit_trace,
         },
         &observations,
         slots,
@@ -626,13 +715,13 @@ mod tests {
 
     #[test]
     fn v1_0_sizes_are_todays_sizes() {
-        // When a minor version appends a field, this fails: keep the constants at the v1.0
-        // values and change this test to `<=`.
+        // 1.1 appended fields to lp_batch_in, lp_batch_out and lp_plugin_v1 only.
         assert_eq!(CREATE_INFO_V1_0_SIZE, size_of::<LpCreateInfo>());
         assert_eq!(OBSERVATION_V1_0_SIZE, size_of::<LpObservation>());
         assert_eq!(DECISION_V1_0_SIZE, size_of::<LpDecision>());
-        assert_eq!(BATCH_IN_V1_0_SIZE, size_of::<LpBatchIn>());
-        assert_eq!(BATCH_OUT_V1_0_SIZE, size_of::<LpBatchOut>());
+        assert_eq!(BATCH_IN_V1_0_SIZE + 8, size_of::<LpBatchIn>());
+        assert_eq!(BATCH_OUT_V1_0_SIZE + 16, size_of::<LpBatchOut>());
+        assert_eq!(crate::ffi::LP_PLUGIN_V1_0_SIZE + 48, size_of::<LpPluginV1>());
         assert_eq!(size_of::<LpNeighbor>(), 72);
     }
 

@@ -131,6 +131,8 @@ fn decide_two(plugin: &LpPluginV1, instance: *mut c_void) -> [LpDecision; 2] {
         observations: observations.as_ptr().cast(),
         observation_stride: size_of::<Wider>() as u32,
         _pad: 0,
+        flags: 0,
+        _pad2: 0,
     };
     let mut output = LpBatchOut {
         struct_size: size_of::<LpBatchOut>() as u32,
@@ -138,6 +140,8 @@ fn decide_two(plugin: &LpPluginV1, instance: *mut c_void) -> [LpDecision; 2] {
         decisions: decisions.as_mut_ptr(),
         decision_stride: size_of::<LpDecision>() as u32,
         _pad: 0,
+        host_ctx: std::ptr::null_mut(),
+        emit_trace: None,
     };
     let mut message = [0u8; 256];
     let mut err = LpErrorBuf {

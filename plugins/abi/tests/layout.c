@@ -17,6 +17,7 @@
 typedef lp_status (*create_fn)(const lp_create_info *, void **, lp_error_buf *);
 typedef lp_status (*decide_fn)(void *, const lp_batch_in *, lp_batch_out *, lp_error_buf *);
 typedef void (*destroy_fn)(void *);
+typedef void (*emit_trace_fn)(void *, const uint8_t *, uint64_t);
 
 #define KIND(x)                                                                                \
     _Generic((x),                                                                              \
@@ -31,6 +32,9 @@ typedef void (*destroy_fn)(void *);
         create_fn: "create_fn",                                                                \
         decide_fn: "decide_fn",                                                                \
         destroy_fn: "destroy_fn",                                                              \
+        emit_trace_fn: "emit_trace_fn",                                                        \
+        void *: "*mut void",                                                                   \
+        const uint8_t *: "*const u8",                                                              \
         default: "unknown")
 
 #define SIZE(T) printf("size %s %zu\n", #T, sizeof(T))
@@ -115,6 +119,8 @@ int main(void) {
     FIELD(lp_batch_in, observations);
     FIELD(lp_batch_in, observation_stride);
     FIELD(lp_batch_in, _pad);
+    FIELD(lp_batch_in, flags);
+    FIELD(lp_batch_in, _pad2);
 
     SIZE(lp_batch_out);
     FIELD(lp_batch_out, struct_size);
@@ -122,6 +128,8 @@ int main(void) {
     FIELD(lp_batch_out, decisions);
     FIELD(lp_batch_out, decision_stride);
     FIELD(lp_batch_out, _pad);
+    FIELD(lp_batch_out, host_ctx);
+    FIELD(lp_batch_out, emit_trace);
 
     SIZE(lp_plugin_v1);
     FIELD(lp_plugin_v1, struct_size);
@@ -134,9 +142,22 @@ int main(void) {
     FIELD(lp_plugin_v1, create);
     FIELD(lp_plugin_v1, decide);
     FIELD(lp_plugin_v1, destroy);
+    FIELD(lp_plugin_v1, trace_topic);
+    FIELD(lp_plugin_v1, trace_schema_name);
+    FIELD(lp_plugin_v1, trace_schema_encoding);
+    FIELD(lp_plugin_v1, trace_message_encoding);
+    FIELD(lp_plugin_v1, trace_schema_data);
+    FIELD(lp_plugin_v1, trace_schema_len);
 
     CONST(LP_ABI_MAJOR);
     CONST(LP_ABI_MINOR);
+    CONST(LP_CREATE_INFO_V1_0_SIZE);
+    CONST(LP_OBSERVATION_V1_0_SIZE);
+    CONST(LP_DECISION_V1_0_SIZE);
+    CONST(LP_BATCH_IN_V1_0_SIZE);
+    CONST(LP_BATCH_OUT_V1_0_SIZE);
+    CONST(LP_PLUGIN_V1_0_SIZE);
+    CONST(LP_BATCH_TRACE_WANTED);
     CONST(LP_STATUS_OK);
     CONST(LP_STATUS_ERROR);
     CONST(LP_SLOT_LEFT_LEADER);

@@ -38,6 +38,9 @@ kind! {
     Option<LpCreateFn> => "create_fn",
     Option<LpDecideFn> => "decide_fn",
     Option<LpDestroyFn> => "destroy_fn",
+    Option<LpEmitTraceFn> => "emit_trace_fn",
+    *mut std::ffi::c_void => "*mut void",
+    *const u8 => "*const u8",
 }
 
 impl<const N: usize> Kind for [LpNeighbor; N] {
@@ -153,13 +156,23 @@ fn rust_facts() -> Vec<String> {
             observations,
             observation_stride,
             _pad,
+            flags,
+            _pad2,
         ]
     );
     layout!(
         facts,
         LpBatchOut,
         "lp_batch_out",
-        [struct_size, count, decisions, decision_stride, _pad]
+        [
+            struct_size,
+            count,
+            decisions,
+            decision_stride,
+            _pad,
+            host_ctx,
+            emit_trace
+        ]
     );
     layout!(
         facts,
@@ -176,12 +189,25 @@ fn rust_facts() -> Vec<String> {
             create,
             decide,
             destroy,
+            trace_topic,
+            trace_schema_name,
+            trace_schema_encoding,
+            trace_message_encoding,
+            trace_schema_data,
+            trace_schema_len,
         ]
     );
 
-    let constants: [(&str, i64); 15] = [
+    let constants: [(&str, i64); 22] = [
         ("LP_ABI_MAJOR", LP_ABI_MAJOR.into()),
         ("LP_ABI_MINOR", LP_ABI_MINOR.into()),
+        ("LP_CREATE_INFO_V1_0_SIZE", LP_CREATE_INFO_V1_0_SIZE as i64),
+        ("LP_OBSERVATION_V1_0_SIZE", LP_OBSERVATION_V1_0_SIZE as i64),
+        ("LP_DECISION_V1_0_SIZE", LP_DECISION_V1_0_SIZE as i64),
+        ("LP_BATCH_IN_V1_0_SIZE", LP_BATCH_IN_V1_0_SIZE as i64),
+        ("LP_BATCH_OUT_V1_0_SIZE", LP_BATCH_OUT_V1_0_SIZE as i64),
+        ("LP_PLUGIN_V1_0_SIZE", LP_PLUGIN_V1_0_SIZE as i64),
+        ("LP_BATCH_TRACE_WANTED", LP_BATCH_TRACE_WANTED.into()),
         ("LP_STATUS_OK", LP_STATUS_OK.into()),
         ("LP_STATUS_ERROR", LP_STATUS_ERROR.into()),
         ("LP_SLOT_LEFT_LEADER", LP_SLOT_LEFT_LEADER as i64),

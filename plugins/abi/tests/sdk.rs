@@ -208,6 +208,8 @@ fn decide_strided(
         observations: observations.bytes.as_ptr().cast(),
         observation_stride: observations.stride as u32,
         _pad: 0,
+        flags: 0,
+        _pad2: 0,
     };
     let mut output = LpBatchOut {
         struct_size: size_of::<LpBatchOut>() as u32,
@@ -215,6 +217,8 @@ fn decide_strided(
         decisions: decisions.bytes.as_mut_ptr().cast(),
         decision_stride: decisions.stride as u32,
         _pad: 0,
+        host_ctx: std::ptr::null_mut(),
+        emit_trace: None,
     };
     // SAFETY: valid pointers for the call.
     unsafe { (plugin().decide.unwrap())(instance, &input, &mut output, &mut err.raw) }
@@ -303,6 +307,8 @@ fn empty_batch_with_null_arrays_is_fine() {
         observations: ptr::null(),
         observation_stride: 0,
         _pad: 0,
+        flags: 0,
+        _pad2: 0,
     };
     let mut output = LpBatchOut {
         struct_size: size_of::<LpBatchOut>() as u32,
@@ -310,6 +316,8 @@ fn empty_batch_with_null_arrays_is_fine() {
         decisions: ptr::null_mut(),
         decision_stride: 0,
         _pad: 0,
+        host_ctx: std::ptr::null_mut(),
+        emit_trace: None,
     };
     let mut err = ErrBuf::new(64);
     // SAFETY: valid pointers.
@@ -414,6 +422,8 @@ fn bad_host_input_is_an_error_not_a_crash() {
         observations: obs.as_ptr(),
         observation_stride: size_of::<LpObservation>() as u32,
         _pad: 0,
+        flags: 0,
+        _pad2: 0,
     };
     let good_out = || LpBatchOut {
         struct_size: size_of::<LpBatchOut>() as u32,
@@ -421,6 +431,8 @@ fn bad_host_input_is_an_error_not_a_crash() {
         decisions: ptr::null_mut(),
         decision_stride: size_of::<LpDecision>() as u32,
         _pad: 0,
+        host_ctx: std::ptr::null_mut(),
+        emit_trace: None,
     };
 
     let expect_error = |status: LpStatus, err: &ErrBuf, needle: &str| {
