@@ -138,6 +138,7 @@ fn plugin_traces_reach_the_log_and_abi_1_0_descriptors_still_load() {
                 assert_eq!(m.channel.message_encoding, "json");
                 let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
                 assert_eq!(v["vehicles"], 2);
+                assert_eq!(v["first"], "a", "vehicle_name gives the scenario id");
                 assert_eq!(m.log_time, v["step"].as_u64().unwrap() * 10_000_000);
                 traces.push(v);
             }

@@ -324,8 +324,16 @@ pub struct PluginInstance {
     pub plugin: &'static LoadedPlugin,
     handle: *mut c_void,
     error: Vec<u8>,
-    /// Trace messages emitted during the last decide call (reused buffers).
+    /// What the plugin's host callbacks reach through `host_ctx`.
+    call: CallContext,
+}
+
+/// The host side of `lp_batch_out.host_ctx`: trace messages emitted during the last decide call
+/// (reused buffers) and the vehicle names `vehicle_name` answers with.
+#[derive(Debug, Default)]
+struct CallContext {
     traces: TraceBuffer,
+    names: Vec<CString>,
 }
 
 /// Collects `emit_trace` calls. Buffers are kept between ticks so a steady run reuses them.
@@ -363,8 +371,8 @@ unsafe extern "C" fn emit_trace(host_ctx: *mut c_void, data: *const u8, len: u64
         return;
     }
     let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        // SAFETY: host_ctx is the &mut TraceBuffer this host passed for the current call.
-        let buf = unsafe { &mut *host_ctx.cast::<TraceBuffer>() };
+        // SAFETY: host_ctx is the &mut CallContext this host passed for the current call.
+        let buf = unsafe { &mut (*host_ctx.cast::<CallContext>()).traces };
         let bytes = if len == 0 {
             &[][..]
         } else {
@@ -373,6 +381,19 @@ unsafe extern "C" fn emit_trace(host_ctx: *mut c_void, data: *const u8, len: u64
         };
         buf.push(bytes);
     }));
+}
+
+/// The host side of `lp_batch_out.vehicle_name`.
+unsafe extern "C" fn vehicle_name(host_ctx: *mut c_void, vehicle_id: u64) -> *const std::ffi::c_char {
+    if host_ctx.is_null() {
+        return std::ptr::null();
+    }
+    // SAFETY: host_ctx is the CallContext this host passed for the current call; only read.
+    let names = unsafe { &(*host_ctx.cast::<CallContext>()).names };
+    usize::try_from(vehicle_id)
+        .ok()
+        .and_then(|i| names.get(i))
+        .map_or(std::ptr::null(), |n| n.as_ptr())
 }
 
 impl std::fmt::Debug for PluginInstance {
@@ -420,7 +441,7 @@ impl PluginInstance {
             plugin,
             handle,
             error,
-            traces: TraceBuffer::default(),
+            call: CallContext::default(),
         })
     }
 
@@ -454,7 +475,7 @@ impl PluginInstance {
             flags: if want_traces { LP_BATCH_TRACE_WANTED } else { 0 },
             _pad2: 0,
         };
-        self.traces.clear();
+        self.call.traces.clear();
         let tracing = want_traces && self.plugin.trace.is_some();
         let mut output = LpBatchOut {
             struct_size: std::mem::size_of::<LpBatchOut>() as u32,
@@ -462,12 +483,9 @@ impl PluginInstance {
             decisions: decisions.as_mut_ptr(),
             decision_stride: std::mem::size_of::<LpDecision>() as u32,
             _pad: 0,
-            host_ctx: if tracing {
-                (&mut self.traces as *mut TraceBuffer).cast()
-            } else {
-                std::ptr::null_mut()
-            },
+            host_ctx: (&mut self.call as *mut CallContext).cast(),
             emit_trace: if tracing { Some(emit_trace) } else { None },
+            vehicle_name: Some(vehicle_name),
         };
         self.error[0] = 0;
         let mut buf = LpErrorBuf {
@@ -485,7 +503,18 @@ impl PluginInstance {
 
     /// Trace messages the plugin emitted during the last `decide`.
     pub fn traces(&self) -> &TraceBuffer {
-        &self.traces
+        &self.call.traces
+    }
+
+    /// The scenario ids the `vehicle_name` callback answers with, indexed by vehicle_id. Ids
+    /// with a NUL byte (the scenario forbids none, but C cannot hold them) are cut there.
+    pub fn set_vehicle_names<'a>(&mut self, names: impl Iterator<Item = &'a str>) {
+        self.call.names = names
+            .map(|n| {
+                let cut = n.split('\0').next().unwrap_or_default();
+                CString::new(cut).unwrap_or_default()
+            })
+            .collect();
     }
 }
 

@@ -304,6 +304,8 @@ impl Simulation {
             });
         }
         for slot in &mut slots {
+            slot.instance
+                .set_vehicle_names(vehicles.iter().map(|v| v.id.as_str()));
             let n = slot.vehicles.len();
             slot.observations = vec![LpObservation::default(); n];
             slot.decisions = vec![LpDecision::default(); n];

@@ -43,7 +43,7 @@ extern "C" {
 typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 
 #define LP_ABI_MAJOR 1
-#define LP_ABI_MINOR 1 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace, lp_plugin_v1.trace_* */
+#define LP_ABI_MINOR 1 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace/vehicle_name, lp_plugin_v1.trace_* */
 
 #if defined(_WIN32)
 #define LP_EXPORT __declspec(dllexport)
@@ -194,6 +194,10 @@ typedef struct lp_batch_out {
      * descriptor's trace_message_encoding. The host copies the bytes before returning and logs
      * them on the descriptor's trace_topic at this tick's time, in call order. */
     void (*emit_trace)(void *host_ctx, const uint8_t *data, uint64_t len);
+    /* [during this decide call] The scenario's id of a vehicle (an observation's or a
+     * neighbour's vehicle_id), NUL-terminated, valid until decide returns; NULL if unknown. For
+     * traces a person reads. NULL function on a 1.0 host. */
+    const char *(*vehicle_name)(void *host_ctx, uint64_t vehicle_id);
 } lp_batch_out;
 
 /* ---- the descriptor ----------------------------------------------------------------------- */
@@ -234,6 +238,7 @@ typedef struct lp_plugin_v1 {
  * library (the host never unloads it), or NULL to refuse to load. */
 typedef const lp_plugin_v1 *(*lp_plugin_entry_v1_fn)(void);
 typedef void (*lp_emit_trace_fn)(void *host_ctx, const uint8_t *data, uint64_t len);
+typedef const char *(*lp_vehicle_name_fn)(void *host_ctx, uint64_t vehicle_id);
 LP_EXPORT const lp_plugin_v1 *laneplay_plugin_entry_v1(void);
 
 #define LP_ENTRY_SYMBOL_V1 "laneplay_plugin_entry_v1"

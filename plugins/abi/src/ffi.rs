@@ -147,9 +147,11 @@ pub struct LpBatchOut {
     // 1.1
     pub host_ctx: *mut c_void,
     pub emit_trace: Option<LpEmitTraceFn>,
+    pub vehicle_name: Option<LpVehicleNameFn>,
 }
 
 pub type LpEmitTraceFn = unsafe extern "C" fn(*mut c_void, *const u8, u64);
+pub type LpVehicleNameFn = unsafe extern "C" fn(*mut c_void, u64) -> *const c_char;
 
 pub type LpCreateFn =
     unsafe extern "C" fn(*const LpCreateInfo, *mut *mut c_void, *mut LpErrorBuf) -> LpStatus;

@@ -34,7 +34,7 @@ use serde::de::DeserializeOwned;
 use crate::ffi::{
     LP_ABI_MAJOR, LP_ABI_MINOR, LP_BATCH_TRACE_WANTED, LP_STATUS_ERROR, LP_STATUS_OK, LpBatchIn, LpBatchOut,
     LpCreateFn, LpCreateInfo, LpDecideFn, LpDecision, LpDestroyFn, LpEmitTraceFn, LpErrorBuf, LpObservation,
-    LpPluginV1, LpStatus,
+    LpPluginV1, LpStatus, LpVehicleNameFn,
 };
 
 /// Sizes of the structs as ABI v1.0 defined them (the header's `LP_*_V1_0_SIZE`): the smallest
@@ -142,6 +142,7 @@ pub struct Tick {
     trace_wanted: bool,
     host_ctx: *mut c_void,
     emit: Option<LpEmitTraceFn>,
+    name: Option<LpVehicleNameFn>,
 }
 
 impl Tick {
@@ -153,7 +154,22 @@ impl Tick {
             trace_wanted: false,
             host_ctx: ptr::null_mut(),
             emit: None,
+            name: None,
         }
+    }
+
+    /// The scenario's id of a vehicle (an observation's or a neighbour's `vehicle_id`), for
+    /// traces a person reads; None on a 1.0 host or for an unknown id.
+    pub fn vehicle_name(&self, vehicle_id: u64) -> Option<&str> {
+        let name = self.name?;
+        // SAFETY: the host's callback and context are valid during this decide call; the
+        // returned string lives until the call returns, which outlives &self.
+        let p = unsafe { name(self.host_ctx, vehicle_id) };
+        if p.is_null() {
+            return None;
+        }
+        // SAFETY: the host returns a NUL-terminated string valid for the call.
+        unsafe { CStr::from_ptr(p) }.to_str().ok()
     }
 
     /// True when the host records traces this run (ABI 1.1 and the log is on). Build a trace only
@@ -500,6 +516,7 @@ unsafe fn decide_batch<T: DriverModel>(
             trace_wanted: input.flags & LP_BATCH_TRACE_WANTED != 0 && output.emit_trace.is_some(),
             host_ctx: output.host_ctx,
             emit: output.emit_trace,
+            name: output.vehicle_name,
         },
         &observations,
         slots,
@@ -720,7 +737,7 @@ mod tests {
         assert_eq!(OBSERVATION_V1_0_SIZE, size_of::<LpObservation>());
         assert_eq!(DECISION_V1_0_SIZE, size_of::<LpDecision>());
         assert_eq!(BATCH_IN_V1_0_SIZE + 8, size_of::<LpBatchIn>());
-        assert_eq!(BATCH_OUT_V1_0_SIZE + 16, size_of::<LpBatchOut>());
+        assert_eq!(BATCH_OUT_V1_0_SIZE + 24, size_of::<LpBatchOut>());
         assert_eq!(crate::ffi::LP_PLUGIN_V1_0_SIZE + 48, size_of::<LpPluginV1>());
         assert_eq!(size_of::<LpNeighbor>(), 72);
     }

@@ -18,6 +18,7 @@ typedef lp_status (*create_fn)(const lp_create_info *, void **, lp_error_buf *);
 typedef lp_status (*decide_fn)(void *, const lp_batch_in *, lp_batch_out *, lp_error_buf *);
 typedef void (*destroy_fn)(void *);
 typedef void (*emit_trace_fn)(void *, const uint8_t *, uint64_t);
+typedef const char *(*vehicle_name_fn)(void *, uint64_t);
 
 #define KIND(x)                                                                                \
     _Generic((x),                                                                              \
@@ -33,6 +34,7 @@ typedef void (*emit_trace_fn)(void *, const uint8_t *, uint64_t);
         decide_fn: "decide_fn",                                                                \
         destroy_fn: "destroy_fn",                                                              \
         emit_trace_fn: "emit_trace_fn",                                                        \
+        vehicle_name_fn: "vehicle_name_fn",                                                    \
         void *: "*mut void",                                                                   \
         const uint8_t *: "*const u8",                                                              \
         default: "unknown")
@@ -130,6 +132,7 @@ int main(void) {
     FIELD(lp_batch_out, _pad);
     FIELD(lp_batch_out, host_ctx);
     FIELD(lp_batch_out, emit_trace);
+    FIELD(lp_batch_out, vehicle_name);
 
     SIZE(lp_plugin_v1);
     FIELD(lp_plugin_v1, struct_size);

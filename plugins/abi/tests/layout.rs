@@ -39,6 +39,7 @@ kind! {
     Option<LpDecideFn> => "decide_fn",
     Option<LpDestroyFn> => "destroy_fn",
     Option<LpEmitTraceFn> => "emit_trace_fn",
+    Option<LpVehicleNameFn> => "vehicle_name_fn",
     *mut std::ffi::c_void => "*mut void",
     *const u8 => "*const u8",
 }
@@ -171,7 +172,8 @@ fn rust_facts() -> Vec<String> {
             decision_stride,
             _pad,
             host_ctx,
-            emit_trace
+            emit_trace,
+            vehicle_name,
         ]
     );
     layout!(

@@ -219,6 +219,7 @@ fn decide_strided(
         _pad: 0,
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
+        vehicle_name: None,
     };
     // SAFETY: valid pointers for the call.
     unsafe { (plugin().decide.unwrap())(instance, &input, &mut output, &mut err.raw) }
@@ -318,6 +319,7 @@ fn empty_batch_with_null_arrays_is_fine() {
         _pad: 0,
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
+        vehicle_name: None,
     };
     let mut err = ErrBuf::new(64);
     // SAFETY: valid pointers.
@@ -433,6 +435,7 @@ fn bad_host_input_is_an_error_not_a_crash() {
         _pad: 0,
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
+        vehicle_name: None,
     };
 
     let expect_error = |status: LpStatus, err: &ErrBuf, needle: &str| {
