@@ -23,17 +23,46 @@ pub const NEAR_CRASH_ICOL: f64 = 0.5;
 /// An event on a pair re-arms only once I_col has fallen below this (MODEL.md hysteresis).
 pub const REARM_ICOL: f64 = NEAR_CRASH_ICOL - 0.05;
 
-/// An oriented rectangle: centre, heading, full length (along heading) and width.
+/// An oriented rectangle: centre, heading (with its sine and cosine, so the per-pair tests do
+/// no trigonometry), full length (along heading) and width.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rect {
     pub x: f64,
     pub y: f64,
     pub heading: f64,
+    sin_h: f64,
+    cos_h: f64,
     pub length: f64,
     pub width: f64,
 }
 
 impl Rect {
+    pub fn new(x: f64, y: f64, heading: f64, length: f64, width: f64) -> Rect {
+        let (sin_h, cos_h) = heading.sin_cos();
+        Rect {
+            x,
+            y,
+            heading,
+            sin_h,
+            cos_h,
+            length,
+            width,
+        }
+    }
+
+    /// The rectangle of a body, reusing the sine and cosine computed with it.
+    pub fn of(b: &crate::vehicle::Body) -> Rect {
+        Rect {
+            x: b.x,
+            y: b.y,
+            heading: b.heading,
+            sin_h: b.sin_h,
+            cos_h: b.cos_h,
+            length: b.length,
+            width: b.width,
+        }
+    }
+
     /// Scale both sides about the centre (the perception model's magnified rectangle, Fig. 4).
     pub fn scaled(&self, k: f64) -> Rect {
         Rect {
@@ -45,7 +74,7 @@ impl Rect {
 
     /// Rear-right corner and the two edge vectors (along the length, along the width).
     fn corner_and_edges(&self) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>) {
-        let (s, c) = self.heading.sin_cos();
+        let (s, c) = (self.sin_h, self.cos_h);
         let along = Vector2::new(c, s);
         let across = Vector2::new(-s, c);
         let origin = Vector2::new(self.x, self.y) - along * (self.length / 2.0) - across * (self.width / 2.0);
@@ -188,13 +217,7 @@ mod tests {
     use super::*;
 
     fn car(x: f64, y: f64, heading: f64) -> Rect {
-        Rect {
-            x,
-            y,
-            heading,
-            length: 4.5,
-            width: 1.6,
-        }
+        Rect::new(x, y, heading, 4.5, 1.6)
     }
 
     #[test]

@@ -22,6 +22,7 @@ pub mod collision;
 pub mod control;
 pub mod inspect;
 pub mod perception;
+pub mod plot;
 pub mod plugin;
 pub mod record;
 pub mod road;

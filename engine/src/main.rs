@@ -61,6 +61,26 @@ enum Command {
         #[arg(long)]
         dir: Option<PathBuf>,
     },
+    /// Draw a log as the paper's Figures 7-10: lateral position, speed and I_col against time.
+    Plot {
+        /// Log written by `laneplay run`.
+        log: PathBuf,
+        /// Output figure; the format comes from the extension: .png or .svg.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Only these vehicles (comma-separated ids). Default: every plugin-driven vehicle.
+        #[arg(long, value_delimiter = ',', value_name = "IDS", conflicts_with = "all")]
+        vehicles: Option<Vec<String>>,
+        /// Draw the props as well as the plugin-driven vehicles.
+        #[arg(long)]
+        all: bool,
+        /// Figure width, pixels.
+        #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(400..=10000))]
+        width: u32,
+        /// Figure height, pixels.
+        #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u32).range(400..=10000))]
+        height: u32,
+    },
 }
 
 fn parse_plugin_override(s: &str) -> Result<(String, PathBuf), String> {
@@ -185,6 +205,39 @@ fn execute(command: Command) -> Result<(), String> {
                 rows.push(laneplay::bench::run_size(n, seconds, &dir)?);
             }
             print!("{}", laneplay::bench::render(&rows));
+            Ok(())
+        }
+        Command::Plot {
+            log,
+            out,
+            vehicles,
+            all,
+            width,
+            height,
+        } => {
+            let options = laneplay::plot::PlotOptions {
+                vehicles,
+                include_props: all,
+                width,
+                height,
+            };
+            let report = laneplay::plot::plot(&log, &out, &options).map_err(|e| e.to_string())?;
+            let drawn = match report.vehicles.len() {
+                n if n <= 8 => report.vehicles.join(", "),
+                n => format!("{n} vehicles, {} ...", report.vehicles[..4].join(", ")),
+            };
+            println!(
+                "wrote {} ({}x{}): {drawn} ({} samples each{})",
+                out.display(),
+                width,
+                height,
+                report.samples,
+                if report.decimated {
+                    format!(", drawn as at most {} points", laneplay::plot::MAX_POINTS)
+                } else {
+                    String::new()
+                }
+            );
             Ok(())
         }
     }

@@ -3,23 +3,81 @@
 //! the observation handed to plugins, built once in the engine so every model sees the same
 //! world.
 //!
-//! A vehicle is attributed to the lane that contains its centre. The observation leaves room for
-//! the perception errors and the boundary-recognition rule of MODEL.md (σ_d, σ_v, Figure 4):
-//! every neighbour field is "as perceived", and `lp_neighbor.lane` is the lane the driver sees
-//! it in; those rules arrive with the Stackelberg model.
+//! Three rules of MODEL.md's Perception section, each a scenario switch (`[perception]`):
+//! - Visibility: only vehicles within d_v (centre to centre along x) are seen.
+//! - Boundary recognition (Figure 4): a vehicle is seen in the lane of its centre, and also in
+//!   the adjacent lane once its recognition point has crossed the boundary into it. The point
+//!   runs from the nearest front corner (attentive driver, q = 0) to the planar centre (q = 1),
+//!   linear in q, on the other vehicle's rectangle magnified by 1 + 0.3(1 - q): an attentive
+//!   driver reacts to a neighbour's lane change earlier.
+//! - Noise: perceived gaps and speeds carry Gaussian errors σ_d = 0.02 d (0.5 + q) and
+//!   σ_v = 0.3 m/s (0.5 + q), drawn from the driver's own seeded stream, so an inattentive
+//!   driver misjudges more. d is the true bumper gap. A perceived gap never goes below zero
+//!   while the true one is not (no phantom overlaps); rel_x moves with the gap.
 
 use crate::road::Road;
 use crate::vehicle::Body;
 use laneplay_abi::ffi::{LP_NEIGHBOR_PRESENT, LpNeighbor, LpObservation};
+use rand::Rng;
+use rand_distr::StandardNormal;
 
 /// Default visibility distance d_v (MODEL.md).
 pub const DEFAULT_VISIBILITY_M: f64 = 100.0;
 
-/// Vehicles bucketed by lane and sorted by (x, index). Buckets are reused across ticks, so a
-/// tick allocates nothing once they have grown.
+/// The switches and range of the perception model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerceptionModel {
+    pub visibility_m: f64,
+    pub noise: bool,
+    pub boundary_recognition: bool,
+}
+
+impl Default for PerceptionModel {
+    fn default() -> Self {
+        PerceptionModel {
+            visibility_m: DEFAULT_VISIBILITY_M,
+            noise: true,
+            boundary_recognition: true,
+        }
+    }
+}
+
+/// Vehicles bucketed by the lane of their centre and sorted by (x, index). Buckets are reused
+/// across ticks, so a tick allocates nothing once they have grown.
 #[derive(Debug, Default)]
 pub struct LaneIndex {
     buckets: Vec<Vec<u32>>,
+}
+
+/// Magnification of the other vehicle's rectangle for the recognition test (Figure 4).
+pub fn magnification(q: f64) -> f64 {
+    1.0 + 0.3 * (1.0 - q)
+}
+
+/// Does an observer with disposition `q` see `b` in `lane`? Always in the lane of its centre;
+/// in an adjacent lane once the recognition point has crossed the boundary into it.
+pub fn seen_in_lane(road: &Road, b: &Body, lane: u32, q: f64, boundary_recognition: bool) -> bool {
+    if b.lane == lane {
+        return true;
+    }
+    if !boundary_recognition || b.lane.abs_diff(lane) != 1 {
+        return false;
+    }
+    let k = magnification(q);
+    let (s, c) = (b.sin_h, b.cos_h);
+    // y of the two front corners of the magnified rectangle.
+    let front_y = b.y + s * (k * b.length / 2.0);
+    let half_across = c * (k * b.width / 2.0);
+    let (left_corner_y, right_corner_y) = (front_y + half_across, front_y - half_across);
+    if lane < b.lane {
+        let corner = left_corner_y.max(right_corner_y);
+        let point = (1.0 - q) * corner + q * b.y;
+        point > road.boundary_y(lane)
+    } else {
+        let corner = left_corner_y.min(right_corner_y);
+        let point = (1.0 - q) * corner + q * b.y;
+        point < road.boundary_y(b.lane)
+    }
 }
 
 impl LaneIndex {
@@ -41,42 +99,83 @@ impl LaneIndex {
         }
     }
 
-    /// Nearest vehicle ahead of and behind `me` in `lane` within `visibility` (centre distance).
+    /// Nearest vehicle ahead of and behind `me` that the observer sees in `lane`, within
+    /// `visibility` (centre distance). Candidates are the vehicles centred in `lane` and, with
+    /// boundary recognition, those centred in the lanes beside it that protrude into it.
+    #[allow(clippy::too_many_arguments)]
     pub fn leader_follower(
         &self,
+        road: &Road,
         bodies: &[Body],
         me: usize,
         lane: u32,
-        visibility: f64,
+        q: f64,
+        model: &PerceptionModel,
     ) -> (Option<u32>, Option<u32>) {
-        let bucket = &self.buckets[(lane - 1) as usize];
         let x = bodies[me].x;
-        // First index that is "ahead of me" in (x, index) order.
-        let split = bucket.partition_point(|&j| {
+        let ahead = |j: u32| {
             let xj = bodies[j as usize].x;
-            xj < x || (xj == x && (j as usize) <= me)
-        });
-        let leader = bucket[split..]
-            .first()
-            .copied()
-            .filter(|&j| bodies[j as usize].x - x <= visibility);
-        let follower = bucket[..split]
-            .iter()
-            .rev()
-            .find(|&&j| j as usize != me)
-            .copied()
-            .filter(|&j| x - bodies[j as usize].x <= visibility);
+            xj > x || (xj == x && j as usize > me)
+        };
+        let mut leader: Option<u32> = None;
+        let mut follower: Option<u32> = None;
+        let lanes = [
+            Some(lane),
+            road.neighbor_lane(lane, -1),
+            road.neighbor_lane(lane, 1),
+        ];
+        for (n, bucket_lane) in lanes.into_iter().enumerate() {
+            let Some(bucket_lane) = bucket_lane else { continue };
+            if n > 0 && !model.boundary_recognition {
+                break;
+            }
+            let bucket = &self.buckets[(bucket_lane - 1) as usize];
+            let split = bucket.partition_point(|&j| !ahead(j));
+            let visible = |j: &&u32| (bodies[**j as usize].x - x).abs() <= model.visibility_m;
+            let sees = |j: &&u32| {
+                **j as usize != me
+                    && seen_in_lane(road, &bodies[**j as usize], lane, q, model.boundary_recognition)
+            };
+            if let Some(&j) = bucket[split..].iter().take_while(visible).find(sees) {
+                leader = Some(match leader {
+                    Some(l) if !closer_ahead(bodies, j, l) => l,
+                    _ => j,
+                });
+            }
+            if let Some(&j) = bucket[..split].iter().rev().take_while(visible).find(sees) {
+                follower = Some(match follower {
+                    Some(f) if !closer_behind(bodies, j, f) => f,
+                    _ => j,
+                });
+            }
+        }
         (leader, follower)
     }
 }
 
-/// Fill the neighbour slots of `obs` for driver `me` (ground truth; see the module doc).
+/// Is `a` a nearer leader than `b` (smaller x, then smaller index)?
+fn closer_ahead(bodies: &[Body], a: u32, b: u32) -> bool {
+    let (xa, xb) = (bodies[a as usize].x, bodies[b as usize].x);
+    xa < xb || (xa == xb && a < b)
+}
+
+/// Is `a` a nearer follower than `b` (larger x, then larger index)?
+fn closer_behind(bodies: &[Body], a: u32, b: u32) -> bool {
+    let (xa, xb) = (bodies[a as usize].x, bodies[b as usize].x);
+    xa > xb || (xa == xb && a > b)
+}
+
+/// Fill the neighbour slots of `obs` for driver `me` with disposition `q`, drawing perception
+/// errors from `rng` when the model has noise on.
+#[allow(clippy::too_many_arguments)]
 pub fn observe_neighbors(
     road: &Road,
     index: &LaneIndex,
     bodies: &[Body],
     me: usize,
-    visibility: f64,
+    q: f64,
+    model: &PerceptionModel,
+    rng: &mut impl Rng,
     obs: &mut LpObservation,
 ) {
     let own = bodies[me];
@@ -86,24 +185,35 @@ pub fn observe_neighbors(
         let Some(lane) = road.neighbor_lane(own.lane, offset) else {
             continue;
         };
-        let (leader, follower) = index.leader_follower(bodies, me, lane, visibility);
+        let (leader, follower) = index.leader_follower(road, bodies, me, lane, q, model);
         for (slot, other) in [(slot_pair, leader), (slot_pair + 1, follower)] {
-            if let Some(j) = other {
-                let b = bodies[j as usize];
-                let rel_x = b.x - own.x;
-                obs.neighbors[slot] = LpNeighbor {
-                    flags: LP_NEIGHBOR_PRESENT,
-                    lane,
-                    vehicle_id: j as u64,
-                    gap_m: rel_x.abs() - (b.length + own.length) / 2.0,
-                    rel_x_m: rel_x,
-                    rel_y_m: b.y - own.y,
-                    speed_mps: b.speed_x,
-                    accel_mps2: b.accel,
-                    length_m: b.length,
-                    width_m: b.width,
-                };
+            let Some(j) = other else { continue };
+            let b = bodies[j as usize];
+            let rel_x = b.x - own.x;
+            let gap = rel_x.abs() - (b.length + own.length) / 2.0;
+            let (mut gap_p, mut rel_x_p, mut speed_p) = (gap, rel_x, b.speed_x);
+            if model.noise {
+                let e_d: f64 = rng.sample::<f64, _>(StandardNormal) * 0.02 * gap.abs() * (0.5 + q);
+                let e_v: f64 = rng.sample::<f64, _>(StandardNormal) * 0.3 * (0.5 + q);
+                gap_p = gap + e_d;
+                if gap >= 0.0 {
+                    gap_p = gap_p.max(0.0);
+                }
+                rel_x_p = rel_x + rel_x.signum() * (gap_p - gap);
+                speed_p = b.speed_x + e_v;
             }
+            obs.neighbors[slot] = LpNeighbor {
+                flags: LP_NEIGHBOR_PRESENT,
+                lane,
+                vehicle_id: j as u64,
+                gap_m: gap_p,
+                rel_x_m: rel_x_p,
+                rel_y_m: b.y - own.y,
+                speed_mps: speed_p,
+                accel_mps2: b.accel,
+                length_m: b.length,
+                width_m: b.width,
+            };
         }
     }
 }
@@ -112,6 +222,16 @@ pub fn observe_neighbors(
 mod tests {
     use super::*;
     use laneplay_abi::ffi::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn road(lanes: u32) -> Road {
+        Road {
+            lanes,
+            lane_width_m: 3.3,
+            length_m: 1000.0,
+        }
+    }
 
     fn body(x: f64, lane: u32, road: &Road) -> Body {
         Body {
@@ -121,17 +241,35 @@ mod tests {
             length: 4.0,
             width: 1.6,
             lane,
+            cos_h: 1.0,
             ..Default::default()
         }
     }
 
+    const EXACT: PerceptionModel = PerceptionModel {
+        visibility_m: 100.0,
+        noise: false,
+        boundary_recognition: true,
+    };
+
+    fn observe(road: &Road, bodies: &[Body], me: usize, q: f64, model: &PerceptionModel) -> LpObservation {
+        let mut index = LaneIndex::default();
+        index.rebuild(road, bodies);
+        let mut obs = LpObservation::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        observe_neighbors(road, &index, bodies, me, q, model, &mut rng, &mut obs);
+        obs
+    }
+
+    fn id(obs: &LpObservation, s: usize) -> Option<u64> {
+        obs.neighbors[s]
+            .is_present()
+            .then_some(obs.neighbors[s].vehicle_id)
+    }
+
     #[test]
     fn slots_hold_nearest_leader_and_follower_per_lane() {
-        let road = Road {
-            lanes: 3,
-            lane_width_m: 3.3,
-            length_m: 1000.0,
-        };
+        let road = road(3);
         let bodies = vec![
             body(100.0, 2, &road), // me
             body(130.0, 2, &road), // own leader
@@ -141,39 +279,139 @@ mod tests {
             body(60.0, 1, &road),  // left follower
             body(100.0, 3, &road), // right: same x, higher index -> leader
         ];
-        let mut index = LaneIndex::default();
-        index.rebuild(&road, &bodies);
-        let mut obs = LpObservation::default();
-        observe_neighbors(&road, &index, &bodies, 0, 100.0, &mut obs);
-        let id = |s: usize| {
-            obs.neighbors[s]
-                .is_present()
-                .then_some(obs.neighbors[s].vehicle_id)
-        };
-        assert_eq!(id(LP_SLOT_OWN_LEADER), Some(1));
-        assert_eq!(id(LP_SLOT_OWN_FOLLOWER), Some(3));
-        assert_eq!(id(LP_SLOT_LEFT_LEADER), None);
-        assert_eq!(id(LP_SLOT_LEFT_FOLLOWER), Some(5));
-        assert_eq!(id(LP_SLOT_RIGHT_LEADER), Some(6));
-        assert_eq!(id(LP_SLOT_RIGHT_FOLLOWER), None);
+        let obs = observe(&road, &bodies, 0, 0.5, &EXACT);
+        assert_eq!(id(&obs, LP_SLOT_OWN_LEADER), Some(1));
+        assert_eq!(id(&obs, LP_SLOT_OWN_FOLLOWER), Some(3));
+        assert_eq!(id(&obs, LP_SLOT_LEFT_LEADER), None);
+        assert_eq!(id(&obs, LP_SLOT_LEFT_FOLLOWER), Some(5));
+        assert_eq!(id(&obs, LP_SLOT_RIGHT_LEADER), Some(6));
+        assert_eq!(id(&obs, LP_SLOT_RIGHT_FOLLOWER), None);
         assert!((obs.neighbors[LP_SLOT_OWN_LEADER].gap_m - 26.0).abs() < 1e-12);
         assert_eq!(obs.neighbors[LP_SLOT_LEFT_FOLLOWER].lane, 1);
     }
 
     #[test]
     fn edge_lanes_have_no_outer_neighbours() {
-        let road = Road {
-            lanes: 1,
-            lane_width_m: 3.3,
-            length_m: 1000.0,
-        };
+        let road = road(1);
         let bodies = vec![body(0.0, 1, &road), body(10.0, 1, &road)];
-        let mut index = LaneIndex::default();
-        index.rebuild(&road, &bodies);
-        let mut obs = LpObservation::default();
-        observe_neighbors(&road, &index, &bodies, 1, 100.0, &mut obs);
+        let obs = observe(&road, &bodies, 1, 0.5, &EXACT);
         assert!(!obs.neighbors[LP_SLOT_LEFT_FOLLOWER].is_present());
         assert!(!obs.neighbors[LP_SLOT_RIGHT_FOLLOWER].is_present());
-        assert_eq!(obs.neighbors[LP_SLOT_OWN_FOLLOWER].vehicle_id, 0);
+        assert_eq!(id(&obs, LP_SLOT_OWN_FOLLOWER), Some(0));
+    }
+
+    /// Figure 4: a vehicle in lane 3 drifting left, its centre 1.0 m from its lane centre
+    /// (lane 3 centre y = -6.6, boundary with lane 2 at y = -4.95). Its front-left corner, at
+    /// heading 0, is at y = -5.6 + 0.8 k. The attentive driver (q = 0, k = 1.3) uses that corner:
+    /// -5.6 + 1.04 = -4.56 > -4.95, so it sees the vehicle in lane 2 already. The inattentive one
+    /// (q = 1) uses the centre, -5.6 < -4.95: not yet.
+    #[test]
+    fn attentive_drivers_see_a_lane_change_earlier() {
+        let road = road(3);
+        let me = body(100.0, 2, &road);
+        let mut drifting = body(130.0, 3, &road);
+        drifting.y = -5.6;
+        let bodies = vec![me, drifting];
+        let attentive = observe(&road, &bodies, 0, 0.0, &EXACT);
+        assert_eq!(
+            id(&attentive, LP_SLOT_OWN_LEADER),
+            Some(1),
+            "q = 0 sees it in lane 2"
+        );
+        assert_eq!(
+            id(&attentive, LP_SLOT_RIGHT_LEADER),
+            Some(1),
+            "and still in lane 3"
+        );
+        let inattentive = observe(&road, &bodies, 0, 1.0, &EXACT);
+        assert_eq!(id(&inattentive, LP_SLOT_OWN_LEADER), None, "q = 1 does not yet");
+        assert_eq!(id(&inattentive, LP_SLOT_RIGHT_LEADER), Some(1));
+        let off = PerceptionModel {
+            boundary_recognition: false,
+            ..EXACT
+        };
+        assert_eq!(
+            id(&observe(&road, &bodies, 0, 0.0, &off), LP_SLOT_OWN_LEADER),
+            None
+        );
+        // The threshold itself: with q = 0.5 the point is 0.5 (corner) + 0.5 (centre) with
+        // k = 1.15: y = -5.6 + 0.5 · 0.8 · 1.15 = -5.14, short of the boundary.
+        assert!(!seen_in_lane(&road, &drifting, 2, 0.5, true));
+        drifting.y = -5.2; // point = -5.2 + 0.46 = -4.74 > -4.95
+        assert!(seen_in_lane(&road, &drifting, 2, 0.5, true));
+    }
+
+    #[test]
+    fn a_straddler_is_a_nearer_leader_than_one_centred_further_ahead() {
+        let road = road(3);
+        let mut cutting_in = body(120.0, 1, &road);
+        cutting_in.y = -1.2; // front-right corner at -1.2 - 0.8·1.3 = -2.24 < -1.65
+        let bodies = vec![body(100.0, 2, &road), body(150.0, 2, &road), cutting_in];
+        let obs = observe(&road, &bodies, 0, 0.0, &EXACT);
+        assert_eq!(id(&obs, LP_SLOT_OWN_LEADER), Some(2));
+        assert_eq!(id(&obs, LP_SLOT_LEFT_LEADER), Some(2));
+    }
+
+    /// Errors scale with (0.5 + q): over many draws the spread of the perceived gap of a leader
+    /// 50 m ahead is 0.02 · 50 · (0.5 + q) m and of its speed 0.3 (0.5 + q) m/s.
+    #[test]
+    fn noise_has_the_model_spread_and_is_seeded() {
+        let road = road(1);
+        let bodies = vec![body(0.0, 1, &road), body(54.0, 1, &road)]; // gap 50 m
+        let noisy = PerceptionModel { noise: true, ..EXACT };
+        let mut index = LaneIndex::default();
+        index.rebuild(&road, &bodies);
+        for q in [0.0, 1.0] {
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let (mut gaps, mut speeds) = (Vec::new(), Vec::new());
+            for _ in 0..20_000 {
+                let mut obs = LpObservation::default();
+                observe_neighbors(&road, &index, &bodies, 0, q, &noisy, &mut rng, &mut obs);
+                let n = obs.neighbors[LP_SLOT_OWN_LEADER];
+                assert!(
+                    (n.rel_x_m - n.gap_m - 4.0).abs() < 1e-9,
+                    "rel_x moves with the gap"
+                );
+                gaps.push(n.gap_m);
+                speeds.push(n.speed_mps);
+            }
+            let sd = |v: &[f64]| {
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64).sqrt()
+            };
+            let (want_d, want_v) = (0.02 * 50.0 * (0.5 + q), 0.3 * (0.5 + q));
+            assert!(
+                (sd(&gaps) / want_d - 1.0).abs() < 0.03,
+                "q {q}: σ_d {} want {want_d}",
+                sd(&gaps)
+            );
+            assert!(
+                (sd(&speeds) / want_v - 1.0).abs() < 0.03,
+                "q {q}: σ_v {} want {want_v}",
+                sd(&speeds)
+            );
+        }
+        // Same seed, same draws.
+        let draw = |seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut obs = LpObservation::default();
+            observe_neighbors(&road, &index, &bodies, 0, 0.5, &noisy, &mut rng, &mut obs);
+            obs.neighbors[LP_SLOT_OWN_LEADER].gap_m
+        };
+        assert_eq!(draw(3), draw(3));
+        assert_ne!(draw(3), draw(4));
+    }
+
+    #[test]
+    fn visibility_limits_what_is_seen() {
+        let road = road(1);
+        let bodies = vec![body(0.0, 1, &road), body(79.0, 1, &road), body(-81.0, 1, &road)];
+        let near = PerceptionModel {
+            visibility_m: 80.0,
+            ..EXACT
+        };
+        let obs = observe(&road, &bodies, 0, 0.5, &near);
+        assert_eq!(id(&obs, LP_SLOT_OWN_LEADER), Some(1));
+        assert_eq!(id(&obs, LP_SLOT_OWN_FOLLOWER), None);
     }
 }

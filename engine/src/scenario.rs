@@ -26,6 +26,11 @@
 //! viewer_every = 1           # physics steps between viewer messages, default 1
 //! icol_threshold = 0.01      # log collision-index pairs above this, default 0.01, in [0, 1]
 //!
+//! [perception]               # what drivers see (MODEL.md, Perception)
+//! visibility = 100.0         # d_v, m, default 100
+//! noise = true               # seeded Gaussian errors on perceived gaps and speeds, default on
+//! boundary_recognition = true # Figure 4's rule for straddling vehicles, default on
+//!
 //! [vehicle_types.truck]      # any VehicleParams field; the rest keep the BMW 320i defaults
 //! length_m = 12.0
 //! mass_kg = 9000.0
@@ -119,6 +124,7 @@ pub struct Scenario {
     pub decision_every_steps: u32,
     pub road: RoadSpec,
     pub record: RecordSpec,
+    pub perception: PerceptionSpec,
     /// Every vehicle type by name, including the built-in `car`, resolved to parameters; the
     /// traffic experiments spawn vehicles by type name.
     pub vehicle_types: BTreeMap<String, VehicleParams>,
@@ -132,6 +138,28 @@ pub struct RoadSpec {
     pub lanes: u32,
     pub lane_width_m: f64,
     pub length_m: f64,
+}
+
+/// `[perception]`: what drivers see (MODEL.md, Perception).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerceptionSpec {
+    /// d_v, the visibility distance (centre to centre), m. Default 100.
+    pub visibility_m: f64,
+    /// Seeded Gaussian errors on perceived gaps and speeds. Default on.
+    pub noise: bool,
+    /// The boundary-recognition rule of Figure 4 (a straddling vehicle is seen in the lane its
+    /// recognition point has entered). Default on; off = a vehicle is in the lane of its centre.
+    pub boundary_recognition: bool,
+}
+
+impl Default for PerceptionSpec {
+    fn default() -> Self {
+        PerceptionSpec {
+            visibility_m: 100.0,
+            noise: true,
+            boundary_recognition: true,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -254,6 +282,7 @@ impl Scenario {
         let ctx = Ctx {
             text,
             file: path.map_or_else(|| NO_PATH_LABEL.to_owned(), |p| p.display().to_string()),
+            line_starts: line_starts(text),
         };
         let raw: RawScenario = toml::from_str(text).map_err(|e| ctx.toml_error(&e))?;
         resolve(&ctx, raw, path)
@@ -300,6 +329,7 @@ struct RawScenario {
     sim: Option<RawSim>,
     road: Option<RawRoad>,
     record: Option<RawRecord>,
+    perception: Option<RawPerception>,
     #[serde(default)]
     vehicle_types: BTreeMap<Spanned<String>, Spanned<VehicleParams>>,
     #[serde(default)]
@@ -323,6 +353,14 @@ struct RawRoad {
     lanes: Option<Spanned<i64>>,
     lane_width: Option<Spanned<f64>>,
     length: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawPerception {
+    visibility: Option<Spanned<f64>>,
+    noise: Option<bool>,
+    boundary_recognition: Option<bool>,
 }
 
 #[derive(Deserialize, Default)]
@@ -406,6 +444,15 @@ impl<'de> Deserialize<'de> for Speed {
 struct Ctx<'a> {
     text: &'a str,
     file: String,
+    /// Byte offset of the start of every line, so the position of each of thousands of
+    /// vehicles is a binary search, not a scan from the top of the file.
+    line_starts: Vec<usize>,
+}
+
+fn line_starts(text: &str) -> Vec<usize> {
+    std::iter::once(0)
+        .chain(text.match_indices('\n').map(|(i, _)| i + 1))
+        .collect()
 }
 
 type Result<T, E = ScenarioError> = std::result::Result<T, E>;
@@ -423,7 +470,13 @@ impl Ctx<'_> {
     }
 
     fn source_span(&self, span: Range<usize>) -> SourceSpan {
-        let (line, column) = line_col(self.text, span.start);
+        let mut offset = span.start.min(self.text.len());
+        while !self.text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let line = self.line_starts.partition_point(|&s| s <= offset);
+        let start = self.line_starts[line - 1];
+        let column = self.text[start..offset].chars().count() + 1;
         SourceSpan { line, column }
     }
 
@@ -777,6 +830,23 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
         },
     };
 
+    let perception_raw = raw.perception.unwrap_or_default();
+    let perception_default = PerceptionSpec::default();
+    let perception = PerceptionSpec {
+        visibility_m: match &perception_raw.visibility {
+            Some(v) => ctx.positive(
+                v,
+                "`visibility`",
+                "the visibility distance d_v is in metres, e.g. 100.0",
+            )?,
+            None => perception_default.visibility_m,
+        },
+        noise: perception_raw.noise.unwrap_or(perception_default.noise),
+        boundary_recognition: perception_raw
+            .boundary_recognition
+            .unwrap_or(perception_default.boundary_recognition),
+    };
+
     let mut vehicle_types = BTreeMap::from([(DEFAULT_VEHICLE_TYPE.to_owned(), VehicleParams::default())]);
     for (type_name, params) in &raw.vehicle_types {
         if let Some((field, value)) = params.get_ref().first_invalid() {
@@ -987,6 +1057,7 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
         decision_every_steps,
         road,
         record,
+        perception,
         vehicle_types,
         vehicles,
         props,
@@ -1075,51 +1146,76 @@ fn resolve_lane_changes(
 }
 
 fn check_placement(ctx: &Ctx, placed: &[Placed]) -> Result<()> {
+    // Both checks report the first entry in file order that clashes with an earlier one, and
+    // run in O(n log n) so a scenario of ten thousand vehicles validates instantly.
+    let mut first_use: BTreeMap<&str, usize> = BTreeMap::new();
     for (i, b) in placed.iter().enumerate() {
-        for a in &placed[..i] {
-            if a.id.get_ref() == b.id.get_ref() {
-                let (line, _) = line_col(ctx.text, a.id.span().start);
-                return Err(ctx.err(
-                    b.id.span(),
-                    format!(
-                        "duplicate id `{}`: the {} at line {line} already uses it",
-                        b.id.get_ref(),
-                        a.kind
-                    ),
-                    Some("every vehicle and prop needs its own id".into()),
-                ));
+        if let Some(&ai) = first_use.get(b.id.get_ref().as_str()) {
+            let a = &placed[ai];
+            let (line, _) = line_col(ctx.text, a.id.span().start);
+            return Err(ctx.err(
+                b.id.span(),
+                format!(
+                    "duplicate id `{}`: the {} at line {line} already uses it",
+                    b.id.get_ref(),
+                    a.kind
+                ),
+                Some("every vehicle and prop needs its own id".into()),
+            ));
+        }
+        first_use.insert(b.id.get_ref().as_str(), i);
+    }
+    // Overlapping pairs: sort by (lane, x) and look ahead only as far as the longest vehicle
+    // could reach; report the pair whose later entry comes first in the file.
+    let longest = placed.iter().map(|p| p.length_m).fold(0.0, f64::max);
+    let mut order: Vec<usize> = (0..placed.len()).collect();
+    order.sort_by(|&i, &j| {
+        placed[i]
+            .lane
+            .cmp(&placed[j].lane)
+            .then(placed[i].x_m.total_cmp(&placed[j].x_m))
+    });
+    let mut clash: Option<(usize, usize)> = None; // (later, earlier) in file order
+    for (k, &i) in order.iter().enumerate() {
+        for &j in &order[k + 1..] {
+            let (p, q) = (&placed[i], &placed[j]);
+            if q.lane != p.lane || q.x_m - p.x_m >= (p.length_m + longest) / 2.0 {
+                break;
+            }
+            if q.x_m - p.x_m < (p.length_m + q.length_m) / 2.0 {
+                let pair = (i.max(j), i.min(j));
+                if clash.is_none_or(|c| pair < c) {
+                    clash = Some(pair);
+                }
             }
         }
     }
-    for (i, b) in placed.iter().enumerate() {
-        for a in &placed[..i] {
-            let need = (a.length_m + b.length_m) / 2.0;
-            let gap = (a.x_m - b.x_m).abs();
-            if a.lane == b.lane && gap < need {
-                return Err(ctx.err(
-                    b.table.clone(),
-                    format!(
-                        "{} `{}` overlaps {} `{}` in lane {} at t = 0: their centres are {} m apart, \
+    if let Some((bi, ai)) = clash {
+        let (a, b) = (&placed[ai], &placed[bi]);
+        let need = (a.length_m + b.length_m) / 2.0;
+        let gap = (a.x_m - b.x_m).abs();
+        return Err(ctx.err(
+            b.table.clone(),
+            format!(
+                "{} `{}` overlaps {} `{}` in lane {} at t = 0: their centres are {} m apart, \
                          but their lengths ({} m and {} m) need at least {} m",
-                        b.kind,
-                        b.id.get_ref(),
-                        a.kind,
-                        a.id.get_ref(),
-                        b.lane,
-                        num(gap),
-                        num(a.length_m),
-                        num(b.length_m),
-                        num(need)
-                    ),
-                    Some(format!(
-                        "move `{}` to x <= {} or x >= {}, or put it in another lane",
-                        b.id.get_ref(),
-                        num(a.x_m - need),
-                        num(a.x_m + need)
-                    )),
-                ));
-            }
-        }
+                b.kind,
+                b.id.get_ref(),
+                a.kind,
+                a.id.get_ref(),
+                b.lane,
+                num(gap),
+                num(a.length_m),
+                num(b.length_m),
+                num(need)
+            ),
+            Some(format!(
+                "move `{}` to x <= {} or x >= {}, or put it in another lane",
+                b.id.get_ref(),
+                num(a.x_m - need),
+                num(a.x_m + need)
+            )),
+        ));
     }
     Ok(())
 }
@@ -1177,6 +1273,28 @@ mod tests {
     const V1: &str = "id = \"v1\"\nlane = 2\nx = 100.0\nspeed = 20.0\nplugin = \"idm\"";
 
     // --- valid files -------------------------------------------------------------------------
+
+    #[test]
+    fn perception_table_defaults_and_overrides() {
+        let s = Scenario::from_str("duration = 1.0\n", None).unwrap();
+        assert_eq!(s.perception, PerceptionSpec::default());
+        let s = Scenario::from_str(
+            "[perception]\nvisibility = 80.0\nnoise = false\nboundary_recognition = false\n",
+            None,
+        )
+        .unwrap();
+        assert_eq!(
+            s.perception,
+            PerceptionSpec {
+                visibility_m: 80.0,
+                noise: false,
+                boundary_recognition: false
+            }
+        );
+        let e = Scenario::from_str("[perception]\nvisibility = -1.0\n", None).unwrap_err();
+        assert_eq!((e.line, e.column), (2, 14));
+        assert!(e.message.contains("`visibility`"), "{e}");
+    }
 
     #[test]
     fn demo_file_parses_to_the_papers_unit_test_layout() {

@@ -13,7 +13,7 @@
 use crate::clock::Clock;
 use crate::collision::{self, EventCounter, PairEvent, Rect};
 use crate::control::{self, Disposition, LaneChange, LateralGains, LeaderGap, LongitudinalGains};
-use crate::perception::{self, DEFAULT_VISIBILITY_M, LaneIndex};
+use crate::perception::{self, LaneIndex, PerceptionModel};
 use crate::plugin::{self, CreateParams, PluginError, PluginInstance};
 use crate::record::{EventRecord, PairRecord, PluginInfo, RecordError, Recorder, RunInfo};
 use crate::road::Road;
@@ -22,6 +22,8 @@ use crate::schema::event::Kind;
 use crate::vehicle::{VehicleState, integrate};
 use crate::world::{Driver, PluginDriver, PropPath, Vehicle, World};
 use laneplay_abi::ffi::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -139,7 +141,9 @@ pub struct Simulation {
     counter: EventCounter,
     lateral: LateralGains,
     longitudinal: LongitudinalGains,
-    visibility_m: f64,
+    perception: PerceptionModel,
+    /// One perception-noise stream per vehicle (index order), seeded from the run seed.
+    perception_rngs: Vec<ChaCha8Rng>,
     lane_changes: Vec<LaneChangeSummary>,
     max_icol: f64,
     step_max_icol: f64,
@@ -154,6 +158,9 @@ pub fn derive_seed(seed: u64, stream: u64) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
 }
+
+/// Seed streams: plugin instances use 1.., perception noise PERCEPTION_STREAM + vehicle index.
+const PERCEPTION_STREAM: u64 = 1 << 32;
 
 fn spanned_file(s: &Scenario) -> String {
     s.source
@@ -346,7 +353,14 @@ impl Simulation {
             counter: EventCounter::default(),
             lateral: LateralGains::default(),
             longitudinal: LongitudinalGains::default(),
-            visibility_m: DEFAULT_VISIBILITY_M,
+            perception: PerceptionModel {
+                visibility_m: scenario.perception.visibility_m,
+                noise: scenario.perception.noise,
+                boundary_recognition: scenario.perception.boundary_recognition,
+            },
+            perception_rngs: (0..n)
+                .map(|i| ChaCha8Rng::seed_from_u64(derive_seed(seed, PERCEPTION_STREAM + i as u64)))
+                .collect(),
             lane_changes: Vec::new(),
             max_icol: 0.0,
             step_max_icol: 0.0,
@@ -463,7 +477,8 @@ impl Simulation {
             world,
             slots,
             lane_index,
-            visibility_m,
+            perception,
+            perception_rngs,
             events,
             lane_changes,
             ..
@@ -474,13 +489,15 @@ impl Simulation {
             for (k, &vi) in slot.vehicles.iter().enumerate() {
                 let v = &world.vehicles[vi as usize];
                 let obs = &mut slot.observations[k];
-                fill_own_state(obs, v, vi, &world.road, t, *visibility_m);
+                fill_own_state(obs, v, vi, &world.road, t, perception.visibility_m);
                 perception::observe_neighbors(
                     &world.road,
                     lane_index,
                     &world.bodies,
                     vi as usize,
-                    *visibility_m,
+                    v.disposition.q,
+                    perception,
+                    &mut perception_rngs[vi as usize],
                     obs,
                 );
             }
@@ -608,20 +625,7 @@ impl Simulation {
         self.step_max_icol = 0.0;
         for &(a, b) in &self.candidates {
             let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
-            let ra = Rect {
-                x: ba.x,
-                y: ba.y,
-                heading: ba.heading,
-                length: ba.length,
-                width: ba.width,
-            };
-            let rb = Rect {
-                x: bb.x,
-                y: bb.y,
-                heading: bb.heading,
-                length: bb.length,
-                width: bb.width,
-            };
+            let (ra, rb) = (Rect::of(&ba), Rect::of(&bb));
             let idx = collision::collision_index(&ra, &rb);
             let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
             let icol = if contact { 1.0 } else { idx.icol };

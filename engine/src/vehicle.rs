@@ -323,4 +323,7 @@ pub struct Body {
     pub width: f64,
     /// lane containing the centre
     pub lane: u32,
+    /// sin and cos of the heading, computed once per step for every test that needs corners.
+    pub sin_h: f64,
+    pub cos_h: f64,
 }

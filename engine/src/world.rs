@@ -64,6 +64,7 @@ impl Vehicle {
 
     pub fn body(&self) -> Body {
         let (vx, _) = self.state.world_velocity();
+        let (sin_h, cos_h) = self.state.heading.sin_cos();
         Body {
             x: self.state.x,
             y: self.state.y,
@@ -73,6 +74,8 @@ impl Vehicle {
             length: self.params.length_m,
             width: self.params.width_m,
             lane: self.lane,
+            sin_h,
+            cos_h,
         }
     }
 }
