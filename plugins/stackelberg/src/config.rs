@@ -1,0 +1,254 @@
+//! The plugin config: the open parameters of the paper's utilities (eq. 9-11), with the
+//! defaults MODEL.md fixes. Every key is optional; a bad value is an error that names the key.
+
+use serde::Deserialize;
+
+/// How the headway demand α(q) of eq. 9 depends on the disposition q. The paper allows either
+/// (III.C.1): aggressive drivers may demand more open road, or tailgate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AlphaShape {
+    /// α(q) = 0.5 + q: the aggressive driver wants more open road ahead, which makes it
+    /// overtake more (MODEL.md's default).
+    #[default]
+    Increasing,
+    /// α(q) = 1.5 - q: the tailgater, content with a short headway. The mirror image of
+    /// `Increasing` about q = 0.5, so a normal driver (q = 0.5) gets α = 1 either way.
+    Decreasing,
+}
+
+// By hand rather than derived: serde_json reports a non-string for a derived enum as a JSON
+// syntax error that names no key; through a string it is a type error the SDK can pin on
+// `alpha`.
+impl<'de> Deserialize<'de> for AlphaShape {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        match String::deserialize(deserializer)?.as_str() {
+            "increasing" => Ok(AlphaShape::Increasing),
+            "decreasing" => Ok(AlphaShape::Decreasing),
+            other => Err(serde::de::Error::custom(format!(
+                "unknown shape `{other}`: use \"increasing\" (α = 0.5 + q) or \"decreasing\" (α = 1.5 - q)"
+            ))),
+        }
+    }
+}
+
+impl AlphaShape {
+    /// α(q).
+    pub fn alpha(self, q: f64) -> f64 {
+        match self {
+            AlphaShape::Increasing => 0.5 + q,
+            AlphaShape::Decreasing => 1.5 - q,
+        }
+    }
+}
+
+/// The config as the scenario gives it (`config = { ... }` of a `[[vehicle]]`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Visibility distance d_v of eq. 9, m. `None`: each observation's `visibility_m`, the
+    /// range the engine perceived with, so the cap and the perception agree.
+    pub d_v: Option<f64>,
+    /// Shape of α(q) in eq. 9.
+    pub alpha: AlphaShape,
+    /// T(q) = T0 - T1 q, the prediction time of eq. 10, s.
+    #[serde(rename = "T0")]
+    pub t0: f64,
+    /// See `t0`.
+    #[serde(rename = "T1")]
+    pub t1: f64,
+    /// D_suf of eq. 10 as a multiple of the lane-changer's diagonal.
+    pub d_suf_diagonals: f64,
+    /// Lane-change effort: c_lc(q) = (1 - q) c0, in metres of utility (not in the paper;
+    /// 0 is the paper's form).
+    pub c0: f64,
+    /// true: eq. 10 as printed, so a safe gap adds a bonus to a lane change; false: only its
+    /// negative part counts (MODEL.md: the literal form makes drivers weave).
+    pub literal_ul: bool,
+    /// The disposition P1 assumes for P2 and P3, whose q it cannot know.
+    pub assumed_q: f64,
+    /// true (default): a lane change into a lane where a competitor overlaps the player along
+    /// x (bumper gap < 0: the car is beside it) is infeasible, U_l = -∞. false: eq. 10 as
+    /// MODEL.md states it, which charges such a cut-in only its (small) margin deficit. Not in
+    /// the paper or MODEL.md; see README "Deviations".
+    pub occupied_infeasible: bool,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            d_v: None,
+            alpha: AlphaShape::Increasing,
+            t0: 3.0,
+            t1: 2.5,
+            d_suf_diagonals: 1.5,
+            c0: 40.0,
+            literal_ul: false,
+            assumed_q: 0.5,
+            occupied_infeasible: true,
+        }
+    }
+}
+
+impl Config {
+    /// Parse a config JSON object (`""` or `"{}"`: the defaults) and check it.
+    pub fn from_json(json: &str) -> Result<Config, String> {
+        let config: Config = laneplay_abi::CreateContext::new(json).config()?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reject values the model cannot use, naming the key and what it means.
+    pub fn validate(&self) -> Result<(), String> {
+        let bad = |key: &str, rule: &str, meaning: &str, got: f64| {
+            Err(format!(
+                "config key `{key}` must be {rule} ({meaning}), got {got}"
+            ))
+        };
+        match self.d_v {
+            Some(d_v) if !(d_v > 0.0 && d_v.is_finite()) => {
+                return bad(
+                    "d_v",
+                    "a positive number",
+                    "m, the visibility distance; or leave it out",
+                    d_v,
+                );
+            }
+            _ => {}
+        }
+        let non_negative = [
+            ("T0", self.t0, "s, the prediction time T(q) = T0 - T1 q at q = 0"),
+            (
+                "T1",
+                self.t1,
+                "s, how much the prediction time falls from q = 0 to q = 1",
+            ),
+            (
+                "d_suf_diagonals",
+                self.d_suf_diagonals,
+                "D_suf in diagonals of the vehicle",
+            ),
+            (
+                "c0",
+                self.c0,
+                "m of utility, the lane-change effort at q = 0; 0 is the paper's form",
+            ),
+        ];
+        for (key, value, meaning) in non_negative {
+            if !(value >= 0.0 && value.is_finite()) {
+                return bad(key, "a number >= 0", meaning, value);
+            }
+        }
+        // A negative prediction time would turn a closing competitor into a bonus.
+        if self.t1 > self.t0 {
+            return bad(
+                "T1",
+                &format!("at most T0 = {}", self.t0),
+                "so that T(1) = T0 - T1 is not negative",
+                self.t1,
+            );
+        }
+        if !(0.0..=1.0).contains(&self.assumed_q) {
+            return bad(
+                "assumed_q",
+                "in [0, 1]",
+                "the disposition P1 assumes for the followers, 0 cautious .. 1 aggressive",
+                self.assumed_q,
+            );
+        }
+        Ok(())
+    }
+
+    /// T(q) = T0 - T1 q (eq. 10), monotonically decreasing in q as the paper asks.
+    pub fn prediction_time(&self, q: f64) -> f64 {
+        self.t0 - self.t1 * q
+    }
+
+    /// c_lc(q) = (1 - q) c0 (MODEL.md's lane-change effort).
+    pub fn lane_change_cost(&self, q: f64) -> f64 {
+        (1.0 - q) * self.c0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_config_gives_model_md_defaults() {
+        for json in ["", "{}", "null", r#"{"d_v": null}"#] {
+            let c = Config::from_json(json).unwrap();
+            assert_eq!(c, Config::default(), "{json:?}");
+        }
+        let c = Config::default();
+        assert_eq!(c.d_v, None);
+        assert_eq!(c.alpha, AlphaShape::Increasing);
+        assert_eq!((c.t0, c.t1, c.d_suf_diagonals, c.c0), (3.0, 2.5, 1.5, 40.0));
+        assert!(!c.literal_ul);
+        assert_eq!(c.assumed_q, 0.5);
+        assert!(c.occupied_infeasible);
+    }
+
+    #[test]
+    fn every_key_parses() {
+        let c = Config::from_json(
+            r#"{"d_v": 80, "alpha": "decreasing", "T0": 5, "T1": 4, "d_suf_diagonals": 4,
+                "c0": 0, "literal_ul": true, "assumed_q": 0.75, "occupied_infeasible": false}"#,
+        )
+        .unwrap();
+        assert_eq!(c.d_v, Some(80.0));
+        assert_eq!(c.alpha, AlphaShape::Decreasing);
+        assert_eq!((c.t0, c.t1, c.d_suf_diagonals, c.c0), (5.0, 4.0, 4.0, 0.0));
+        assert!(c.literal_ul);
+        assert_eq!(c.assumed_q, 0.75);
+        assert!(!c.occupied_infeasible);
+    }
+
+    #[test]
+    fn alpha_t_and_c_lc_by_disposition() {
+        let c = Config::default();
+        // α increasing: 0.5 + q; decreasing: 1.5 - q. Both give 1 for the normal driver.
+        assert_eq!(AlphaShape::Increasing.alpha(0.0), 0.5);
+        assert_eq!(AlphaShape::Increasing.alpha(1.0), 1.5);
+        assert_eq!(AlphaShape::Decreasing.alpha(0.0), 1.5);
+        assert_eq!(AlphaShape::Decreasing.alpha(1.0), 0.5);
+        assert_eq!(
+            AlphaShape::Decreasing.alpha(0.5),
+            AlphaShape::Increasing.alpha(0.5)
+        );
+        // T(q) = 3 - 2.5 q: 3 s cautious, 1.75 s normal, 0.5 s aggressive.
+        assert_eq!(c.prediction_time(0.0), 3.0);
+        assert_eq!(c.prediction_time(0.5), 1.75);
+        assert_eq!(c.prediction_time(1.0), 0.5);
+        // c_lc(q) = (1 - q) 40: 40, 20, 0.
+        assert_eq!(c.lane_change_cost(0.0), 40.0);
+        assert_eq!(c.lane_change_cost(0.5), 20.0);
+        assert_eq!(c.lane_change_cost(1.0), 0.0);
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let cases = [
+            (r#"{"d_v": 0}"#, "`d_v`"),
+            (r#"{"d_v": -5}"#, "`d_v`"),
+            (r#"{"d_v": "far"}"#, "`d_v`"),
+            (r#"{"alpha": "sideways"}"#, "`alpha`"),
+            (r#"{"alpha": 1.0}"#, "`alpha`"),
+            (r#"{"T0": -1}"#, "`T0`"),
+            (r#"{"T1": -0.5}"#, "`T1`"),
+            (r#"{"T0": 2, "T1": 2.5}"#, "`T1`"),
+            (r#"{"d_suf_diagonals": -1}"#, "`d_suf_diagonals`"),
+            (r#"{"c0": -40}"#, "`c0`"),
+            (r#"{"literal_ul": "yes"}"#, "`literal_ul`"),
+            (r#"{"occupied_infeasible": 1}"#, "`occupied_infeasible`"),
+            (r#"{"assumed_q": 1.5}"#, "`assumed_q`"),
+            (r#"{"assumed_q": -0.1}"#, "`assumed_q`"),
+            (r#"{"t0": 3}"#, "`t0`"),
+            (r#"{"c0": 1,"#, "line 1, column"),
+            ("[1, 2]", "JSON object"),
+        ];
+        for (json, key) in cases {
+            let e = Config::from_json(json).unwrap_err();
+            assert!(e.contains(key), "{json}: {e:?} should mention {key}");
+        }
+    }
+}

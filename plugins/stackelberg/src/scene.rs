@@ -1,0 +1,497 @@
+//! P1's picture of the road at a decision tick, built from its observation: who the players
+//! are, where every perceived vehicle is, and the payoff table of the game they play.
+//!
+//! - P1 is the observing driver. P2 and P3 are the perceived followers in the adjacent lanes
+//!   (slots `LEFT_FOLLOWER`, `RIGHT_FOLLOWER`), P2 the one with the smaller gap (the left one
+//!   on an exact tie). With one of them it is a 2-player game, with none P1 plays alone.
+//! - The other perceived vehicles (the three leaders and the own-lane follower) keep their
+//!   lanes in every joint action; a joint action moves each player one lane or none.
+//! - Gaps: to P1, the perceived `gap_m` of the neighbour slot; between two other vehicles,
+//!   from their `rel_x_m` and lengths. Which of two vehicles is ahead: for P1, the slot (a
+//!   leader slot is ahead); for the others, `rel_x_m` (ties by slot order).
+//! - P1 knows nothing of lanes it cannot see (two lanes away): a follower that moves there
+//!   finds an empty lane. That is all P1 can model, and it is how a driver reasons too.
+
+use laneplay_abi::{
+    LP_NEIGHBOR_SLOTS, LP_SLOT_LEFT_FOLLOWER, LP_SLOT_LEFT_LEADER, LP_SLOT_OWN_FOLLOWER, LP_SLOT_OWN_LEADER,
+    LP_SLOT_RIGHT_FOLLOWER, LP_SLOT_RIGHT_LEADER, LpObservation,
+};
+
+use crate::config::Config;
+use crate::game::{Action, PayoffTable};
+use crate::utility::{Competitor, PlayerModel, Terms, utility};
+
+/// P1 and its six neighbour slots.
+pub const MAX_VEHICLES: usize = 1 + LP_NEIGHBOR_SLOTS;
+
+/// The slot names of the ABI, for traces and errors.
+pub const SLOT_NAMES: [&str; LP_NEIGHBOR_SLOTS] = [
+    "left leader",
+    "left follower",
+    "own leader",
+    "own follower",
+    "right leader",
+    "right follower",
+];
+
+/// A vehicle P1 knows about, in P1's frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Body {
+    /// The neighbour slot it was perceived in; `None` for P1 itself.
+    pub slot: Option<usize>,
+    /// The host's vehicle id.
+    pub vehicle_id: u64,
+    /// Lane now.
+    pub lane: i32,
+    /// Centre minus P1's centre along x, m.
+    pub rel_x: f64,
+    /// Perceived bumper-to-bumper gap to P1, m (0 for P1).
+    pub gap: f64,
+    /// m/s.
+    pub speed: f64,
+    /// m.
+    pub length: f64,
+    /// m.
+    pub width: f64,
+}
+
+impl Body {
+    /// "self" or the slot's name.
+    pub fn slot_name(&self) -> &'static str {
+        self.slot.map_or("self", |s| SLOT_NAMES[s])
+    }
+}
+
+/// One game's setting: bodies `0..players` are P1, P2, P3; the rest are the other perceived
+/// vehicles. `Copy` and fixed-size, so a decision allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scene {
+    /// Lanes on the road.
+    pub lane_count: i32,
+    /// 1, 2 or 3.
+    pub players: usize,
+    /// Bodies in use.
+    pub count: usize,
+    /// P1, P2, P3 (those present), then the others.
+    pub bodies: [Body; MAX_VEHICLES],
+    /// How P1 values each player's outcomes (only `0..players` are set).
+    pub models: [PlayerModel; 3],
+    /// `gap[i][j]`: bumper-to-bumper gap between bodies i and j, m.
+    gap: [[f64; MAX_VEHICLES]; MAX_VEHICLES],
+    /// `ahead[i][j]`: body j is ahead of body i.
+    ahead: [[bool; MAX_VEHICLES]; MAX_VEHICLES],
+    /// `fixed[p][a]`: the nearest (leader, follower) among the non-players in the lane player
+    /// p ends in with action a. They never move, so only the other players are left to check
+    /// per joint action: that keeps a full decision well inside its time budget.
+    fixed: [[Nearest; 3]; 3],
+}
+
+/// Indices of the nearest body ahead and behind.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Nearest {
+    leader: Option<usize>,
+    follower: Option<usize>,
+}
+
+fn is_leader_slot(slot: usize) -> bool {
+    matches!(
+        slot,
+        LP_SLOT_LEFT_LEADER | LP_SLOT_OWN_LEADER | LP_SLOT_RIGHT_LEADER
+    )
+}
+
+impl Scene {
+    /// P1's scene from its observation. Errors (naming the field) on values the model cannot
+    /// use: a disposition outside [0, 1], no usable visibility distance, a lane off the road.
+    pub fn new(config: &Config, obs: &LpObservation) -> Result<Scene, String> {
+        let lane_count = obs.lane_count as i32;
+        if obs.lane < 1 || obs.lane > obs.lane_count {
+            return Err(format!(
+                "the observation's lane {} is not on the road (lanes 1..={})",
+                obs.lane, obs.lane_count
+            ));
+        }
+        let q = obs.disposition_q;
+        if !(0.0..=1.0).contains(&q) {
+            return Err(format!(
+                "the disposition q = {q} is outside [0, 1]; give the vehicle q in [0, 1]"
+            ));
+        }
+        let d_v = config.d_v.unwrap_or(obs.visibility_m);
+        if !(d_v > 0.0 && d_v.is_finite()) {
+            return Err(format!(
+                "the observation's visibility_m is {d_v}, but eq. 9 needs a positive d_v; \
+                 set `d_v` in the plugin config"
+            ));
+        }
+        let present = |slot: usize| obs.neighbors[slot].is_present().then_some(slot);
+        let neighbor = |slot: usize| {
+            let n = &obs.neighbors[slot];
+            Body {
+                slot: Some(slot),
+                vehicle_id: n.vehicle_id,
+                lane: n.lane as i32,
+                rel_x: n.rel_x_m,
+                gap: n.gap_m,
+                speed: n.speed_mps,
+                length: n.length_m,
+                width: n.width_m,
+            }
+        };
+        let mut bodies = [Body::default(); MAX_VEHICLES];
+        bodies[0] = Body {
+            slot: None,
+            vehicle_id: obs.vehicle_id,
+            lane: obs.lane as i32,
+            rel_x: 0.0,
+            gap: 0.0,
+            speed: obs.speed_mps,
+            length: obs.length_m,
+            width: obs.width_m,
+        };
+        let mut count = 1;
+        let followers = match (present(LP_SLOT_LEFT_FOLLOWER), present(LP_SLOT_RIGHT_FOLLOWER)) {
+            (Some(l), Some(r)) if obs.neighbors[r].gap_m < obs.neighbors[l].gap_m => [Some(r), Some(l)],
+            (l, r) => [l.or(r), l.and(r)],
+        };
+        for slot in followers.into_iter().flatten() {
+            bodies[count] = neighbor(slot);
+            count += 1;
+        }
+        let players = count;
+        let others = [
+            LP_SLOT_LEFT_LEADER,
+            LP_SLOT_OWN_LEADER,
+            LP_SLOT_OWN_FOLLOWER,
+            LP_SLOT_RIGHT_LEADER,
+        ];
+        for slot in others.into_iter().filter_map(present) {
+            bodies[count] = neighbor(slot);
+            count += 1;
+        }
+
+        let mut models = [PlayerModel::default(); 3];
+        for (p, model) in models.iter_mut().enumerate().take(players) {
+            let q = if p == 0 { q } else { config.assumed_q };
+            *model = PlayerModel::new(config, q, d_v, bodies[p].length, bodies[p].width);
+        }
+
+        let mut gap = [[0.0; MAX_VEHICLES]; MAX_VEHICLES];
+        let mut ahead = [[false; MAX_VEHICLES]; MAX_VEHICLES];
+        for i in 0..count {
+            for j in 0..count {
+                if i == j {
+                    continue;
+                }
+                let (a, b) = (&bodies[i], &bodies[j]);
+                (gap[i][j], ahead[i][j]) = match (a.slot, b.slot) {
+                    (None, Some(s)) => (b.gap, is_leader_slot(s)),
+                    (Some(s), None) => (a.gap, !is_leader_slot(s)),
+                    (Some(sa), Some(sb)) => (
+                        (b.rel_x - a.rel_x).abs() - (a.length + b.length) / 2.0,
+                        (b.rel_x, sb) > (a.rel_x, sa),
+                    ),
+                    (None, None) => (0.0, false),
+                };
+            }
+        }
+        let mut scene = Scene {
+            lane_count,
+            players,
+            count,
+            bodies,
+            models,
+            gap,
+            ahead,
+            fixed: [[Nearest::default(); 3]; 3],
+        };
+        for p in 0..players {
+            for a in Action::ALL {
+                let lane = bodies[p].lane + a.lane_delta();
+                let mut nearest = Nearest::default();
+                for j in (players..count).filter(|&j| bodies[j].lane == lane) {
+                    scene.consider(p, j, &mut nearest);
+                }
+                scene.fixed[p][a.index()] = nearest;
+            }
+        }
+        Ok(scene)
+    }
+
+    /// Let body j replace i's nearest leader or follower if it is nearer.
+    fn consider(&self, i: usize, j: usize, nearest: &mut Nearest) {
+        let slot = if self.ahead[i][j] {
+            &mut nearest.leader
+        } else {
+            &mut nearest.follower
+        };
+        if slot.is_none_or(|k| self.gap[i][j] < self.gap[i][k]) {
+            *slot = Some(j);
+        }
+    }
+
+    /// The lane each body ends in after `joint` (players move, the others stay). Off the road
+    /// is lane 0 or `lane_count + 1`.
+    pub fn lanes_after(&self, joint: [Action; 3]) -> [i32; MAX_VEHICLES] {
+        let mut lanes = [0; MAX_VEHICLES];
+        for (i, lane) in lanes.iter_mut().enumerate().take(self.count) {
+            let delta = if i < self.players {
+                joint[i].lane_delta()
+            } else {
+                0
+            };
+            *lane = self.bodies[i].lane + delta;
+        }
+        lanes
+    }
+
+    /// Each player's utility (eq. 11) after `joint`, by term; `Terms::default()` (0) for a
+    /// player not in the game. Headways and competitors are those of the joint placement.
+    pub fn utilities(&self, joint: [Action; 3]) -> [Terms; 3] {
+        let lanes = self.lanes_after(joint);
+        let mut out = [Terms::default(); 3];
+        for (i, terms) in out.iter_mut().enumerate().take(self.players) {
+            let lane = lanes[i];
+            if lane < 1 || lane > self.lane_count {
+                *terms = Terms::OFF_ROAD;
+                continue;
+            }
+            let mut nearest = self.fixed[i][joint[i].index()];
+            for (j, &lane_j) in lanes.iter().enumerate().take(self.players) {
+                if j != i && lane_j == lane {
+                    self.consider(i, j, &mut nearest);
+                }
+            }
+            // A lane change takes seconds, so a car beside the player in the target lane *now*
+            // blocks it whatever that car plans to do: without this the leader of the game can
+            // "count on" a car alongside swapping lanes with it, and the two cross paths.
+            let beside_now = joint[i] != Action::S
+                && self.models[i].occupied_infeasible
+                && (0..self.count).any(|j| j != i && self.bodies[j].lane == lane && self.gap[i][j] < 0.0);
+            if beside_now {
+                *terms = Terms {
+                    headway: 0.0,
+                    lane_change: f64::NEG_INFINITY,
+                    effort: self.models[i].lane_change_cost,
+                };
+                continue;
+            }
+            let competitor = |j: usize| Competitor {
+                gap: self.gap[i][j],
+                speed: self.bodies[j].speed,
+            };
+            *terms = utility(
+                &self.models[i],
+                self.bodies[i].speed,
+                joint[i] != Action::S,
+                nearest.leader.map(competitor),
+                nearest.follower.map(competitor),
+            );
+        }
+        out
+    }
+
+    /// The game's payoff table: every joint action's (U1, U2, U3).
+    pub fn payoff_table(&self) -> PayoffTable {
+        let mut table = PayoffTable::new(self.players);
+        let (s2, s3) = (table.actions_of(1), table.actions_of(2));
+        for a1 in Action::ALL {
+            for a2 in s2.iter() {
+                for a3 in s3.iter() {
+                    let joint = [a1, a2, a3];
+                    table.set(joint, self.utilities(joint).map(|t| t.total()));
+                }
+            }
+        }
+        table
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::game::solve;
+    use Action::{L, R, S};
+    use laneplay_abi::{LP_NEIGHBOR_PRESENT, LpNeighbor};
+
+    /// A 3 m × 4 m car (diagonal 5 m, D_suf 7.5 m) at 25 m/s in lane 2 of 3.
+    fn observation(q: f64) -> LpObservation {
+        LpObservation {
+            vehicle_id: 1,
+            lane: 2,
+            target_lane: 2,
+            lane_count: 3,
+            speed_mps: 25.0,
+            desired_speed_mps: 25.0,
+            length_m: 3.0,
+            width_m: 4.0,
+            disposition_q: q,
+            visibility_m: 100.0,
+            ..Default::default()
+        }
+    }
+
+    /// A 3 m × 4 m neighbour at `rel_x` (centre to centre) in `slot`.
+    fn put(obs: &mut LpObservation, slot: usize, id: u64, rel_x: f64, speed: f64) {
+        let lane = match slot {
+            LP_SLOT_LEFT_LEADER | LP_SLOT_LEFT_FOLLOWER => obs.lane - 1,
+            LP_SLOT_OWN_LEADER | LP_SLOT_OWN_FOLLOWER => obs.lane,
+            _ => obs.lane + 1,
+        };
+        obs.neighbors[slot] = LpNeighbor {
+            flags: LP_NEIGHBOR_PRESENT,
+            lane,
+            vehicle_id: id,
+            gap_m: rel_x.abs() - 3.0,
+            rel_x_m: rel_x,
+            speed_mps: speed,
+            length_m: 3.0,
+            width_m: 4.0,
+            ..Default::default()
+        };
+    }
+
+    #[test]
+    fn players_are_the_adjacent_followers_nearer_first() {
+        let mut o = observation(0.5);
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!((scene.players, scene.count), (1, 1));
+        put(&mut o, LP_SLOT_LEFT_FOLLOWER, 11, -40.0, 25.0);
+        put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 12, -20.0, 25.0);
+        put(&mut o, LP_SLOT_OWN_FOLLOWER, 13, -10.0, 25.0);
+        put(&mut o, LP_SLOT_OWN_LEADER, 14, 30.0, 25.0);
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!((scene.players, scene.count), (3, 5));
+        let ids: Vec<u64> = scene.bodies[..5].iter().map(|b| b.vehicle_id).collect();
+        assert_eq!(
+            ids,
+            [1, 12, 11, 14, 13],
+            "P1, the nearer right follower, the left one, others"
+        );
+        // P2 and P3 are modelled with assumed_q = 0.5, P1 with its own q.
+        let scene = Scene::new(&Config::default(), &observation(0.0)).unwrap();
+        assert_eq!(scene.models[0].q, 0.0);
+        let o0 = {
+            let mut o0 = o;
+            o0.disposition_q = 0.0;
+            o0
+        };
+        let scene = Scene::new(&Config::default(), &o0).unwrap();
+        assert_eq!(scene.models.map(|m| m.q), [0.0, 0.5, 0.5]);
+    }
+
+    #[test]
+    fn joint_placement_recomputes_headways_and_competitors() {
+        // P1 in lane 2 at 25 m/s; own leader 33 m ahead (gap 30); right follower P2 23 m
+        // behind (gap 20) at 30 m/s; right leader 63 m ahead (gap 60) at 25 m/s.
+        let mut o = observation(0.5);
+        put(&mut o, LP_SLOT_OWN_LEADER, 2, 33.0, 25.0);
+        put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -23.0, 30.0);
+        put(&mut o, LP_SLOT_RIGHT_LEADER, 4, 63.0, 25.0);
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!(scene.players, 2);
+
+        // (S, S): P1 behind its leader, U1 = 30. P2 behind the right leader: its gap is
+        // 63 + 23 - 3 = 83 m (from rel_x), U2 = 83.
+        let [u1, u2, _] = scene.utilities([S, S, S]);
+        assert_eq!((u1.total(), u2.total()), (30.0, 83.0));
+
+        // (R, S): P1 in lane 3 between P2 and the right leader. U_h = 60; follower margin
+        // 20 - (30 - 25) 1.75 - 7.5 = 3.75 -> 0; leader margin 60 - 0 - 7.5 > 0 -> 0;
+        // U1 = 60 - 20 = 40. P2 now has P1 ahead at its gap 20: U2 = 20.
+        let [u1, u2, _] = scene.utilities([R, S, S]);
+        assert_eq!(
+            u1,
+            Terms {
+                headway: 60.0,
+                lane_change: 0.0,
+                effort: 20.0
+            }
+        );
+        assert_eq!(u2.total(), 20.0);
+
+        // (R, L): P2 swaps into lane 2 behind P1's old leader: gap 33 + 23 - 3 = 53; its
+        // margin to that leader 53 - (30 - 25) 1.75 - 7.5 > 0 -> 0; U2 = 53 - 20 = 33. P1
+        // has no follower in lane 3 any more: still 40.
+        let [u1, u2, _] = scene.utilities([R, L, S]);
+        assert_eq!((u1.total(), u2.total()), (40.0, 33.0));
+
+        // (S, L): P2 cuts in behind P1, whose own gap 20 is its headway; its leader margin
+        // 20 - (30 - 25) 1.75 - 7.5 = 3.75 -> 0: U2 = 20 - 20 = 0.
+        assert_eq!(scene.utilities([S, L, S])[1].total(), 0.0);
+
+        // P2 going R (lane 4) and P1 going L then R are checked: lane 4 is off a 3-lane road.
+        assert_eq!(scene.utilities([S, R, S])[1], Terms::OFF_ROAD);
+        // P1's L into lane 1: nothing known there, U1 = d_v - c_lc = 100 - 20 = 80.
+        assert_eq!(scene.utilities([L, S, S])[0].total(), 80.0);
+
+        let table = scene.payoff_table();
+        assert_eq!(table.get([R, S, S]), [40.0, 20.0, 0.0]);
+        assert_eq!(table.get([S, R, S])[1], f64::NEG_INFINITY);
+        // P1 goes to the empty lane 1: 80 beats lane 3 (40) and staying (30).
+        assert_eq!(solve(&table).chosen, [L, S, S]);
+    }
+
+    /// The normal/normal crash: P1 (V2) in lane 2 and P2 (V1) beside it in lane 3 (gap
+    /// -4.37 m). Swapping lanes puts neither in the other's way *after* the move, but the two
+    /// would cross paths during it, so a change into the lane of a car beside you is -∞ now,
+    /// for both of them, whatever the other does. With `occupied_infeasible = false` the swap
+    /// is scored as MODEL.md's eq. 10 alone scores it.
+    #[test]
+    fn a_car_beside_you_now_blocks_the_lane_whatever_it_plans() {
+        let mut o = observation(0.5);
+        put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -0.1, 27.7);
+        o.neighbors[LP_SLOT_RIGHT_FOLLOWER].gap_m = -2.9;
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!(scene.players, 2);
+        for p2 in [L, S] {
+            let [u1, u2, _] = scene.utilities([R, p2, S]);
+            assert_eq!(u1.total(), f64::NEG_INFINITY, "P1 R with P2 {p2:?}");
+            if p2 == L {
+                assert_eq!(u2.total(), f64::NEG_INFINITY, "P2 L into P1's lane");
+            }
+        }
+        assert!(scene.utilities([S, S, S])[0].total().is_finite());
+        let literal = Config {
+            occupied_infeasible: false,
+            ..Config::default()
+        };
+        let scene = Scene::new(&literal, &o).unwrap();
+        // The literal form scores the swap as if the lanes were free: d_v - c_lc = 80.
+        assert_eq!(scene.utilities([R, L, S])[0].total(), 80.0);
+    }
+
+    #[test]
+    fn a_follower_moving_two_lanes_away_finds_an_empty_lane() {
+        // 4 lanes, P1 in lane 2, its right follower P2 in lane 3 may go R to lane 4, which P1
+        // cannot see: P2 finds d_v of open road there.
+        let mut o = observation(0.5);
+        o.lane_count = 4;
+        put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -23.0, 30.0);
+        put(&mut o, LP_SLOT_RIGHT_LEADER, 4, 13.0, 25.0);
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!(scene.utilities([S, R, S])[1].total(), 100.0 - 20.0);
+    }
+
+    #[test]
+    fn bad_observations_are_errors() {
+        let mut o = observation(1.5);
+        assert!(
+            Scene::new(&Config::default(), &o)
+                .unwrap_err()
+                .contains("q = 1.5")
+        );
+        o.disposition_q = 0.5;
+        o.visibility_m = 0.0;
+        let e = Scene::new(&Config::default(), &o).unwrap_err();
+        assert!(e.contains("visibility_m") && e.contains("`d_v`"), "{e}");
+        // ... unless the config gives d_v.
+        let config = Config {
+            d_v: Some(80.0),
+            ..Config::default()
+        };
+        assert_eq!(Scene::new(&config, &o).unwrap().models[0].d_v, 80.0);
+        o.lane = 4;
+        assert!(Scene::new(&config, &o).unwrap_err().contains("lane 4"));
+    }
+}
