@@ -1,5 +1,5 @@
-//! `laneplay bench`: throughput of the whole step pipeline on a long 3-lane road of IDM
-//! drivers, with logging off and with every step logged. A benchmark, not a test: it prints
+//! `laneplay bench`: throughput of the whole step pipeline on a long 3-lane road of IDM (or
+//! `--plugin`) drivers, with logging off and with every step logged. A benchmark, not a test: it prints
 //! figures (vehicle-steps per second, log MB per second) for README, and asserts nothing.
 
 use crate::record::{RecordOptions, Recorder};
@@ -13,6 +13,12 @@ use std::time::Instant;
 /// equilibrium gap of 39.5 m at 25 m/s, so the road starts in steady traffic), with desired
 /// speeds in a fixed 24-30 m/s pattern so drivers interact.
 pub fn scenario_text(n: usize, seconds: f64) -> String {
+    scenario_text_with(n, seconds, "idm")
+}
+
+/// The same road driven by `plugin`, with dispositions cycling through 0, 0.25 .. 1 so a
+/// game-theoretic model meets every kind of driver.
+pub fn scenario_text_with(n: usize, seconds: f64, plugin: &str) -> String {
     let per_lane = n.div_ceil(3);
     let length = per_lane as f64 * 50.0 + 100.0 + seconds * 40.0;
     let mut s = String::new();
@@ -24,9 +30,10 @@ pub fn scenario_text(n: usize, seconds: f64) -> String {
         let lane = i % 3 + 1;
         let x = 50.0 + (i / 3) as f64 * 50.0;
         let desired = 24.0 + (i * 7 % 13) as f64 * 0.5;
+        let q = (i % 5) as f64 * 0.25;
         let _ = writeln!(
             s,
-            "[[vehicle]]\nid = \"v{i}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\ndesired_speed = {desired}\nplugin = \"idm\"\n"
+            "[[vehicle]]\nid = \"v{i}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\ndesired_speed = {desired}\nq = {q}\nplugin = \"{plugin}\"\n"
         );
     }
     s
@@ -43,8 +50,8 @@ pub struct BenchRow {
 }
 
 /// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
-pub fn run_size(n: usize, seconds: f64, dir: &Path) -> Result<BenchRow, String> {
-    let text = scenario_text(n, seconds);
+pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow, String> {
+    let text = scenario_text_with(n, seconds, plugin);
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
     let opts = SimOptions::default();
     let e = |e: SimError| e.to_string();

@@ -60,6 +60,9 @@ enum Command {
         /// Folder for the temporary logs (default: the system temp folder).
         #[arg(long)]
         dir: Option<PathBuf>,
+        /// The plugin that drives every vehicle (a bundled name or a path).
+        #[arg(long, default_value = "idm")]
+        plugin: String,
     },
     /// Draw a log as the paper's Figures 7-10: lateral position, speed and I_col against time.
     Plot {
@@ -197,12 +200,17 @@ fn execute(command: Command) -> Result<(), String> {
             print!("{}", o.render());
             Ok(())
         }
-        Command::Bench { sizes, seconds, dir } => {
+        Command::Bench {
+            sizes,
+            seconds,
+            dir,
+            plugin,
+        } => {
             let dir = dir.unwrap_or_else(std::env::temp_dir);
             let mut rows = Vec::new();
             for n in sizes {
-                eprintln!("bench: {n} vehicles, {seconds} s ...");
-                rows.push(laneplay::bench::run_size(n, seconds, &dir)?);
+                eprintln!("bench: {n} {plugin} vehicles, {seconds} s ...");
+                rows.push(laneplay::bench::run_size(n, seconds, &plugin, &dir)?);
             }
             print!("{}", laneplay::bench::render(&rows));
             Ok(())
