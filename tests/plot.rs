@@ -187,7 +187,7 @@ fn bad_inputs_get_one_message_and_exit_1() {
         &["plot", "demo.mcap", "-o", "fig.png", "--vehicles", "v1,v9"],
         &[
             "`v9` is not in the log",
-            "v1, v2, p1 (prop), p2 (prop), p3 (prop)",
+            "v1, v2, a1, c1, i1, i2, p1 (prop), p2 (prop), p3 (prop)",
         ],
     );
 

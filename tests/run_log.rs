@@ -17,7 +17,7 @@ fn demo_run_writes_a_complete_log() {
     assert!(out.status.success(), "run failed: {}", stderr(&out));
     let text = stdout(&out);
     for needle in [
-        "vehicles      5",
+        "vehicles      9",
         "steps         2000",
         "crashes",
         "near crashes",
@@ -29,11 +29,24 @@ fn demo_run_writes_a_complete_log() {
 
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["vehicles"], 5);
+    assert_eq!(summary["vehicles"], 9);
     assert_eq!(summary["steps"], 2000);
+    // The mixed demo: v1 (Stackelberg, normal) opens with the paper's 2 -> 3; IDM never changes.
+    let changes = summary["lane_changes"].as_array().unwrap();
+    let first = &changes[0];
+    assert_eq!(
+        (
+            first["vehicle"].as_str(),
+            first["from"].as_u64(),
+            first["to"].as_u64()
+        ),
+        (Some("v1"), Some(2), Some(3))
+    );
     assert!(
-        summary["lane_changes"].as_array().unwrap().is_empty(),
-        "IDM never changes lane"
+        changes
+            .iter()
+            .all(|c| !c["vehicle"].as_str().unwrap_or("").starts_with('i')),
+        "IDM drivers keep their lanes: {changes:?}"
     );
     assert!(summary["crashes"].as_u64().is_some() && summary["near_crashes"].as_u64().is_some());
     assert!(summary["max_icol"].as_f64().unwrap() > 0.0);
@@ -63,6 +76,7 @@ fn demo_run_writes_a_complete_log() {
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
     let mut last_vehicles = None;
     let mut events: Vec<pb::Event> = Vec::new();
+    let mut game_ticks = 0;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let topic = m.channel.topic.as_str();
@@ -75,7 +89,7 @@ fn demo_run_writes_a_complete_log() {
             }
             "foxglove.FrameTransforms" => {
                 let tf = foxglove::messages::FrameTransforms::decode(data).unwrap();
-                assert_eq!(tf.transforms.len(), 5);
+                assert_eq!(tf.transforms.len(), 9);
             }
             "foxglove.Log" => {
                 foxglove::messages::Log::decode(data).unwrap();
@@ -83,12 +97,26 @@ fn demo_run_writes_a_complete_log() {
             "laneplay.VehicleStates" => last_vehicles = Some(pb::VehicleStates::decode(data).unwrap()),
             "laneplay.DecisionTick" => {
                 let d = pb::DecisionTick::decode(data).unwrap();
-                assert_eq!(d.decisions.len(), 2, "v1 and v2 decide every tick");
+                assert_eq!(
+                    d.decisions.len(),
+                    6,
+                    "the six plugin-driven vehicles decide every tick"
+                );
             }
             "laneplay.CollisionPairs" => {
                 pb::CollisionPairs::decode(data).unwrap();
             }
             "laneplay.Event" => events.push(pb::Event::decode(data).unwrap()),
+            "laneplay.stackelberg.GameTick" => {
+                // Decoded from the schema in the file alone: the payoff tables are readable by
+                // any protobuf reader (the Python check does the same in CI).
+                let fds = <prost_types::FileDescriptorSet as Message>::decode(
+                    &m.channel.schema.as_ref().unwrap().data[..],
+                )
+                .unwrap();
+                assert!(fds.file.iter().any(|f| f.package() == "laneplay.stackelberg"));
+                game_ticks += 1;
+            }
             other => panic!("unexpected schema {other} on {topic}"),
         }
         assert_eq!(m.log_time, m.publish_time);
@@ -107,21 +135,39 @@ fn demo_run_writes_a_complete_log() {
         counts["/scene"], 21,
         "entities are frame-locked and republished once a second"
     );
-    assert_eq!(counts["/log"], 2, "run start and run end");
-    assert_eq!(counts["/laneplay/decisions"], 200);
+    assert_eq!(
+        counts["/log"], counts["/laneplay/events"],
+        "every event also as a sentence"
+    );
+    assert_eq!(
+        counts["/laneplay/decisions"], 200,
+        "one message per decision tick"
+    );
+    assert_eq!(
+        game_ticks, 200,
+        "one /game message per tick from the Stackelberg instance"
+    );
     assert_eq!(counts["/road"], 21);
     assert_eq!(stats.message_end_time, 20_000_000_000);
-    assert_eq!(events.len(), 2);
+    assert!(
+        events.len() >= 4,
+        "run start/end and v1's lane change start/end: {events:?}"
+    );
     assert!(
         events[0]
             .text
-            .contains("run started: scenario demo, seed 1, 5 vehicles"),
+            .contains("run started: scenario demo, seed 1, 9 vehicles"),
         "{:?}",
         events[0]
     );
-    assert!(events[1].text.contains("run ended at 20.00 s"), "{:?}", events[1]);
+    let last_event = events.last().unwrap();
+    assert!(last_event.text.contains("run ended at 20.00 s"), "{last_event:?}");
+    assert!(
+        events.iter().any(|e| e.text == "v1: lane change 2 -> 3 started"),
+        "{events:?}"
+    );
     let last = last_vehicles.unwrap();
-    assert_eq!(last.vehicles.len(), 5);
+    assert_eq!(last.vehicles.len(), 9);
     assert_eq!(last.step, 2000);
     let v2 = last.vehicles.iter().find(|v| v.id == "v2").unwrap();
     assert!(
@@ -140,9 +186,15 @@ fn demo_run_writes_a_complete_log() {
     assert_eq!(run["seed"], "1");
     assert_eq!(run["scenario"], "demo");
     assert!(run.contains_key("engine_version"));
-    let p0 = &meta["laneplay.plugin.0"];
-    assert_eq!(p0["id"], "org.laneplay.idm");
-    assert_eq!(p0["sha256"].len(), 64);
+    let ids: Vec<&str> = (0..2)
+        .map(|i| meta[&format!("laneplay.plugin.{i}")]["id"].as_str())
+        .collect();
+    assert_eq!(
+        ids,
+        ["org.laneplay.stackelberg", "org.laneplay.idm"],
+        "in order of first use"
+    );
+    assert_eq!(meta["laneplay.plugin.0"]["sha256"].len(), 64);
     assert_eq!(s.attachment_indexes.len(), 1);
     let att = mcap::read::attachment(&bytes, &s.attachment_indexes[0]).unwrap();
     assert_eq!(&att.data[..], laneplay::DEMO_SCENARIO.as_bytes());

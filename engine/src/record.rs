@@ -125,6 +125,7 @@ pub struct Recorder {
     states: pb::VehicleStates,
     transforms: fg::FrameTransforms,
     collision: pb::CollisionPairs,
+    pending_decisions: Vec<pb::Decision>,
     spare_pairs: Vec<pb::CollisionPair>,
     scene: fg::SceneUpdate,
     road_msg: fg::SceneUpdate,
@@ -526,6 +527,7 @@ impl Recorder {
                     .collect(),
             },
             collision: pb::CollisionPairs::default(),
+            pending_decisions: Vec::new(),
             spare_pairs: Vec::new(),
             scene: scene_msg,
             road_msg: road_scene(&world.road),
@@ -656,69 +658,80 @@ impl Recorder {
         }
     }
 
-    /// Record one decision tick: each decision with the observation it answered.
-    pub fn record_decisions(
+    /// Add one plugin instance's decisions of this tick, each with the observation it answered,
+    /// to the tick's message (written by `finish_decisions`, one message per tick).
+    pub fn add_decisions(
         &mut self,
-        step: u64,
         world: &World,
         vehicle_of: &[u32],
         observations: &[LpObservation],
         decisions: &[LpDecision],
-    ) -> Result<(), RecordError> {
+    ) {
+        let ids = &self.ids;
+        self.pending_decisions
+            .extend(
+                vehicle_of
+                    .iter()
+                    .zip(observations.iter().zip(decisions))
+                    .map(|(&vi, (o, d))| {
+                        let v = &world.vehicles[vi as usize];
+                        pb::Decision {
+                            vehicle: v.id.clone(),
+                            plugin: v.label.clone(),
+                            target_lane: d.target_lane,
+                            long_mode: if d.long_mode == LP_LONG_SPEED {
+                                pb::decision::LongMode::Speed as i32
+                            } else {
+                                pb::decision::LongMode::Accel as i32
+                            },
+                            long_value: d.long_value,
+                            lane_change_duration: d.lane_change_duration_s,
+                            observation: Some(pb::Observation {
+                                lane: o.lane,
+                                target_lane: o.target_lane,
+                                lane_change_active: o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0,
+                                x: o.x_m,
+                                y: o.y_m,
+                                heading: o.heading_rad,
+                                speed: o.speed_mps,
+                                accel: o.accel_mps2,
+                                q: o.disposition_q,
+                                desired_speed: o.desired_speed_mps,
+                                visibility: o.visibility_m,
+                                neighbors: o
+                                    .neighbors
+                                    .iter()
+                                    .enumerate()
+                                    .filter(|(_, n)| n.is_present())
+                                    .map(|(slot, n)| pb::Neighbor {
+                                        slot: slot as i32,
+                                        vehicle: ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
+                                        lane: n.lane,
+                                        gap: n.gap_m,
+                                        rel_x: n.rel_x_m,
+                                        rel_y: n.rel_y_m,
+                                        speed: n.speed_mps,
+                                        accel: n.accel_mps2,
+                                    })
+                                    .collect(),
+                            }),
+                        }
+                    }),
+            );
+    }
+
+    /// Write the decision tick gathered by `add_decisions`.
+    pub fn finish_decisions(&mut self, step: u64) -> Result<(), RecordError> {
         let ns = step_to_ns(step, self.dt_s);
         let msg = pb::DecisionTick {
             t: ns as f64 * 1e-9,
             step,
-            decisions: vehicle_of
-                .iter()
-                .zip(observations.iter().zip(decisions))
-                .map(|(&vi, (o, d))| {
-                    let v = &world.vehicles[vi as usize];
-                    pb::Decision {
-                        vehicle: v.id.clone(),
-                        plugin: v.label.clone(),
-                        target_lane: d.target_lane,
-                        long_mode: if d.long_mode == LP_LONG_SPEED {
-                            pb::decision::LongMode::Speed as i32
-                        } else {
-                            pb::decision::LongMode::Accel as i32
-                        },
-                        long_value: d.long_value,
-                        lane_change_duration: d.lane_change_duration_s,
-                        observation: Some(pb::Observation {
-                            lane: o.lane,
-                            target_lane: o.target_lane,
-                            lane_change_active: o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0,
-                            x: o.x_m,
-                            y: o.y_m,
-                            heading: o.heading_rad,
-                            speed: o.speed_mps,
-                            accel: o.accel_mps2,
-                            q: o.disposition_q,
-                            desired_speed: o.desired_speed_mps,
-                            visibility: o.visibility_m,
-                            neighbors: o
-                                .neighbors
-                                .iter()
-                                .enumerate()
-                                .filter(|(_, n)| n.is_present())
-                                .map(|(slot, n)| pb::Neighbor {
-                                    slot: slot as i32,
-                                    vehicle: self.ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
-                                    lane: n.lane,
-                                    gap: n.gap_m,
-                                    rel_x: n.rel_x_m,
-                                    rel_y: n.rel_y_m,
-                                    speed: n.speed_mps,
-                                    accel: n.accel_mps2,
-                                })
-                                .collect(),
-                        }),
-                    }
-                })
-                .collect(),
+            decisions: std::mem::take(&mut self.pending_decisions),
         };
-        self.write(self.channels.decisions, ns, &msg)
+        let r = self.write(self.channels.decisions, ns, &msg);
+        self.pending_decisions = msg.decisions;
+        self.pending_decisions.clear();
+        r
     }
 
     /// Record the trace messages a plugin emitted at decision tick `step`, on its trace topic.

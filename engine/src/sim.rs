@@ -524,9 +524,12 @@ impl Simulation {
                 apply_decision(v, vi, obs, d, &road, t, step, events, lane_changes);
             }
             if let Some(r) = recorder.as_deref_mut() {
-                r.record_decisions(step, world, &slot.vehicles, &slot.observations, &slot.decisions)?;
+                r.add_decisions(world, &slot.vehicles, &slot.observations, &slot.decisions);
                 r.record_traces(step, &plugin.id, slot.instance.traces().messages())?;
             }
+        }
+        if let Some(r) = recorder {
+            r.finish_decisions(step)?;
         }
         Ok(())
     }
