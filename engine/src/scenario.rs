@@ -1297,7 +1297,7 @@ mod tests {
     }
 
     #[test]
-    fn demo_file_parses_to_the_papers_unit_test_layout() {
+    fn demo_file_parses_to_the_mixed_unit_test_layout() {
         let text = include_str!("../../scenarios/demo.toml");
         let s = parse(text);
         assert_eq!(s.name, "demo");
@@ -1317,15 +1317,34 @@ mod tests {
             .iter()
             .map(|v| (v.id.as_str(), v.lane, v.x_m))
             .collect();
-        assert_eq!(v, [("v1", 2, 100.0), ("v2", 3, 50.0)]);
+        assert_eq!(
+            v,
+            [
+                ("v1", 2, 100.0),
+                ("v2", 3, 50.0),
+                ("a1", 1, 0.0),
+                ("c1", 3, 0.0),
+                ("i1", 1, 55.0),
+                ("i2", 2, 30.0)
+            ]
+        );
         assert!((s.vehicles[0].speed_mps - 100.0 * KMH).abs() < 1e-12);
         assert!((s.vehicles[1].speed_mps - 130.0 * KMH).abs() < 1e-12);
+        let drivers: Vec<_> = s.vehicles.iter().map(|v| (v.plugin.as_str(), v.q)).collect();
+        assert_eq!(
+            drivers,
+            [
+                ("stackelberg", 0.5),
+                ("stackelberg", 0.5),
+                ("stackelberg", 1.0),
+                ("stackelberg", 0.0),
+                ("idm", 0.5),
+                ("idm", 0.5)
+            ]
+        );
+        assert_eq!(s.vehicles[5].config_json, r#"{"T":1.2}"#);
         for v in &s.vehicles {
             assert_eq!(v.desired_speed_mps, v.speed_mps);
-            assert_eq!(
-                (v.q, v.plugin.as_str(), v.config_json.as_str()),
-                (0.5, "idm", "{}")
-            );
             assert_eq!(v.params, VehicleParams::default());
         }
         let p: Vec<_> = s.props.iter().map(|p| (p.id.as_str(), p.lane, p.x_m)).collect();
