@@ -138,7 +138,10 @@ pub fn intersects(a: &Rect, b: &Rect) -> bool {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PairEvent {
     NearCrash,
-    Crash,
+    /// `was_near_crash`: the episode had been counted as a near crash, which it no longer is.
+    Crash {
+        was_near_crash: bool,
+    },
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -175,7 +178,9 @@ impl EventCounter {
             if ep.near_counted {
                 self.near_crashes -= 1;
             }
-            return Some(PairEvent::Crash);
+            return Some(PairEvent::Crash {
+                was_near_crash: ep.near_counted,
+            });
         }
         if !ep.near_counted && !ep.crash_counted {
             ep.near_counted = true;
@@ -281,7 +286,10 @@ mod tests {
         assert_eq!(c.update(0, 1, 0.3, false), None); // re-armed
         assert_eq!(c.update(1, 0, 0.55, false), Some(PairEvent::NearCrash));
         assert_eq!((c.crashes, c.near_crashes), (0, 2));
-        assert_eq!(c.update(0, 1, 1.0, true), Some(PairEvent::Crash));
+        assert_eq!(
+            c.update(0, 1, 1.0, true),
+            Some(PairEvent::Crash { was_near_crash: true })
+        );
         assert_eq!(c.update(0, 1, 1.0, true), None);
         // The second episode became a crash, so it is no longer a near crash.
         assert_eq!((c.crashes, c.near_crashes), (1, 1));

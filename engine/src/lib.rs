@@ -21,6 +21,7 @@ pub mod clock;
 pub mod collision;
 pub mod control;
 pub mod inspect;
+pub mod metrics;
 pub mod perception;
 pub mod plot;
 pub mod plugin;

@@ -25,6 +25,7 @@
 //! [record]
 //! viewer_every = 1           # physics steps between viewer messages, default 1
 //! icol_threshold = 0.01      # log collision-index pairs above this, default 0.01, in [0, 1]
+//! track_pairs = [["v1", "v2"]] # the summary reports these pairs' peak I_col
 //!
 //! [perception]               # what drivers see (MODEL.md, Perception)
 //! visibility = 100.0         # d_v, m, default 100
@@ -162,12 +163,14 @@ impl Default for PerceptionSpec {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RecordSpec {
     /// Physics steps between viewer-topic messages (scene/road); 1 = every step.
     pub viewer_every: u32,
     /// Collision-index pairs above this are logged.
     pub icol_log_threshold: f64,
+    /// Pairs of vehicle ids whose peak I_col the run summary reports (`pair_peak_icol`).
+    pub track_pairs: Vec<(String, String)>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -368,6 +371,7 @@ struct RawPerception {
 struct RawRecord {
     viewer_every: Option<Spanned<i64>>,
     icol_threshold: Option<Spanned<f64>>,
+    track_pairs: Option<Vec<Spanned<(String, String)>>>,
 }
 
 #[derive(Deserialize)]
@@ -828,7 +832,9 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
             }
             None => DEFAULT_ICOL_LOG_THRESHOLD,
         },
+        track_pairs: Vec::new(),
     };
+    let track_pairs_raw = record_raw.track_pairs.clone().unwrap_or_default();
 
     let perception_raw = raw.perception.unwrap_or_default();
     let perception_default = PerceptionSpec::default();
@@ -1046,6 +1052,27 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
         .collect();
     placed.sort_by_key(|p| p.table.start);
     check_placement(ctx, &placed)?;
+    let mut record = record;
+    for pair in &track_pairs_raw {
+        let (a, b) = pair.get_ref();
+        for id in [a, b] {
+            if !placed.iter().any(|p| p.id.get_ref() == id) {
+                return Err(ctx.err(
+                    pair.span(),
+                    format!("`track_pairs` names `{id}`, which is no vehicle or prop of this scenario"),
+                    Some("write pairs of ids from the [[vehicle]] and [[prop]] tables, e.g. [[\"v1\", \"v2\"]]".into()),
+                ));
+            }
+        }
+        if a == b {
+            return Err(ctx.err(
+                pair.span(),
+                format!("`track_pairs` pairs `{a}` with itself"),
+                None,
+            ));
+        }
+        record.track_pairs.push((a.clone(), b.clone()));
+    }
 
     Ok(Scenario {
         name,

@@ -13,6 +13,7 @@
 use crate::clock::Clock;
 use crate::collision::{self, EventCounter, PairEvent, Rect};
 use crate::control::{self, Disposition, LaneChange, LateralGains, LeaderGap, LongitudinalGains};
+use crate::metrics::{self, PluginStats, VehicleRow};
 use crate::perception::{self, LaneIndex, PerceptionModel};
 use crate::plugin::{self, CreateParams, PluginError, PluginInstance};
 use crate::record::{EventRecord, PairRecord, PluginInfo, RecordError, Recorder, RunInfo};
@@ -106,6 +107,14 @@ pub struct Summary {
     pub max_icol: f64,
     /// Per vehicle: the highest I_col it had with any other vehicle.
     pub peak_icol: BTreeMap<String, f64>,
+    /// Distance driven by every plugin-driven vehicle, miles.
+    pub vehicle_miles: f64,
+    /// Sum over plugin-driven vehicles of each one's peak I_col (the paper's Figure 14).
+    pub cumulative_collision_possibility: f64,
+    /// Peak I_col of each pair named in `[record] track_pairs`, keyed "a-b".
+    pub pair_peak_icol: BTreeMap<String, f64>,
+    /// The league table: one row per plugin.
+    pub plugins: Vec<PluginStats>,
     pub wall_time_s: f64,
     pub vehicle_steps_per_s: f64,
     /// Peak resident memory of the process so far (Linux: VmHWM), MB.
@@ -147,6 +156,13 @@ pub struct Simulation {
     lane_changes: Vec<LaneChangeSummary>,
     max_icol: f64,
     step_max_icol: f64,
+    /// Pairs whose peak I_col the summary reports (`[record] track_pairs`), as (low, high)
+    /// vehicle index, with their peaks.
+    tracked_pairs: Vec<(u32, u32)>,
+    tracked_names: Vec<String>,
+    tracked_peaks: Vec<f64>,
+    /// Per plugin, (crashes, near crashes) between two of its own vehicles: counted once.
+    shared_events: BTreeMap<String, (u64, u64)>,
     pub run_info: RunInfo,
 }
 
@@ -280,6 +296,7 @@ impl Simulation {
                 }),
                 icol: 0.0,
                 peak_icol: 0.0,
+                stats: Default::default(),
             });
         }
         for spec in &scenario.props {
@@ -308,6 +325,7 @@ impl Simulation {
                 }),
                 icol: 0.0,
                 peak_icol: 0.0,
+                stats: Default::default(),
             });
         }
         for slot in &mut slots {
@@ -318,6 +336,16 @@ impl Simulation {
             slot.decisions = vec![LpDecision::default(); n];
         }
         let n = vehicles.len();
+        let index_of = |id: &str| vehicles.iter().position(|v| v.id == id).map(|i| i as u32);
+        let mut tracked_pairs = Vec::new();
+        let mut tracked_names = Vec::new();
+        for (a, b) in &scenario.record.track_pairs {
+            if let (Some(ia), Some(ib)) = (index_of(a), index_of(b)) {
+                tracked_pairs.push((ia.min(ib), ia.max(ib)));
+                tracked_names.push(format!("{a}-{b}"));
+            }
+        }
+        let tracked_peaks = vec![0.0; tracked_pairs.len()];
         let mut world = World {
             road,
             vehicles,
@@ -364,6 +392,10 @@ impl Simulation {
             lane_changes: Vec::new(),
             max_icol: 0.0,
             step_max_icol: 0.0,
+            tracked_pairs,
+            tracked_names,
+            tracked_peaks,
+            shared_events: BTreeMap::new(),
             run_info,
         })
     }
@@ -405,6 +437,38 @@ impl Simulation {
                 .iter()
                 .map(|v| (v.id.clone(), v.peak_icol))
                 .collect(),
+            vehicle_miles: self
+                .world
+                .vehicles
+                .iter()
+                .filter(|v| !v.is_prop())
+                .map(|v| v.stats.distance_m)
+                .sum::<f64>()
+                / metrics::METRES_PER_MILE,
+            cumulative_collision_possibility: self
+                .world
+                .vehicles
+                .iter()
+                .filter(|v| !v.is_prop())
+                .map(|v| v.peak_icol)
+                .sum(),
+            pair_peak_icol: self
+                .tracked_names
+                .iter()
+                .cloned()
+                .zip(self.tracked_peaks.iter().copied())
+                .collect(),
+            plugins: metrics::league(
+                self.world
+                    .vehicles
+                    .iter()
+                    .filter(|v| !v.is_prop())
+                    .map(|v| VehicleRow {
+                        plugin: &v.label,
+                        stats: &v.stats,
+                    }),
+                &self.shared_events,
+            ),
             wall_time_s: wall,
             vehicle_steps_per_s: if wall > 0.0 { vehicle_steps / wall } else { 0.0 },
             peak_rss_mb: peak_rss_mb(),
@@ -576,6 +640,8 @@ impl Simulation {
                     advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
                 }
             }
+            let (vx, _) = v.state.world_velocity();
+            v.stats.step(vx, v.state.accel, dt);
         }
     }
 
@@ -637,13 +703,54 @@ impl Simulation {
                 v.icol = v.icol.max(icol);
                 v.peak_icol = v.peak_icol.max(icol);
             }
+            if ba.lane == bb.lane {
+                let (f, l) = if ba.x < bb.x { (a, b) } else { (b, a) };
+                let (bf, bl) = (self.world.bodies[f as usize], self.world.bodies[l as usize]);
+                let gap = bl.x - bf.x - (bl.length + bf.length) / 2.0;
+                if let Some(ttc) = metrics::time_to_collision(gap, bf.speed_x, bl.speed_x) {
+                    self.world.vehicles[f as usize].stats.ttc(ttc);
+                }
+            }
+            for (k, &(pa, pb)) in self.tracked_pairs.iter().enumerate() {
+                if (pa, pb) == (a, b) {
+                    self.tracked_peaks[k] = self.tracked_peaks[k].max(icol);
+                }
+            }
             self.step_max_icol = self.step_max_icol.max(icol);
             if let Some(kind) = self.counter.update(a, b, icol, contact) {
+                let same_plugin = {
+                    let (va, vb) = (&self.world.vehicles[a as usize], &self.world.vehicles[b as usize]);
+                    (!va.is_prop() && va.label == vb.label).then(|| va.label.clone())
+                };
+                for vi in [a, b] {
+                    let st = &mut self.world.vehicles[vi as usize].stats;
+                    match kind {
+                        PairEvent::NearCrash => st.near_crashes += 1,
+                        PairEvent::Crash { was_near_crash } => {
+                            st.crashes += 1;
+                            if was_near_crash {
+                                st.near_crashes -= 1;
+                            }
+                        }
+                    }
+                }
+                if let Some(label) = same_plugin {
+                    let e = self.shared_events.entry(label).or_default();
+                    match kind {
+                        PairEvent::NearCrash => e.1 += 1,
+                        PairEvent::Crash { was_near_crash } => {
+                            e.0 += 1;
+                            if was_near_crash {
+                                e.1 -= 1;
+                            }
+                        }
+                    }
+                }
                 self.events.push(EventRecord {
                     step,
                     kind: match kind {
                         PairEvent::NearCrash => Kind::NearCrash,
-                        PairEvent::Crash => Kind::Crash,
+                        PairEvent::Crash { .. } => Kind::Crash,
                     },
                     vehicle: a,
                     other: Some(b),
@@ -743,6 +850,7 @@ fn apply_decision(
             to_lane: to,
             icol: 0.0,
         });
+        v.stats.lane_changes += 1;
         lane_changes.push(LaneChangeSummary {
             vehicle: v.id.clone(),
             from: v.lane,

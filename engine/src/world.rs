@@ -51,6 +51,7 @@ pub struct Vehicle {
     pub icol: f64,
     /// Highest I_col so far.
     pub peak_icol: f64,
+    pub stats: crate::metrics::VehicleStats,
 }
 
 impl Vehicle {
