@@ -190,12 +190,14 @@ mod tests {
 
     #[test]
     fn league_aggregates_per_plugin() {
-        let mut a = VehicleStats::default();
-        a.distance_m = METRES_PER_MILE;
-        a.time_s = 60.0;
-        a.crashes = 1;
-        a.lane_changes = 2;
-        a.min_ttc_s = 4.0;
+        let a = VehicleStats {
+            distance_m: METRES_PER_MILE,
+            time_s: 60.0,
+            crashes: 1,
+            lane_changes: 2,
+            min_ttc_s: 4.0,
+            ..Default::default()
+        };
         let mut b = a;
         b.min_ttc_s = 2.0;
         b.crashes = 1;

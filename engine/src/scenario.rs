@@ -1302,6 +1302,19 @@ mod tests {
     // --- valid files -------------------------------------------------------------------------
 
     #[test]
+    fn track_pairs_name_known_vehicles() {
+        let base = "[[vehicle]]\nid = \"a\"\nlane = 1\nx = 10.0\nspeed = 20.0\nplugin = \"idm\"\n\
+                    [[vehicle]]\nid = \"b\"\nlane = 2\nx = 10.0\nspeed = 20.0\nplugin = \"idm\"\n";
+        let s =
+            Scenario::from_str(&format!("[record]\ntrack_pairs = [[\"a\", \"b\"]]\n{base}"), None).unwrap();
+        assert_eq!(s.record.track_pairs, [("a".to_string(), "b".to_string())]);
+        let e = Scenario::from_str(&format!("[record]\ntrack_pairs = [[\"a\", \"z\"]]\n{base}"), None)
+            .unwrap_err();
+        assert_eq!((e.line, e.column), (2, 16), "{e}");
+        assert!(e.message.contains("`z`"), "{e}");
+    }
+
+    #[test]
     fn perception_table_defaults_and_overrides() {
         let s = Scenario::from_str("duration = 1.0\n", None).unwrap();
         assert_eq!(s.perception, PerceptionSpec::default());
@@ -1472,7 +1485,8 @@ lane_changes = [{ at = 5.0, to = 2, duration = 4.0 }]
             s.record,
             RecordSpec {
                 viewer_every: 1,
-                icol_log_threshold: 0.01
+                icol_log_threshold: 0.01,
+                track_pairs: vec![]
             }
         );
         let v = &s.vehicles[0];
