@@ -86,7 +86,7 @@ impl LaneIndex {
         for b in &mut self.buckets {
             b.clear();
         }
-        for (i, body) in bodies.iter().enumerate() {
+        for (i, body) in bodies.iter().enumerate().filter(|(_, b)| b.active) {
             self.buckets[(body.lane - 1) as usize].push(i as u32);
         }
         for b in &mut self.buckets {
@@ -242,6 +242,7 @@ mod tests {
             width: 1.6,
             lane,
             cos_h: 1.0,
+            active: true,
             ..Default::default()
         }
     }

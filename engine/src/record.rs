@@ -130,6 +130,94 @@ pub struct Recorder {
     scene: fg::SceneUpdate,
     road_msg: fg::SceneUpdate,
     ids: Vec<String>,
+    /// The vehicles (indices) the per-vehicle lists above hold, in order: those on the road.
+    roster: Vec<u32>,
+    roster_version: u64,
+    /// Per vehicle index, its entry while it is not in the lists (left, or not yet synced), so
+    /// a vehicle's strings are built once and a steady run allocates nothing.
+    state_pool: Vec<pb::VehicleState>,
+    tf_pool: Vec<fg::FrameTransform>,
+    entity_pool: Vec<fg::SceneEntity>,
+}
+
+fn state_entry(v: &crate::world::Vehicle) -> pb::VehicleState {
+    pb::VehicleState {
+        id: v.id.clone(),
+        q: v.disposition.q,
+        plugin: v.label.clone(),
+        ..Default::default()
+    }
+}
+
+fn frame_transform(v: &crate::world::Vehicle) -> fg::FrameTransform {
+    fg::FrameTransform {
+        timestamp: Some(stamp(0)),
+        parent_frame_id: "world".into(),
+        child_frame_id: vehicle_frame(&v.id),
+        translation: None,
+        rotation: None,
+    }
+}
+
+fn scene_entity(v: &crate::world::Vehicle) -> fg::SceneEntity {
+    let color = vehicle_color(&v.label, v.disposition.q, v.is_prop());
+    let label = if v.is_prop() {
+        format!("{} (prop)", v.id)
+    } else {
+        format!(
+            "{} {} q={}",
+            v.id,
+            v.label.rsplit('.').next().unwrap_or(&v.label),
+            v.disposition.q
+        )
+    };
+    fg::SceneEntity {
+        timestamp: Some(stamp(0)),
+        frame_id: vehicle_frame(&v.id),
+        id: vehicle_frame(&v.id),
+        lifetime: None,
+        frame_locked: true,
+        metadata: vec![fg::KeyValuePair {
+            key: "plugin".into(),
+            value: v.label.clone(),
+        }],
+        arrows: vec![],
+        cubes: vec![fg::CubePrimitive {
+            pose: Some(pose(0.0, 0.0, VEHICLE_HEIGHT_M / 2.0, 0.0)),
+            size: Some(fg::Vector3 {
+                x: v.params.length_m,
+                y: v.params.width_m,
+                z: VEHICLE_HEIGHT_M,
+            }),
+            color: Some(color),
+        }],
+        spheres: vec![],
+        cylinders: vec![],
+        lines: vec![],
+        triangles: vec![],
+        texts: vec![fg::TextPrimitive {
+            pose: Some(pose(0.0, 0.0, VEHICLE_HEIGHT_M + 1.0, 0.0)),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: Some(fg::Color {
+                r: 1.0,
+                g: 1.0,
+                b: 1.0,
+                a: 1.0,
+            }),
+            text: label,
+        }],
+        models: vec![],
+    }
+}
+
+/// Move the entries of `list` (for `old` roster) back to `pool` and fill it for `new`.
+fn reroster<T: Default>(list: &mut Vec<T>, pool: &mut [T], old: &[u32], new: &[u32]) {
+    for (entry, &i) in list.drain(..).zip(old) {
+        pool[i as usize] = entry;
+    }
+    list.extend(new.iter().map(|&i| std::mem::take(&mut pool[i as usize])));
 }
 
 fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
@@ -420,79 +508,21 @@ impl Recorder {
         }
 
         let ids: Vec<String> = world.vehicles.iter().map(|v| v.id.clone()).collect();
+        let roster: Vec<u32> = world.active_indices().collect();
+        let pick = |i: &u32| &world.vehicles[*i as usize];
         let states = pb::VehicleStates {
             t: 0.0,
             step: 0,
-            vehicles: world
-                .vehicles
-                .iter()
-                .map(|v| pb::VehicleState {
-                    id: v.id.clone(),
-                    q: v.disposition.q,
-                    plugin: v.label.clone(),
-                    ..Default::default()
-                })
-                .collect(),
+            vehicles: roster.iter().map(|i| state_entry(pick(i))).collect(),
         };
         let scene_msg = fg::SceneUpdate {
             deletions: vec![],
-            entities: world
-                .vehicles
-                .iter()
-                .map(|v| {
-                    let color = vehicle_color(&v.label, v.disposition.q, v.is_prop());
-                    let label = if v.is_prop() {
-                        format!("{} (prop)", v.id)
-                    } else {
-                        format!(
-                            "{} {} q={}",
-                            v.id,
-                            v.label.rsplit('.').next().unwrap_or(&v.label),
-                            v.disposition.q
-                        )
-                    };
-                    fg::SceneEntity {
-                        timestamp: Some(stamp(0)),
-                        frame_id: vehicle_frame(&v.id),
-                        id: vehicle_frame(&v.id),
-                        lifetime: None,
-                        frame_locked: true,
-                        metadata: vec![fg::KeyValuePair {
-                            key: "plugin".into(),
-                            value: v.label.clone(),
-                        }],
-                        arrows: vec![],
-                        cubes: vec![fg::CubePrimitive {
-                            pose: Some(pose(0.0, 0.0, VEHICLE_HEIGHT_M / 2.0, 0.0)),
-                            size: Some(fg::Vector3 {
-                                x: v.params.length_m,
-                                y: v.params.width_m,
-                                z: VEHICLE_HEIGHT_M,
-                            }),
-                            color: Some(color),
-                        }],
-                        spheres: vec![],
-                        cylinders: vec![],
-                        lines: vec![],
-                        triangles: vec![],
-                        texts: vec![fg::TextPrimitive {
-                            pose: Some(pose(0.0, 0.0, VEHICLE_HEIGHT_M + 1.0, 0.0)),
-                            billboard: true,
-                            font_size: 14.0,
-                            scale_invariant: true,
-                            color: Some(fg::Color {
-                                r: 1.0,
-                                g: 1.0,
-                                b: 1.0,
-                                a: 1.0,
-                            }),
-                            text: label,
-                        }],
-                        models: vec![],
-                    }
-                })
-                .collect(),
+            entities: roster.iter().map(|i| scene_entity(pick(i))).collect(),
         };
+        let transforms = fg::FrameTransforms {
+            transforms: roster.iter().map(|i| frame_transform(pick(i))).collect(),
+        };
+        let n = world.vehicles.len();
         Ok(Recorder {
             writer,
             final_path: path.to_path_buf(),
@@ -513,19 +543,12 @@ impl Recorder {
             dt_s: info.physics_dt_s,
             buf: Vec::with_capacity(1 << 16),
             states,
-            transforms: fg::FrameTransforms {
-                transforms: world
-                    .vehicles
-                    .iter()
-                    .map(|v| fg::FrameTransform {
-                        timestamp: Some(stamp(0)),
-                        parent_frame_id: "world".into(),
-                        child_frame_id: vehicle_frame(&v.id),
-                        translation: None,
-                        rotation: None,
-                    })
-                    .collect(),
-            },
+            transforms,
+            roster,
+            roster_version: world.roster_version,
+            state_pool: vec![Default::default(); n],
+            tf_pool: vec![Default::default(); n],
+            entity_pool: vec![Default::default(); n],
             collision: pb::CollisionPairs::default(),
             pending_decisions: Vec::new(),
             spare_pairs: Vec::new(),
@@ -561,9 +584,11 @@ impl Recorder {
     ) -> Result<(), RecordError> {
         let ns = step_to_ns(step, self.dt_s);
         let t = ns as f64 * 1e-9;
+        let roster_changed = self.sync_roster(world);
         self.states.t = t;
         self.states.step = step;
-        for (m, v) in self.states.vehicles.iter_mut().zip(&world.vehicles) {
+        for (m, &vi) in self.states.vehicles.iter_mut().zip(&self.roster) {
+            let v = &world.vehicles[vi as usize];
             m.lane = v.lane;
             m.target_lane = v.target_lane();
             m.x = v.state.x;
@@ -592,7 +617,8 @@ impl Recorder {
 
         if step.is_multiple_of(self.options.viewer_every as u64) {
             let ts = stamp(ns);
-            for (tf, v) in self.transforms.transforms.iter_mut().zip(&world.vehicles) {
+            for (tf, &vi) in self.transforms.transforms.iter_mut().zip(&self.roster) {
+                let v = &world.vehicles[vi as usize];
                 tf.timestamp = Some(ts);
                 tf.translation = Some(fg::Vector3 {
                     x: v.state.x,
@@ -608,7 +634,7 @@ impl Recorder {
         }
         // Once a simulated second (and at t = 0), so every seek position has a road.
         let per_second = (1.0 / self.dt_s).round().max(1.0) as u64;
-        if step.is_multiple_of(per_second) {
+        if step.is_multiple_of(per_second) || roster_changed {
             for e in &mut self.road_msg.entities {
                 e.timestamp = Some(stamp(ns));
             }
@@ -619,12 +645,60 @@ impl Recorder {
             for e in &mut self.scene.entities {
                 e.timestamp = Some(stamp(ns));
             }
+            for d in &mut self.scene.deletions {
+                d.timestamp = Some(stamp(ns));
+            }
             let scene = std::mem::take(&mut self.scene);
             let r = self.write(self.channels.scene, ns, &scene);
             self.scene = scene;
+            self.scene.deletions.clear();
             r?;
         }
         Ok(())
+    }
+
+    /// Follow vehicles entering and leaving (traffic runs): grow the per-vehicle tables, rebuild
+    /// the lists for the vehicles on the road, and queue scene deletions for those that left.
+    /// True when something changed.
+    fn sync_roster(&mut self, world: &World) -> bool {
+        if world.roster_version == self.roster_version && world.vehicles.len() == self.ids.len() {
+            return false;
+        }
+        for v in &world.vehicles[self.ids.len()..] {
+            self.ids.push(v.id.clone());
+            self.state_pool.push(state_entry(v));
+            self.tf_pool.push(frame_transform(v));
+            self.entity_pool.push(scene_entity(v));
+        }
+        let new: Vec<u32> = world.active_indices().collect();
+        for &gone in self.roster.iter().filter(|i| !new.contains(i)) {
+            self.scene.deletions.push(fg::SceneEntityDeletion {
+                timestamp: None,
+                r#type: fg::scene_entity_deletion::Type::MatchingId as i32,
+                id: vehicle_frame(&self.ids[gone as usize]),
+            });
+        }
+        reroster(
+            &mut self.states.vehicles,
+            &mut self.state_pool,
+            &self.roster,
+            &new,
+        );
+        reroster(
+            &mut self.transforms.transforms,
+            &mut self.tf_pool,
+            &self.roster,
+            &new,
+        );
+        reroster(
+            &mut self.scene.entities,
+            &mut self.entity_pool,
+            &self.roster,
+            &new,
+        );
+        self.roster = new;
+        self.roster_version = world.roster_version;
+        true
     }
 
     /// Update the reused CollisionPairs message in place. Pair entries beyond this step's count
@@ -783,6 +857,11 @@ impl Recorder {
                 fg::log::Level::Error,
                 format!("crash: {id} and {other} in contact"),
             ),
+            Kind::VehicleEnter => (
+                fg::log::Level::Info,
+                format!("{id} entered in lane {}", e.to_lane),
+            ),
+            Kind::VehicleExit => (fg::log::Level::Info, format!("{id} left the road")),
             Kind::RunStart | Kind::RunEnd | Kind::Unspecified => (fg::log::Level::Info, String::new()),
         };
         let msg = pb::Event {

@@ -126,6 +126,8 @@ pub struct Scenario {
     pub road: RoadSpec,
     pub record: RecordSpec,
     pub perception: PerceptionSpec,
+    /// `[traffic]`: density held by inflow and outflow (paper IV.D); None for a fixed cast.
+    pub traffic: Option<TrafficSpec>,
     /// Every vehicle type by name, including the built-in `car`, resolved to parameters; the
     /// traffic experiments spawn vehicles by type name.
     pub vehicle_types: BTreeMap<String, VehicleParams>,
@@ -139,6 +141,73 @@ pub struct RoadSpec {
     pub lanes: u32,
     pub lane_width_m: f64,
     pub length_m: f64,
+}
+
+/// `[traffic]`: the paper's micro-simulation section (IV.D). `density` vehicles are kept on the
+/// road: placed with safe gaps at t = 0, and each one that leaves downstream (its centre passes
+/// the road's end) is replaced by one entering upstream (rear at x = 0) as soon as its lane has
+/// a safe gap. A run is one group passing: it ends when `density × groups` vehicles have left
+/// (or at `duration`, whichever comes first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrafficSpec {
+    pub density: u32,
+    pub groups: u32,
+    pub spawn_speed: SpeedDist,
+    /// Lanes a new vehicle may take, chosen uniformly.
+    pub lanes: Vec<u32>,
+    pub safe_gap: SafeGap,
+    /// Who drives: each new vehicle draws an entry with probability `share`.
+    pub population: Vec<PopulationEntry>,
+}
+
+/// How spawn speeds are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpeedDist {
+    Fixed(f64),
+    Uniform(f64, f64),
+    /// Normal, truncated at `min` (never below 1 m/s).
+    Normal {
+        mean: f64,
+        sd: f64,
+        min: f64,
+    },
+}
+
+/// Gap a vehicle needs to enter: gap > standstill + headway · v + closing · max(0, v - v_leader)
+/// (MODEL.md, micro-simulation lesson a: 2 m + 1.5 s · v + 3 s · closing speed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafeGap {
+    pub standstill_m: f64,
+    pub headway_s: f64,
+    pub closing_s: f64,
+}
+
+impl Default for SafeGap {
+    fn default() -> Self {
+        SafeGap {
+            standstill_m: 2.0,
+            headway_s: 1.5,
+            closing_s: 3.0,
+        }
+    }
+}
+
+impl SafeGap {
+    /// The gap a follower at `v_follower` needs behind a leader at `v_leader`.
+    pub fn needed(&self, v_follower: f64, v_leader: f64) -> f64 {
+        self.standstill_m + self.headway_s * v_follower + self.closing_s * (v_follower - v_leader).max(0.0)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PopulationEntry {
+    pub share: f64,
+    pub plugin: String,
+    pub q: f64,
+    pub config_json: String,
+    pub vehicle_type: String,
+    pub params: VehicleParams,
+    pub span: SourceSpan,
 }
 
 /// `[perception]`: what drivers see (MODEL.md, Perception).
@@ -333,6 +402,7 @@ struct RawScenario {
     road: Option<RawRoad>,
     record: Option<RawRecord>,
     perception: Option<RawPerception>,
+    traffic: Option<Spanned<RawTraffic>>,
     #[serde(default)]
     vehicle_types: BTreeMap<Spanned<String>, Spanned<VehicleParams>>,
     #[serde(default)]
@@ -356,6 +426,53 @@ struct RawRoad {
     lanes: Option<Spanned<i64>>,
     lane_width: Option<Spanned<f64>>,
     length: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTraffic {
+    density: Spanned<i64>,
+    groups: Option<Spanned<i64>>,
+    spawn_speed: Spanned<RawSpeedDist>,
+    lanes: Option<Spanned<Vec<i64>>>,
+    safe_gap: Option<RawSafeGap>,
+    #[serde(default)]
+    population: Vec<Spanned<RawPopulation>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpeedDist {
+    fixed: Option<Spanned<Speed>>,
+    uniform: Option<Vec<Spanned<Speed>>>,
+    normal: Option<RawNormalSpeed>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNormalSpeed {
+    mean: Spanned<Speed>,
+    sd: Spanned<Speed>,
+    min: Option<Spanned<Speed>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSafeGap {
+    standstill: Option<Spanned<f64>>,
+    headway: Option<Spanned<f64>>,
+    closing: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPopulation {
+    share: Spanned<f64>,
+    plugin: Spanned<String>,
+    q: Option<Spanned<f64>>,
+    config: Option<Spanned<toml::Value>>,
+    #[serde(rename = "type")]
+    vehicle_type: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize, Default)]
@@ -941,17 +1058,7 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
             None => speed_mps,
         };
         let q = match &v.q {
-            Some(q) => {
-                let x = ctx.finite(q, &format!("{who}: `q`"))?;
-                if !(0.0..=1.0).contains(&x) {
-                    return Err(ctx.err(
-                        q.span(),
-                        format!("{who}: `q` must be in [0, 1], not {}", num(x)),
-                        Some("q is the disposition: 0 = cautious, 0.5 = normal, 1 = aggressive".into()),
-                    ));
-                }
-                x
-            }
+            Some(q) => check_q(ctx, q, &who)?,
             None => DEFAULT_Q,
         };
         if v.plugin.get_ref().trim().is_empty() {
@@ -961,35 +1068,7 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
                 Some("name a bundled plugin such as \"idm\" or give a path to a .so".into()),
             ));
         }
-        let config_json = match &v.config {
-            None => "{}".to_owned(),
-            Some(c) => {
-                let toml::Value::Table(_) = c.get_ref() else {
-                    return Err(ctx.err(
-                        c.span(),
-                        format!(
-                            "{who}: `config` must be a table, not {}",
-                            with_article(c.get_ref().type_str())
-                        ),
-                        Some("write the plugin's settings as a table, e.g. config = { T = 1.5 }".into()),
-                    ));
-                };
-                let json = toml_to_json(c.get_ref(), "config").map_err(|m| {
-                    ctx.err(
-                        c.span(),
-                        format!("{who}: {m}"),
-                        Some("plugins get their config as JSON; use a finite number".into()),
-                    )
-                })?;
-                serde_json::to_string(&json).map_err(|e| {
-                    ctx.err(
-                        c.span(),
-                        format!("{who}: cannot encode `config` as JSON: {e}"),
-                        None,
-                    )
-                })?
-            }
-        };
+        let config_json = config_to_json(ctx, v.config.as_ref(), &who)?;
         vehicles.push(VehicleSpec {
             id: v.id.get_ref().clone(),
             vehicle_type,
@@ -1004,6 +1083,11 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
             span: ctx.source_span(table.span()),
         });
     }
+
+    let traffic = match &raw.traffic {
+        None => None,
+        Some(t) => Some(resolve_traffic(ctx, t, road.lanes, &resolve_type)?),
+    };
 
     let mut props = Vec::with_capacity(raw.prop.len());
     for table in &raw.prop {
@@ -1085,6 +1169,7 @@ fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Result<Scenario>
         road,
         record,
         perception,
+        traffic,
         vehicle_types,
         vehicles,
         props,
@@ -1170,6 +1255,215 @@ fn resolve_lane_changes(
         previous = Some(*change);
     }
     Ok(checked.into_iter().map(|(_, c)| c).collect())
+}
+
+/// A disposition value in [0, 1].
+fn check_q(ctx: &Ctx, q: &Spanned<f64>, who: &str) -> Result<f64> {
+    let x = ctx.finite(q, &format!("{who}: `q`"))?;
+    if !(0.0..=1.0).contains(&x) {
+        return Err(ctx.err(
+            q.span(),
+            format!("{who}: `q` must be in [0, 1], not {}", num(x)),
+            Some("q is the disposition: 0 = cautious, 0.5 = normal, 1 = aggressive".into()),
+        ));
+    }
+    Ok(x)
+}
+
+/// A plugin `config` table as the JSON object string plugins receive ("{}" when absent).
+fn config_to_json(ctx: &Ctx, config: Option<&Spanned<toml::Value>>, who: &str) -> Result<String> {
+    match config {
+        None => Ok("{}".to_owned()),
+        Some(c) => {
+            let toml::Value::Table(_) = c.get_ref() else {
+                return Err(ctx.err(
+                    c.span(),
+                    format!(
+                        "{who}: `config` must be a table, not {}",
+                        with_article(c.get_ref().type_str())
+                    ),
+                    Some("write the plugin's settings as a table, e.g. config = { T = 1.5 }".into()),
+                ));
+            };
+            let json = toml_to_json(c.get_ref(), "config").map_err(|m| {
+                ctx.err(
+                    c.span(),
+                    format!("{who}: {m}"),
+                    Some("plugins get their config as JSON; use a finite number".into()),
+                )
+            })?;
+            serde_json::to_string(&json).map_err(|e| {
+                ctx.err(
+                    c.span(),
+                    format!("{who}: cannot encode `config` as JSON: {e}"),
+                    None,
+                )
+            })
+        }
+    }
+}
+
+fn resolve_traffic(
+    ctx: &Ctx,
+    raw: &Spanned<RawTraffic>,
+    lanes: u32,
+    resolve_type: &dyn Fn(&Option<Spanned<String>>, &str) -> Result<(String, VehicleParams)>,
+) -> Result<TrafficSpec> {
+    let t = raw.get_ref();
+    let whole = |v: &Spanned<i64>, what: &str, help: &str| -> Result<u32> {
+        match u32::try_from(*v.get_ref()) {
+            Ok(n) if n >= 1 => Ok(n),
+            _ => Err(ctx.err(
+                v.span(),
+                format!(
+                    "[traffic] `{what}` must be a whole number of at least 1, not {}",
+                    v.get_ref()
+                ),
+                Some(help.into()),
+            )),
+        }
+    };
+    let density = whole(
+        &t.density,
+        "density",
+        "the number of vehicles kept on the road, e.g. 6",
+    )?;
+    let groups = match &t.groups {
+        Some(g) => whole(
+            g,
+            "groups",
+            "a run ends after density × groups vehicles have left",
+        )?,
+        None => 1,
+    };
+    let d = t.spawn_speed.get_ref();
+    let spawn_speed = match (&d.fixed, &d.uniform, &d.normal) {
+        (Some(v), None, None) => SpeedDist::Fixed(ctx.speed(v, "[traffic] `spawn_speed.fixed`")?),
+        (None, Some(range), None) if range.len() == 2 => {
+            let lo = ctx.speed(&range[0], "[traffic] `spawn_speed.uniform`")?;
+            let hi = ctx.speed(&range[1], "[traffic] `spawn_speed.uniform`")?;
+            if hi < lo {
+                return Err(ctx.err(
+                    t.spawn_speed.span(),
+                    "[traffic] `spawn_speed.uniform` must be [low, high] with low <= high",
+                    None,
+                ));
+            }
+            SpeedDist::Uniform(lo, hi)
+        }
+        (None, None, Some(n)) => SpeedDist::Normal {
+            mean: ctx.speed(&n.mean, "[traffic] `spawn_speed.normal.mean`")?,
+            sd: ctx.speed(&n.sd, "[traffic] `spawn_speed.normal.sd`")?,
+            min: match &n.min {
+                Some(m) => ctx.speed(m, "[traffic] `spawn_speed.normal.min`")?.max(1.0),
+                None => 1.0,
+            },
+        },
+        _ => {
+            return Err(ctx.err(
+                t.spawn_speed.span(),
+                "[traffic] `spawn_speed` needs exactly one of `fixed`, `uniform = [low, high]` or `normal = { mean, sd }`",
+                Some("e.g. spawn_speed = { uniform = [\"90 km/h\", \"120 km/h\"] }".into()),
+            ));
+        }
+    };
+    let lanes_allowed = match &t.lanes {
+        None => (1..=lanes).collect(),
+        Some(l) => {
+            let mut out = Vec::new();
+            for &lane in l.get_ref() {
+                match u32::try_from(lane) {
+                    Ok(v) if (1..=lanes).contains(&v) && !out.contains(&v) => out.push(v),
+                    _ => {
+                        return Err(ctx.err(
+                            l.span(),
+                            format!(
+                                "[traffic] `lanes` must list distinct lanes of 1..={lanes}, found {lane}"
+                            ),
+                            None,
+                        ));
+                    }
+                }
+            }
+            if out.is_empty() {
+                return Err(ctx.err(l.span(), "[traffic] `lanes` must not be empty", None));
+            }
+            out
+        }
+    };
+    let mut safe_gap = SafeGap::default();
+    if let Some(g) = &t.safe_gap {
+        for (field, target) in [
+            (&g.standstill, &mut safe_gap.standstill_m),
+            (&g.headway, &mut safe_gap.headway_s),
+            (&g.closing, &mut safe_gap.closing_s),
+        ] {
+            if let Some(v) = field {
+                let x = ctx.finite(v, "[traffic] `safe_gap`")?;
+                if x < 0.0 {
+                    return Err(ctx.err(v.span(), "[traffic] `safe_gap` terms must not be negative", None));
+                }
+                *target = x;
+            }
+        }
+    }
+    if t.population.is_empty() {
+        return Err(ctx.err(
+            raw.span(),
+            "[traffic] needs at least one [[traffic.population]] entry: who drives the new vehicles",
+            Some("e.g. [[traffic.population]] share = 1.0, plugin = \"stackelberg\", q = 0.5".into()),
+        ));
+    }
+    let mut population = Vec::new();
+    let mut total = 0.0;
+    for (i, entry) in t.population.iter().enumerate() {
+        let p = entry.get_ref();
+        let who = format!("traffic population {}", i + 1);
+        let share = ctx.finite(&p.share, &format!("{who}: `share`"))?;
+        if !(share > 0.0 && share <= 1.0) {
+            return Err(ctx.err(
+                p.share.span(),
+                format!("{who}: `share` must be in (0, 1], not {}", num(share)),
+                None,
+            ));
+        }
+        total += share;
+        if p.plugin.get_ref().trim().is_empty() {
+            return Err(ctx.err(
+                p.plugin.span(),
+                format!("{who}: `plugin` must not be empty"),
+                None,
+            ));
+        }
+        let (vehicle_type, params) = resolve_type(&p.vehicle_type, &who)?;
+        population.push(PopulationEntry {
+            share,
+            plugin: p.plugin.get_ref().clone(),
+            q: match &p.q {
+                Some(q) => check_q(ctx, q, &who)?,
+                None => DEFAULT_Q,
+            },
+            config_json: config_to_json(ctx, p.config.as_ref(), &who)?,
+            vehicle_type,
+            params,
+            span: ctx.source_span(entry.span()),
+        });
+    }
+    if (total - 1.0).abs() > 1e-6 {
+        return Err(ctx.err(
+            raw.span(),
+            format!("[traffic] population shares add up to {}, not 1", num(total)),
+            Some("give each entry's fraction of the new vehicles, e.g. 0.5 and 0.5".into()),
+        ));
+    }
+    Ok(TrafficSpec {
+        density,
+        groups,
+        spawn_speed,
+        lanes: lanes_allowed,
+        safe_gap,
+        population,
+    })
 }
 
 fn check_placement(ctx: &Ctx, placed: &[Placed]) -> Result<()> {

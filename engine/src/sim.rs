@@ -18,12 +18,12 @@ use crate::perception::{self, LaneIndex, PerceptionModel};
 use crate::plugin::{self, CreateParams, PluginError, PluginInstance};
 use crate::record::{EventRecord, PairRecord, PluginInfo, RecordError, Recorder, RunInfo};
 use crate::road::Road;
-use crate::scenario::{Scenario, SourceSpan};
+use crate::scenario::{SafeGap, Scenario, SourceSpan, SpeedDist, TrafficSpec};
 use crate::schema::event::Kind;
 use crate::vehicle::{VehicleState, integrate};
 use crate::world::{Driver, PluginDriver, PropPath, Vehicle, World};
 use laneplay_abi::ffi::*;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -68,6 +68,16 @@ pub enum SimError {
         step: u64,
         t_s: f64,
         message: String,
+    },
+    #[error(
+        "{file}: [traffic]: could not place {density} vehicles with safe gaps on a {length} m road (placed {placed} in {attempts} tries)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
+    )]
+    TrafficPlacement {
+        file: String,
+        density: u32,
+        length: f64,
+        placed: u32,
+        attempts: u32,
     },
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -163,6 +173,10 @@ pub struct Simulation {
     tracked_peaks: Vec<f64>,
     /// Per plugin, (crashes, near crashes) between two of its own vehicles: counted once.
     shared_events: BTreeMap<String, (u64, u64)>,
+    /// Inflow and outflow of a `[traffic]` run.
+    traffic: Option<Traffic>,
+    /// Vehicle-steps actually simulated (vehicles on the road times steps).
+    vehicle_steps: u64,
     pub run_info: RunInfo,
 }
 
@@ -177,6 +191,10 @@ pub fn derive_seed(seed: u64, stream: u64) -> u64 {
 
 /// Seed streams: plugin instances use 1.., perception noise PERCEPTION_STREAM + vehicle index.
 const PERCEPTION_STREAM: u64 = 1 << 32;
+
+fn spanned_file_name(info: &RunInfo) -> String {
+    info.scenario_file_name.clone()
+}
 
 fn spanned_file(s: &Scenario) -> String {
     s.source
@@ -203,102 +221,61 @@ impl Simulation {
             .as_ref()
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from("."));
-        let at = |span: &SourceSpan| (span.line, span.column);
 
         let mut vehicles = Vec::with_capacity(scenario.vehicles.len() + scenario.props.len());
-        let mut slots: Vec<InstanceSlot> = Vec::new();
-        let mut slot_keys: Vec<(PathBuf, String)> = Vec::new();
-        let mut plugins: Vec<PluginInfo> = Vec::new();
+        let mut builder = SlotBuilder {
+            slots: Vec::new(),
+            keys: Vec::new(),
+            plugins: Vec::new(),
+            file: file.clone(),
+            base_dir,
+            overrides: &options.plugin_overrides,
+            create: CreateParams {
+                seed: 0,
+                lane_count: road.lanes,
+                lane_width_m: road.lane_width_m,
+                decision_period_s: scenario.decision_period_s,
+                physics_dt_s: scenario.physics_dt_s,
+            },
+            run_seed: seed,
+        };
         for spec in &scenario.vehicles {
-            let (line, column) = at(&spec.span);
-            let load_err = |source| SimError::PluginLoad {
-                file: file.clone(),
-                line,
-                column,
-                vehicle: spec.id.clone(),
-                source: Box::new(source),
-            };
-            let path =
-                plugin::resolve(&spec.plugin, &options.plugin_overrides, &base_dir).map_err(load_err)?;
-            let loaded = plugin::load(&path).map_err(load_err)?;
-            if !plugins
-                .iter()
-                .any(|p| p.sha256 == loaded.sha256 && p.reference == spec.plugin)
-            {
-                plugins.push(PluginInfo {
-                    trace: loaded.trace.clone(),
-                    reference: spec.plugin.clone(),
-                    id: loaded.id.clone(),
-                    version: loaded.version.clone(),
-                    sha256: loaded.sha256.clone(),
-                    file_name: loaded
-                        .path
-                        .file_name()
-                        .map(|f| f.to_string_lossy().into_owned())
-                        .unwrap_or_default(),
-                    abi: format!("{}.{}", loaded.abi_major, loaded.abi_minor),
-                });
-            }
-            let key = (loaded.path.clone(), spec.config_json.clone());
-            let instance = match slot_keys.iter().position(|k| *k == key) {
-                Some(i) => i,
-                None => {
-                    let params = CreateParams {
-                        seed: derive_seed(seed, slots.len() as u64 + 1),
-                        lane_count: road.lanes,
-                        lane_width_m: road.lane_width_m,
-                        decision_period_s: scenario.decision_period_s,
-                        physics_dt_s: scenario.physics_dt_s,
-                    };
-                    let inst =
-                        PluginInstance::create(loaded, &spec.config_json, params).map_err(|message| {
-                            SimError::PluginCreate {
-                                file: file.clone(),
-                                line,
-                                column,
-                                plugin: loaded.id.clone(),
-                                vehicle: spec.id.clone(),
-                                message,
-                            }
-                        })?;
-                    slot_keys.push(key);
-                    slots.push(InstanceSlot {
-                        instance: inst,
-                        vehicles: Vec::new(),
-                        observations: Vec::new(),
-                        decisions: Vec::new(),
-                    });
-                    slots.len() - 1
-                }
-            };
-            slots[instance].vehicles.push(vehicles.len() as u32);
-            vehicles.push(Vehicle {
-                id: spec.id.clone(),
-                label: loaded.id.clone(),
-                params: spec.params,
-                state: VehicleState {
-                    x: spec.x_m,
-                    y: road.lane_center_y(spec.lane),
-                    v: spec.speed_mps,
-                    ..Default::default()
-                },
-                disposition: Disposition { q: spec.q },
-                desired_speed_mps: spec.desired_speed_mps,
-                lane: spec.lane,
-                lane_change: None,
-                driver: Driver::Plugin(PluginDriver {
-                    instance,
-                    target_lane: spec.lane,
-                    long_mode: LP_LONG_SPEED,
-                    long_value: spec.desired_speed_mps,
-                    lane_change_duration_s: 0.0,
-                    leader: None,
-                }),
-                icol: 0.0,
-                peak_icol: 0.0,
-                stats: Default::default(),
-            });
+            let (instance, label) =
+                builder.slot_for(&spec.plugin, &spec.config_json, &spec.id, &spec.span)?;
+            builder.slots[instance].vehicles.push(vehicles.len() as u32);
+            vehicles.push(plugin_vehicle(
+                spec.id.clone(),
+                label,
+                spec.params,
+                &road,
+                spec.lane,
+                spec.x_m,
+                spec.speed_mps,
+                spec.desired_speed_mps,
+                spec.q,
+                instance,
+            ));
         }
+        let traffic = match &scenario.traffic {
+            None => None,
+            Some(t) => {
+                let mut entries = Vec::with_capacity(t.population.len());
+                for (i, p) in t.population.iter().enumerate() {
+                    let who = format!("traffic population {}", i + 1);
+                    entries.push(builder.slot_for(&p.plugin, &p.config_json, &who, &p.span)?);
+                }
+                Some(Traffic {
+                    spec: t.clone(),
+                    rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, TRAFFIC_STREAM)),
+                    entries,
+                    exits: 0,
+                    spawned: 0,
+                })
+            }
+        };
+        let SlotBuilder {
+            mut slots, plugins, ..
+        } = builder;
         for spec in &scenario.props {
             vehicles.push(Vehicle {
                 id: spec.id.clone(),
@@ -326,6 +303,7 @@ impl Simulation {
                 icol: 0.0,
                 peak_icol: 0.0,
                 stats: Default::default(),
+                active: true,
             });
         }
         for slot in &mut slots {
@@ -350,6 +328,7 @@ impl Simulation {
             road,
             vehicles,
             bodies: Vec::with_capacity(n),
+            roster_version: 0,
         };
         world.refresh_bodies();
         let run_info = RunInfo {
@@ -368,7 +347,7 @@ impl Simulation {
             decision_period_s: scenario.decision_period_s,
             plugins,
         };
-        Ok(Simulation {
+        Simulation {
             world,
             clock: Clock::new(scenario.physics_dt_s, scenario.decision_period_s, duration_s),
             slots,
@@ -396,8 +375,143 @@ impl Simulation {
             tracked_names,
             tracked_peaks,
             shared_events: BTreeMap::new(),
+            traffic,
+            vehicle_steps: 0,
             run_info,
-        })
+        }
+        .with_initial_traffic()
+    }
+
+    /// Place a traffic run's first `density` vehicles at random with safe gaps.
+    fn with_initial_traffic(mut self) -> Result<Simulation, SimError> {
+        let Some(density) = self.traffic.as_ref().map(|t| t.spec.density) else {
+            return Ok(self);
+        };
+        const ATTEMPTS_PER_VEHICLE: u32 = 200;
+        let length = self.world.road.length_m;
+        let mut attempts = 0;
+        let mut placed = 0;
+        while placed < density {
+            if attempts >= ATTEMPTS_PER_VEHICLE * density {
+                return Err(SimError::TrafficPlacement {
+                    file: spanned_file_name(&self.run_info),
+                    density,
+                    length,
+                    placed,
+                    attempts,
+                });
+            }
+            attempts += 1;
+            let Some(t) = self.traffic.as_mut() else { break };
+            let (entry, lane, speed) = t.draw();
+            let vehicle_length = t.spec.population[entry].params.length_m;
+            let x = t.rng.random_range(
+                vehicle_length / 2.0..=(length - vehicle_length / 2.0).max(vehicle_length / 2.0),
+            );
+            let gap = t.spec.safe_gap;
+            if has_safe_gap(&self.world, &gap, lane, x, vehicle_length, speed) {
+                self.spawn(entry, lane, x, speed);
+                placed += 1;
+            }
+        }
+        self.events.clear(); // the initial cast is not "entering"
+        Ok(self)
+    }
+
+    /// Add a traffic vehicle driven by population entry `entry`.
+    fn spawn(&mut self, entry: usize, lane: u32, x: f64, speed: f64) {
+        let Some(t) = self.traffic.as_mut() else { return };
+        t.spawned += 1;
+        let p = &t.spec.population[entry];
+        let (slot, label) = t.entries[entry].clone();
+        let index = self.world.vehicles.len() as u32;
+        let id = format!("t{}", t.spawned);
+        self.world.vehicles.push(plugin_vehicle(
+            id,
+            label,
+            p.params,
+            &self.world.road,
+            lane,
+            x,
+            speed,
+            speed,
+            p.q,
+            slot,
+        ));
+        let body = self.world.vehicles[index as usize].body();
+        self.world.bodies.push(body);
+        self.world.roster_version += 1;
+        let s = &mut self.slots[slot];
+        s.vehicles.push(index);
+        s.observations.push(LpObservation::default());
+        s.decisions.push(LpDecision::default());
+        self.perception_rngs.push(ChaCha8Rng::seed_from_u64(derive_seed(
+            self.run_info.seed,
+            PERCEPTION_STREAM + index as u64,
+        )));
+        let names: Vec<&str> = self.world.vehicles.iter().map(|v| v.id.as_str()).collect();
+        for s in &mut self.slots {
+            s.instance.set_vehicle_names(names.iter().copied());
+        }
+        self.events.push(EventRecord {
+            step: self.clock.step,
+            kind: Kind::VehicleEnter,
+            vehicle: index,
+            other: None,
+            from_lane: lane,
+            to_lane: lane,
+            icol: 0.0,
+        });
+    }
+
+    /// Traffic runs: vehicles whose centre passed the road's end leave; while fewer than
+    /// `density` are on the road, one new vehicle a step tries to enter upstream (rear at
+    /// x = 0) in a drawn lane at a drawn speed, and waits for the next step when the gap there
+    /// is not safe.
+    fn traffic_step(&mut self) {
+        let Some(t) = self.traffic.as_mut() else { return };
+        let length = self.world.road.length_m;
+        let step = self.clock.step;
+        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            if v.active && v.state.x > length {
+                v.active = false;
+                self.world.bodies[i].active = false;
+                self.world.roster_version += 1;
+                t.exits += 1;
+                if let Driver::Plugin(d) = &v.driver {
+                    let s = &mut self.slots[d.instance];
+                    s.vehicles.retain(|&k| k as usize != i);
+                    s.observations.truncate(s.vehicles.len());
+                    s.decisions.truncate(s.vehicles.len());
+                }
+                self.events.push(EventRecord {
+                    step,
+                    kind: Kind::VehicleExit,
+                    vehicle: i as u32,
+                    other: None,
+                    from_lane: v.lane,
+                    to_lane: v.lane,
+                    icol: 0.0,
+                });
+            }
+        }
+        if t.done() {
+            return;
+        }
+        let on_road = self.world.vehicles.iter().filter(|v| v.active).count() as u32;
+        if on_road < t.spec.density {
+            let (entry, lane, speed) = t.draw();
+            let vehicle_length = t.spec.population[entry].params.length_m;
+            let x = vehicle_length / 2.0;
+            let gap = t.spec.safe_gap;
+            if has_safe_gap(&self.world, &gap, lane, x, vehicle_length, speed) {
+                self.spawn(entry, lane, x, speed);
+            }
+        }
+    }
+
+    fn finished(&self) -> bool {
+        self.clock.finished() || self.traffic.as_ref().is_some_and(Traffic::done)
     }
 
     pub fn world(&self) -> &World {
@@ -419,8 +533,8 @@ impl Simulation {
             None => None,
         };
         let wall = started.elapsed().as_secs_f64();
-        let steps = self.clock.total_steps;
-        let vehicle_steps = steps as f64 * self.world.vehicles.len() as f64;
+        let steps = self.clock.step;
+        let vehicle_steps = self.vehicle_steps as f64;
         Ok(Summary {
             scenario: self.run_info.scenario_name.clone(),
             seed: self.run_info.seed,
@@ -491,7 +605,7 @@ impl Simulation {
             r.record_run_note(0, Kind::RunStart, text)?;
         }
         self.flush(recorder.as_deref_mut())?;
-        while !self.clock.finished() {
+        while !self.finished() {
             self.step(recorder.as_deref_mut())?;
         }
         if let Some(r) = recorder {
@@ -519,7 +633,9 @@ impl Simulation {
         self.clock.advance();
         self.update_lanes();
         self.world.refresh_bodies();
+        self.traffic_step();
         self.collide();
+        self.vehicle_steps += self.world.bodies.iter().filter(|b| b.active).count() as u64;
         self.flush(recorder)
     }
 
@@ -603,8 +719,12 @@ impl Simulation {
             road,
             vehicles,
             bodies,
+            ..
         } = &mut self.world;
         for (i, v) in vehicles.iter_mut().enumerate() {
+            if !v.active {
+                continue;
+            }
             match &mut v.driver {
                 Driver::Plugin(d) => {
                     let y_ref = match &v.lane_change {
@@ -650,6 +770,9 @@ impl Simulation {
         let step = self.clock.step;
         let road = self.world.road;
         for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            if !v.active {
+                continue;
+            }
             v.lane = road.lane_at(v.state.y);
             if let Some(lc) = v.lane_change
                 && lc.is_complete(t)
@@ -694,6 +817,9 @@ impl Simulation {
         self.step_max_icol = 0.0;
         for &(a, b) in &self.candidates {
             let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
+            if !(ba.active && bb.active) {
+                continue;
+            }
             let (ra, rb) = (Rect::of(&ba), Rect::of(&bb));
             let idx = collision::collision_index(&ra, &rb);
             let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
@@ -770,6 +896,195 @@ impl Simulation {
         }
         self.max_icol = self.max_icol.max(self.step_max_icol);
     }
+}
+
+/// Seed stream of the traffic spawner (lanes, speeds, who drives).
+const TRAFFIC_STREAM: u64 = 2 << 32;
+
+/// Resolves, loads and instantiates plugins: one instance per (plugin file, config), shared by
+/// every vehicle and traffic population entry that names the same pair.
+struct SlotBuilder<'a> {
+    slots: Vec<InstanceSlot>,
+    keys: Vec<(PathBuf, String)>,
+    plugins: Vec<PluginInfo>,
+    file: String,
+    base_dir: PathBuf,
+    overrides: &'a BTreeMap<String, PathBuf>,
+    create: CreateParams,
+    run_seed: u64,
+}
+
+impl SlotBuilder<'_> {
+    /// The slot for `reference` with `config_json`, and the plugin's id (the vehicle label).
+    fn slot_for(
+        &mut self,
+        reference: &str,
+        config_json: &str,
+        who: &str,
+        span: &SourceSpan,
+    ) -> Result<(usize, String), SimError> {
+        let (line, column) = (span.line, span.column);
+        let load_err = |source| SimError::PluginLoad {
+            file: self.file.clone(),
+            line,
+            column,
+            vehicle: who.to_string(),
+            source: Box::new(source),
+        };
+        let path = plugin::resolve(reference, self.overrides, &self.base_dir).map_err(load_err)?;
+        let loaded = plugin::load(&path).map_err(load_err)?;
+        if !self
+            .plugins
+            .iter()
+            .any(|p| p.sha256 == loaded.sha256 && p.reference == reference)
+        {
+            self.plugins.push(PluginInfo {
+                trace: loaded.trace.clone(),
+                reference: reference.to_string(),
+                id: loaded.id.clone(),
+                version: loaded.version.clone(),
+                sha256: loaded.sha256.clone(),
+                file_name: loaded
+                    .path
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                abi: format!("{}.{}", loaded.abi_major, loaded.abi_minor),
+            });
+        }
+        let key = (loaded.path.clone(), config_json.to_string());
+        if let Some(i) = self.keys.iter().position(|k| *k == key) {
+            return Ok((i, loaded.id.clone()));
+        }
+        let params = CreateParams {
+            seed: derive_seed(self.run_seed, self.slots.len() as u64 + 1),
+            ..self.create
+        };
+        let inst = PluginInstance::create(loaded, config_json, params).map_err(|message| {
+            SimError::PluginCreate {
+                file: self.file.clone(),
+                line,
+                column,
+                plugin: loaded.id.clone(),
+                vehicle: who.to_string(),
+                message,
+            }
+        })?;
+        self.keys.push(key);
+        self.slots.push(InstanceSlot {
+            instance: inst,
+            vehicles: Vec::new(),
+            observations: Vec::new(),
+            decisions: Vec::new(),
+        });
+        Ok((self.slots.len() - 1, loaded.id.clone()))
+    }
+}
+
+/// A plugin-driven vehicle at the centre of `lane`, heading along the road.
+#[allow(clippy::too_many_arguments)]
+fn plugin_vehicle(
+    id: String,
+    label: String,
+    params: crate::vehicle::VehicleParams,
+    road: &Road,
+    lane: u32,
+    x_m: f64,
+    speed_mps: f64,
+    desired_speed_mps: f64,
+    q: f64,
+    instance: usize,
+) -> Vehicle {
+    Vehicle {
+        id,
+        label,
+        params,
+        state: VehicleState {
+            x: x_m,
+            y: road.lane_center_y(lane),
+            v: speed_mps,
+            ..Default::default()
+        },
+        disposition: Disposition { q },
+        desired_speed_mps,
+        lane,
+        lane_change: None,
+        driver: Driver::Plugin(PluginDriver {
+            instance,
+            target_lane: lane,
+            long_mode: LP_LONG_SPEED,
+            long_value: desired_speed_mps,
+            lane_change_duration_s: 0.0,
+            leader: None,
+        }),
+        icol: 0.0,
+        peak_icol: 0.0,
+        stats: Default::default(),
+        active: true,
+    }
+}
+
+/// The state of a traffic run: the spawner's random stream and progress.
+struct Traffic {
+    spec: TrafficSpec,
+    rng: ChaCha8Rng,
+    /// (slot, plugin id) per population entry.
+    entries: Vec<(usize, String)>,
+    exits: u32,
+    spawned: u32,
+}
+
+impl Traffic {
+    fn done(&self) -> bool {
+        self.exits >= self.spec.density * self.spec.groups
+    }
+
+    /// Draw who drives, lane and speed for one new vehicle.
+    fn draw(&mut self) -> (usize, u32, f64) {
+        let u: f64 = self.rng.random();
+        let mut acc = 0.0;
+        let mut entry = self.spec.population.len() - 1;
+        for (i, p) in self.spec.population.iter().enumerate() {
+            acc += p.share;
+            if u < acc {
+                entry = i;
+                break;
+            }
+        }
+        let lane = self.spec.lanes[self.rng.random_range(0..self.spec.lanes.len())];
+        let speed = match self.spec.spawn_speed {
+            SpeedDist::Fixed(v) => v,
+            SpeedDist::Uniform(lo, hi) => {
+                if hi > lo {
+                    self.rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            }
+            SpeedDist::Normal { mean, sd, min } => {
+                let z: f64 = self.rng.sample(rand_distr::StandardNormal);
+                (mean + sd * z).max(min)
+            }
+        };
+        (entry, lane, speed)
+    }
+}
+
+/// Is there room for a vehicle of `length` at `x` in `lane` at `speed`: a safe gap to the
+/// nearest vehicle ahead and behind in that lane (MODEL.md lesson a)?
+fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, speed: f64) -> bool {
+    world
+        .bodies
+        .iter()
+        .filter(|b| b.active && b.lane == lane)
+        .all(|b| {
+            let bumper = (b.x - x).abs() - (b.length + length) / 2.0;
+            if b.x >= x {
+                bumper > gap.needed(speed, b.speed_x)
+            } else {
+                bumper > gap.needed(b.speed_x, speed)
+            }
+        })
 }
 
 fn fill_own_state(obs: &mut LpObservation, v: &Vehicle, vi: u32, road: &Road, t: f64, visibility: f64) {

@@ -326,4 +326,6 @@ pub struct Body {
     /// sin and cos of the heading, computed once per step for every test that needs corners.
     pub sin_h: f64,
     pub cos_h: f64,
+    /// On the road (traffic runs remove vehicles that have left).
+    pub active: bool,
 }

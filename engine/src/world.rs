@@ -52,6 +52,9 @@ pub struct Vehicle {
     /// Highest I_col so far.
     pub peak_icol: f64,
     pub stats: crate::metrics::VehicleStats,
+    /// False once the vehicle has left the road (traffic runs): it keeps its index, so ids stay
+    /// stable, but no stage sees it any more.
+    pub active: bool,
 }
 
 impl Vehicle {
@@ -77,6 +80,7 @@ impl Vehicle {
             lane: self.lane,
             sin_h,
             cos_h,
+            active: self.active,
         }
     }
 }
@@ -87,11 +91,22 @@ pub struct World {
     pub vehicles: Vec<Vehicle>,
     /// `vehicles[i].body()`, refreshed once per step.
     pub bodies: Vec<Body>,
+    /// Bumped whenever a vehicle enters or leaves, so the recorder knows to rebuild its lists.
+    pub roster_version: u64,
 }
 
 impl World {
     pub fn refresh_bodies(&mut self) {
         self.bodies.clear();
         self.bodies.extend(self.vehicles.iter().map(Vehicle::body));
+    }
+
+    /// Indices of the vehicles on the road, in order.
+    pub fn active_indices(&self) -> impl Iterator<Item = u32> + '_ {
+        self.vehicles
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.active)
+            .map(|(i, _)| i as u32)
     }
 }
