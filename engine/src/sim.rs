@@ -1071,20 +1071,21 @@ impl Traffic {
 }
 
 /// Is there room for a vehicle of `length` at `x` in `lane` at `speed`: a safe gap to the
-/// nearest vehicle ahead and behind in that lane (MODEL.md lesson a)?
+/// nearest vehicle ahead and behind in that lane (MODEL.md lesson a)? A vehicle changing into
+/// `lane` counts as in it: letting a fast car enter behind a car that is merging into its lane
+/// made crashes out of spawning, not out of the drivers (seen at seed 10 of the density-6 run).
 fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, speed: f64) -> bool {
-    world
-        .bodies
-        .iter()
-        .filter(|b| b.active && b.lane == lane)
-        .all(|b| {
-            let bumper = (b.x - x).abs() - (b.length + length) / 2.0;
-            if b.x >= x {
-                bumper > gap.needed(speed, b.speed_x)
-            } else {
-                bumper > gap.needed(b.speed_x, speed)
-            }
-        })
+    world.vehicles.iter().zip(&world.bodies).all(|(v, b)| {
+        if !v.active || (v.lane != lane && v.target_lane() != lane) {
+            return true;
+        }
+        let bumper = (b.x - x).abs() - (b.length + length) / 2.0;
+        if b.x >= x {
+            bumper > gap.needed(speed, b.speed_x)
+        } else {
+            bumper > gap.needed(b.speed_x, speed)
+        }
+    })
 }
 
 fn fill_own_state(obs: &mut LpObservation, v: &Vehicle, vi: u32, road: &Road, t: f64, visibility: f64) {
