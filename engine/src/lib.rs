@@ -26,10 +26,12 @@ pub mod perception;
 pub mod plot;
 pub mod plugin;
 pub mod record;
+pub mod report;
 pub mod road;
 pub mod scenario;
 pub mod schema;
 pub mod sim;
+pub mod sweep;
 pub mod vehicle;
 pub mod world;
 

@@ -84,6 +84,52 @@ enum Command {
         #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u32).range(400..=10000))]
         height: u32,
     },
+    /// Run a sweep file: every case's scenario many times with drawn values, in parallel;
+    /// writes runs.csv, runs.jsonl, summary.json, league.csv (and the [plot]) to --out.
+    Sweep {
+        /// Sweep file (TOML; see README, "Bulk runs").
+        sweep: PathBuf,
+        /// Runs per case (overrides the file's `runs`).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        runs: Option<u64>,
+        /// Worker threads. Default: the machine's cores.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+        jobs: Option<u64>,
+        /// Output folder. Default: sweep-<name> (sweep-<name>-<K>of<N> with --shard).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also write every run's log to <out>/logs/<case>-<run>.mcap.
+        #[arg(long)]
+        keep_logs: bool,
+        /// Run only shard K of N (runs whose index i over (case, run) has i % N == K - 1);
+        /// join the shards with `laneplay merge`.
+        #[arg(long, value_name = "K/N", value_parser = |s: &str| s.parse::<laneplay::sweep::Shard>())]
+        shard: Option<laneplay::sweep::Shard>,
+    },
+    /// Merge the outputs of `sweep --shard K/N` into the files of the whole sweep.
+    Merge {
+        /// Shard output folders (each has a shard.json).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write docs/reproduction.md from the paper's sweeps (see scripts/reproduce.sh).
+    Report {
+        /// Output folder of `sweep scenarios/paper/montecarlo.toml`.
+        #[arg(long)]
+        montecarlo: PathBuf,
+        /// Output folder of `sweep scenarios/paper/traffic-density6.toml`.
+        #[arg(long)]
+        traffic6: PathBuf,
+        /// Output folder of `sweep scenarios/paper/traffic-density8.toml`.
+        #[arg(long)]
+        traffic8: PathBuf,
+        /// The document to write.
+        #[arg(short, long, default_value = "docs/reproduction.md")]
+        out: PathBuf,
+    },
 }
 
 fn parse_plugin_override(s: &str) -> Result<(String, PathBuf), String> {
@@ -246,6 +292,47 @@ fn execute(command: Command) -> Result<(), String> {
                     String::new()
                 }
             );
+            Ok(())
+        }
+        Command::Sweep {
+            sweep,
+            runs,
+            jobs,
+            out,
+            keep_logs,
+            shard,
+        } => {
+            let options = laneplay::sweep::SweepOptions {
+                runs,
+                jobs: jobs.map(|j| j as usize),
+                out,
+                keep_logs,
+                shard,
+            };
+            let report = laneplay::sweep::sweep(&sweep, &options).map_err(|e| e.to_string())?;
+            print!("{report}");
+            Ok(())
+        }
+        Command::Merge { dirs, out } => {
+            let report = laneplay::sweep::merge(&dirs, &out).map_err(|e| e.to_string())?;
+            print!("{report}");
+            Ok(())
+        }
+        Command::Report {
+            montecarlo,
+            traffic6,
+            traffic8,
+            out,
+        } => {
+            laneplay::report::write(
+                &montecarlo,
+                &traffic6,
+                &traffic8,
+                &out,
+                "bash scripts/reproduce.sh",
+            )
+            .map_err(|e| e.to_string())?;
+            println!("wrote {}", out.display());
             Ok(())
         }
     }

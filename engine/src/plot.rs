@@ -54,7 +54,7 @@ pub const NEAR_CRASH_ICOL: f64 = 0.5;
 /// At most this many points are drawn per series; a longer series is decimated.
 pub const MAX_POINTS: usize = 4000;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// What to draw and how big.
 #[derive(Debug, Clone)]
@@ -604,7 +604,7 @@ fn road_of(toml_bytes: &[u8]) -> Option<(Option<u32>, f64)> {
     Some((lanes, width))
 }
 
-fn register_font() -> Result<(), PlotError> {
+pub(crate) fn register_font() -> Result<(), PlotError> {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, ttf_noto_sans::REGULAR).is_ok()
@@ -647,9 +647,9 @@ fn render(figure: &Figure, format: Format, width: u32, height: u32) -> Result<Ve
 /// A bitmap backend whose text is laid out and rasterized here with ab_glyph; everything else
 /// goes to `inner`. plotters 0.3.7 draws ab_glyph glyphs without their left side bearing, so
 /// letters shift by varying amounts ("lane1  centre" for "lane 1 centre").
-struct GlyphText<DB> {
-    inner: DB,
-    font: FontRef<'static>,
+pub(crate) struct GlyphText<DB> {
+    pub(crate) inner: DB,
+    pub(crate) font: FontRef<'static>,
 }
 
 impl<DB> GlyphText<DB> {
@@ -796,7 +796,7 @@ impl<DB: DrawingBackend> DrawingBackend for GlyphText<DB> {
     }
 }
 
-fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, png::EncodingError> {
+pub(crate) fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, png::EncodingError> {
     let mut out = Vec::new();
     let mut encoder = png::Encoder::new(&mut out, width, height);
     encoder.set_color(png::ColorType::Rgb);
@@ -822,7 +822,7 @@ const COLOURS: [RGBColor; 9] = [
 ];
 const THRESHOLD_COLOUR: RGBColor = RGBColor(214, 39, 40);
 
-fn colour(i: usize) -> RGBColor {
+pub(crate) fn colour(i: usize) -> RGBColor {
     COLOURS[i % COLOURS.len()]
 }
 

@@ -1303,11 +1303,14 @@ fn config_to_json(ctx: &Ctx, config: Option<&Spanned<toml::Value>>, who: &str) -
     }
 }
 
+/// Looks up a vehicle type by name (the `type` key), for who = the table's description.
+type TypeResolver<'a> = dyn Fn(&Option<Spanned<String>>, &str) -> Result<(String, VehicleParams)> + 'a;
+
 fn resolve_traffic(
     ctx: &Ctx,
     raw: &Spanned<RawTraffic>,
     lanes: u32,
-    resolve_type: &dyn Fn(&Option<Spanned<String>>, &str) -> Result<(String, VehicleParams)>,
+    resolve_type: &TypeResolver,
 ) -> Result<TrafficSpec> {
     let t = raw.get_ref();
     let whole = |v: &Spanned<i64>, what: &str, help: &str| -> Result<u32> {

@@ -405,10 +405,23 @@ impl Simulation {
             let Some(t) = self.traffic.as_mut() else { break };
             let (entry, lane, speed) = t.draw();
             let vehicle_length = t.spec.population[entry].params.length_m;
-            let x = t.rng.random_range(
-                vehicle_length / 2.0..=(length - vehicle_length / 2.0).max(vehicle_length / 2.0),
-            );
             let gap = t.spec.safe_gap;
+            // Draw x uniformly from the positions of the lane where the gaps are safe (not by
+            // rejection: at density 8 on 200 m, random tries left the last vehicle unplaced).
+            let free = free_positions(&self.world, &gap, lane, vehicle_length, speed);
+            let total: f64 = free.iter().map(|(a, b)| b - a).sum();
+            if total <= 0.0 {
+                continue;
+            }
+            let mut u = t.rng.random_range(0.0..total);
+            let mut x = free[0].0;
+            for &(a, b) in &free {
+                if u <= b - a {
+                    x = a + u;
+                    break;
+                }
+                u -= b - a;
+            }
             if has_safe_gap(&self.world, &gap, lane, x, vehicle_length, speed) {
                 self.spawn(entry, lane, x, speed);
                 placed += 1;
@@ -1068,6 +1081,39 @@ impl Traffic {
         };
         (entry, lane, speed)
     }
+}
+
+/// The intervals of centre positions along the road where a vehicle of `length` at `speed`
+/// would have a safe gap in `lane` (the road minus a forbidden zone around each vehicle there).
+fn free_positions(world: &World, gap: &SafeGap, lane: u32, length: f64, speed: f64) -> Vec<(f64, f64)> {
+    let mut forbidden: Vec<(f64, f64)> = world
+        .vehicles
+        .iter()
+        .zip(&world.bodies)
+        .filter(|(v, _)| v.active && (v.lane == lane || v.target_lane() == lane))
+        .map(|(_, b)| {
+            let half = (b.length + length) / 2.0;
+            // Behind b the newcomer follows it; ahead of b it leads it.
+            let behind = half + gap.needed(speed, b.speed_x);
+            let ahead = half + gap.needed(b.speed_x, speed);
+            (b.x - behind, b.x + ahead)
+        })
+        .collect();
+    forbidden.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut free = Vec::new();
+    let mut start = length / 2.0;
+    let end = world.road.length_m - length / 2.0;
+    for (a, b) in forbidden {
+        if a > start {
+            free.push((start, a.min(end)));
+        }
+        start = start.max(b);
+    }
+    if end > start {
+        free.push((start, end));
+    }
+    free.retain(|(a, b)| b > a);
+    free
 }
 
 /// Is there room for a vehicle of `length` at `x` in `lane` at `speed`: a safe gap to the

@@ -1,0 +1,138 @@
+//! The paper's bulk-experiment trends (section IV.D, Table 2, Figures 13-14) on the real sweep
+//! files `scenarios/paper/traffic-density{6,8}.toml`, 500 runs per population as MODEL.md asks
+//! (at 50 runs the ordering was noise). Trends, not exact numbers. docs/reproduction.md shows the
+//! numbers; the Monte Carlo trend (small separations riskier) is in tests/sweep.rs.
+
+use laneplay_tests::*;
+use serde_json::Value;
+use std::sync::OnceLock;
+
+fn sweep(density: u32) -> &'static Value {
+    static D6: OnceLock<Value> = OnceLock::new();
+    static D8: OnceLock<Value> = OnceLock::new();
+    let cell = if density == 6 { &D6 } else { &D8 };
+    cell.get_or_init(|| {
+        let dir = scratch(&format!("repro-{density}"));
+        let file = repo_root().join(format!("scenarios/paper/traffic-density{density}.toml"));
+        let out = laneplay(&dir, &["sweep", file.to_str().unwrap(), "--out", "out"]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap()
+    })
+}
+
+fn pop<'a>(s: &'a Value, name: &str) -> &'a Value {
+    s["populations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap()
+}
+
+fn ccp(s: &Value, name: &str) -> f64 {
+    pop(s, name)["ccp_per_vehicle"].as_f64().unwrap()
+}
+
+fn events(s: &Value, name: &str) -> u64 {
+    let p = pop(s, name);
+    p["crashes"].as_u64().unwrap() + p["near_crashes"].as_u64().unwrap()
+}
+
+#[test]
+fn aggressive_populations_accumulate_more_collision_possibility() {
+    for d in [6, 8] {
+        let s = sweep(d);
+        let (nn, at, aa) = (
+            ccp(s, "normal-normal"),
+            ccp(s, "aggressive-timid"),
+            ccp(s, "aggressive-aggressive"),
+        );
+        assert!(
+            aa > at,
+            "density {d}: CCP per vehicle aggressive-aggressive {aa} > aggressive-timid {at}"
+        );
+        assert!(
+            aa > nn,
+            "density {d}: CCP per vehicle aggressive-aggressive {aa} > normal-normal {nn}"
+        );
+    }
+}
+
+/// Figure 14: normal-normal < aggressive-timid. It does not come out: the timid half (q = 0)
+/// keeps long headways and rarely changes lane, so its low peaks pull the mixed population's
+/// CCP per vehicle below the normal one's (density 6: 0.058 vs 0.060, intervals overlapping;
+/// density 8: 0.073 vs 0.087, significant). See docs/reproduction.md. Run with --ignored.
+#[test]
+#[ignore = "does not hold with MODEL.md's defaults; see docs/reproduction.md"]
+fn aggressive_timid_accumulates_more_than_normal_normal() {
+    for d in [6, 8] {
+        let s = sweep(d);
+        assert!(
+            ccp(s, "aggressive-timid") > ccp(s, "normal-normal"),
+            "density {d}"
+        );
+    }
+}
+
+#[test]
+fn density_8_is_riskier_per_vehicle_than_density_6() {
+    let (s6, s8) = (sweep(6), sweep(8));
+    for p in s6["populations"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        assert!(
+            ccp(s8, name) > ccp(s6, name),
+            "{name}: CCP per vehicle {} (8) vs {} (6)",
+            ccp(s8, name),
+            ccp(s6, name)
+        );
+    }
+}
+
+#[test]
+fn inattentive_drivers_have_at_least_as_many_crashes_and_near_crashes() {
+    for d in [6, 8] {
+        let s = sweep(d);
+        let (a, i) = (events(s, "attentive"), events(s, "inattentive"));
+        assert!(
+            i >= a,
+            "density {d}: inattentive {i} vs attentive {a} crashes + near crashes"
+        );
+    }
+}
+
+#[test]
+fn populations_carry_the_issue_fields() {
+    let s = sweep(6);
+    let names: Vec<&str> = s["populations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "normal-normal",
+            "aggressive-timid",
+            "aggressive-aggressive",
+            "attentive",
+            "inattentive"
+        ]
+    );
+    for p in s["populations"].as_array().unwrap() {
+        for key in [
+            "name",
+            "runs",
+            "vehicles",
+            "vehicle_miles",
+            "crashes",
+            "near_crashes",
+            "crashes_per_mvmt",
+            "near_crashes_per_mvmt",
+            "cumulative_collision_possibility",
+        ] {
+            assert!(!p[key].is_null(), "{} lacks {key}", p["name"]);
+        }
+        assert_eq!(p["runs"], 500);
+    }
+}
