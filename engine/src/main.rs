@@ -385,6 +385,24 @@ fn print_summary(s: &Summary) {
     if let Some(mb) = s.peak_rss_mb {
         println!("peak memory   {mb:.1} MB");
     }
+    if !s.plugins.is_empty() {
+        println!(
+            "league        plugin                      vehicles  crashes/MVMT  near/MVMT  mean m/s  lane ch/km  min TTC s  RMS jerk"
+        );
+        for p in &s.plugins {
+            println!(
+                "              {:<27} {:>8}  {:>12.0}  {:>9.0}  {:>8.2}  {:>10.3}  {:>9}  {:>8.3}",
+                p.plugin,
+                p.vehicles,
+                p.crashes_per_mvmt,
+                p.near_crashes_per_mvmt,
+                p.mean_speed_mps,
+                p.lane_changes_per_km,
+                p.min_ttc_s.map_or("-".to_string(), |t| format!("{t:.2}")),
+                p.rms_jerk_mps3
+            );
+        }
+    }
     if let Some(log) = &s.log {
         println!("log           {}", log.display());
     }

@@ -307,6 +307,27 @@ pub fn write(
     );
     let _ = writeln!(
         s,
+        "\n## Why some claims do not come out\n\n\
+         - **normal-normal < aggressive-timid.** The timid half (q = 0) keeps long headways \
+         (T_h = 2.2 s), caps its headway utility at 0.5 d_v and pays the full lane-change effort \
+         (40 m), so it rarely changes lane and its vehicles' peaks are low; averaged with the \
+         aggressive half, the mixed population's CCP per vehicle lands at or below the normal \
+         one's. The paper's timid drivers evidently did not offset their aggressive neighbours this \
+         much; MODEL.md leaves the disposition curves open, and we did not change them to make \
+         this claim pass.\n\
+         - **The crash : near-crash ratio** is about 1 : 0.3-0.7 here against NHTSA's 1 : 9.3. A \
+         near crash is I_col > 0.5, which for two rectangles means both gap norms below about \
+         0.7 m: a band a vehicle crosses in a fraction of a second on its way to contact. \
+         NHTSA's near crashes are evasive manoeuvres at any distance. With I_col's thresholds \
+         the ratio cannot approach NHTSA's; only its trend across populations is comparable.\n\
+         - **Crash rates** are high in absolute terms: many crashes begin with a lane change in \
+         front of a faster car (eq. 10 charges a short, closing gap only linearly, about -8 m \
+         against a headway gain of 30-60 m), and the follower reacts only once the lane \
+         changer's recognition point crosses into its lane (Figure 4), about 2 s into a 4.5 s \
+         change."
+    );
+    let _ = writeln!(
+        s,
         "\n## Against NHTSA\n\nThe paper claims only qualitatively similar proportions. NHTSA's \
          crash to near-crash ratio is about 1 : 9.3; the tables above give ours per population. \
          Our rates per MVMT are not comparable in size: a run is a 200 m section of dense traffic \
