@@ -26,6 +26,7 @@ pub mod perception;
 pub mod plot;
 pub mod plugin;
 pub mod record;
+pub mod replay;
 pub mod report;
 pub mod road;
 pub mod scenario;

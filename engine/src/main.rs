@@ -130,6 +130,26 @@ enum Command {
         #[arg(short, long, default_value = "docs/reproduction.md")]
         out: PathBuf,
     },
+    /// Compare two logs message by message per topic: the first divergence (time, step, topic,
+    /// vehicle, field, both values), differing messages per topic. Exit 0 when they agree, 1 when not.
+    Diff {
+        a: PathBuf,
+        b: PathBuf,
+        /// Float fields within this absolute difference count as equal. Default: exact.
+        #[arg(long, default_value_t = 0.0, value_parser = laneplay::replay::parse_tolerance)]
+        tolerance: f64,
+    },
+    /// Re-run a log from its scenario attachment, seed, duration and plugins, and diff the new
+    /// run against it. Exit 0 when identical, 1 with the first divergence otherwise.
+    Replay {
+        log: PathBuf,
+        /// Map a plugin name used in the scenario to a shared library: NAME=PATH. Repeatable.
+        #[arg(long = "plugin", value_name = "NAME=PATH", value_parser = parse_plugin_override)]
+        plugins: Vec<(String, PathBuf)>,
+        /// Float fields within this absolute difference count as equal. Default: exact.
+        #[arg(long, default_value_t = 0.0, value_parser = laneplay::replay::parse_tolerance)]
+        tolerance: f64,
+    },
 }
 
 fn parse_plugin_override(s: &str) -> Result<(String, PathBuf), String> {
@@ -333,6 +353,46 @@ fn execute(command: Command) -> Result<(), String> {
             )
             .map_err(|e| e.to_string())?;
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Diff { a, b, tolerance } => {
+            let report = laneplay::replay::diff_files(&a, &b, tolerance).map_err(|e| e.to_string())?;
+            print!(
+                "{}",
+                report.render(&a.display().to_string(), &b.display().to_string())
+            );
+            if !report.agrees() {
+                let _ = std::io::Write::flush(&mut std::io::stdout());
+                std::process::exit(1);
+            }
+            Ok(())
+        }
+        Command::Replay {
+            log,
+            plugins,
+            tolerance,
+        } => {
+            let options = laneplay::replay::ReplayOptions {
+                plugin_overrides: plugins.into_iter().collect(),
+                tolerance,
+            };
+            let outcome = laneplay::replay::replay(&log, &options, |n| eprintln!("notice: {n}"))
+                .map_err(|e| e.to_string())?;
+            println!(
+                "replayed {} (scenario {}, seed {}, {} s)",
+                log.display(),
+                outcome.scenario,
+                outcome.seed,
+                outcome.duration_s
+            );
+            print!(
+                "{}",
+                outcome.report.render(&log.display().to_string(), "the replay")
+            );
+            if !outcome.report.agrees() {
+                let _ = std::io::Write::flush(&mut std::io::stdout());
+                std::process::exit(1);
+            }
             Ok(())
         }
     }

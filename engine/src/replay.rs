@@ -1,0 +1,871 @@
+//! `laneplay diff A.mcap B.mcap` and `laneplay replay LOG.mcap`: the engine is deterministic, so
+//! a log is a test case. `diff` says where two runs part ways (the first field that differs,
+//! with its time, step, topic and vehicle), and `replay` re-runs a log from what it carries (the
+//! scenario attachment, the seed and duration, the plugins by sha256) and diffs the new run
+//! against it: an unchanged engine and unchanged plugins must give no divergence, and a changed
+//! one shows where its behaviour first moved.
+//!
+//! Messages are compared per topic in log-time order, the i-th of A against the i-th of B. Our
+//! own topics are decoded and compared field by field (so the report can name the field);
+//! every other topic (foxglove's, plugin traces) is compared as bytes.
+
+use crate::schema as pb;
+use prost::Message as _;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Every failure of `diff` or `replay`, as one sentence saying what, where and what to do.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct ReplayError(pub String);
+
+fn fail<T>(message: impl Into<String>) -> Result<T, ReplayError> {
+    Err(ReplayError(message.into()))
+}
+
+/// `--tolerance X`: an absolute tolerance on float fields, a finite number >= 0.
+pub fn parse_tolerance(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        _ => Err(format!("expected a finite number >= 0 (e.g. 1e-9), got `{s}`")),
+    }
+}
+
+/// One message: log time (ns) and its bytes.
+#[derive(Debug, Clone)]
+pub struct Msg {
+    pub log_time: u64,
+    pub data: Vec<u8>,
+}
+
+/// A log read whole: messages per topic in log-time order, metadata records and attachments.
+#[derive(Debug, Clone, Default)]
+pub struct Log {
+    pub topics: BTreeMap<String, Vec<Msg>>,
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// (name, media type, data)
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+}
+
+/// Read a log, refusing with one message a file that is missing, not MCAP, or incomplete.
+pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
+    let p = path.display();
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) => return fail(format!("cannot read {p}: {e}")),
+    };
+    if !bytes.starts_with(mcap::MAGIC) {
+        return fail(format!(
+            "{p} is not an MCAP file (it does not start with the MCAP magic bytes)\n  help: give a log written by `laneplay run`"
+        ));
+    }
+    let mut log = Log::default();
+    let (mut count, mut last_ns) = (0u64, 0u64);
+    let mut stream_error = None;
+    match mcap::MessageStream::new(&bytes) {
+        Ok(stream) => {
+            for m in stream {
+                match m {
+                    Ok(m) => {
+                        count += 1;
+                        last_ns = last_ns.max(m.log_time);
+                        log.topics.entry(m.channel.topic.clone()).or_default().push(Msg {
+                            log_time: m.log_time,
+                            data: m.data.into_owned(),
+                        });
+                    }
+                    Err(e) => {
+                        stream_error = Some(e.to_string());
+                        break;
+                    }
+                }
+            }
+        }
+        Err(e) => stream_error = Some(e.to_string()),
+    }
+    let incomplete = |cause: String| {
+        fail(format!(
+            "{p} is not a complete MCAP file ({cause}): read {count} messages up to t = {:.3} s before the file ends\n  help: a log that is still being written is named *.mcap.partial; a truncated log can be recovered with `mcap recover` from the MCAP CLI",
+            last_ns as f64 * 1e-9
+        ))
+    };
+    if let Some(cause) = stream_error {
+        return incomplete(cause);
+    }
+    let summary = match mcap::Summary::read(&bytes) {
+        Ok(Some(s)) => s,
+        Ok(None) => return incomplete("it has no summary section".into()),
+        Err(e) => return incomplete(e.to_string()),
+    };
+    for idx in &summary.metadata_indexes {
+        match mcap::read::metadata(&bytes, idx) {
+            Ok(m) => {
+                log.metadata.insert(m.name, m.metadata);
+            }
+            Err(e) => return incomplete(format!("metadata record {}: {e}", idx.name)),
+        }
+    }
+    for idx in &summary.attachment_indexes {
+        match mcap::read::attachment(&bytes, idx) {
+            Ok(a) => log.attachments.push((a.name, a.media_type, a.data.into_owned())),
+            Err(e) => return incomplete(format!("attachment {}: {e}", idx.name)),
+        }
+    }
+    // The file is written in log-time order already; a stable sort keeps same-time messages in
+    // file order and makes the pairing hold for logs written by other tools too.
+    for msgs in log.topics.values_mut() {
+        msgs.sort_by_key(|m| m.log_time);
+    }
+    Ok(log)
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Val {
+    F(f64),
+    U(u64),
+    I(i64),
+    B(bool),
+    S(String),
+}
+
+impl std::fmt::Display for Val {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            // `{:?}` prints the shortest text that reads back as the same f64, so two values
+            // that differ in the last bit never print alike.
+            Val::F(x) => write!(f, "{x:?}"),
+            Val::U(x) => write!(f, "{x}"),
+            Val::I(x) => write!(f, "{x}"),
+            Val::B(x) => write!(f, "{x}"),
+            Val::S(x) => write!(f, "{x:?}"),
+        }
+    }
+}
+
+fn same(a: &Val, b: &Val, tolerance: f64) -> bool {
+    match (a, b) {
+        (Val::F(x), Val::F(y)) => x == y || (x.is_nan() && y.is_nan()) || (x - y).abs() <= tolerance,
+        _ => a == b,
+    }
+}
+
+struct Field {
+    path: String,
+    vehicle: Option<String>,
+    val: Val,
+}
+
+/// A decoded message as a flat list of (path, value), in a fixed order. A repeated field gives
+/// its length before its elements and an optional one its presence before its fields, so while
+/// the values agree the paths of A and B stay aligned and a plain walk finds the first difference.
+#[derive(Default)]
+struct Flat {
+    step: Option<u64>,
+    fields: Vec<Field>,
+    prefix: String,
+    vehicle: Option<String>,
+}
+
+impl Flat {
+    fn put(&mut self, name: &str, val: Val) {
+        self.fields.push(Field {
+            path: format!("{}{name}", self.prefix),
+            vehicle: self.vehicle.clone(),
+            val,
+        });
+    }
+    fn f(&mut self, name: &str, v: f64) {
+        self.put(name, Val::F(v));
+    }
+    fn u(&mut self, name: &str, v: u64) {
+        self.put(name, Val::U(v));
+    }
+    fn i(&mut self, name: &str, v: i64) {
+        self.put(name, Val::I(v));
+    }
+    fn b(&mut self, name: &str, v: bool) {
+        self.put(name, Val::B(v));
+    }
+    fn s(&mut self, name: &str, v: &str) {
+        self.put(name, Val::S(v.to_string()));
+    }
+    /// `name[i](label).field` for each item; `is_vehicle` makes the label the vehicle reported.
+    fn list<T>(
+        &mut self,
+        name: &str,
+        items: &[T],
+        label: impl Fn(&T) -> String,
+        is_vehicle: bool,
+        mut each: impl FnMut(&mut Flat, &T),
+    ) {
+        self.u(&format!("{name}.len"), items.len() as u64);
+        for (i, item) in items.iter().enumerate() {
+            let l = label(item);
+            let saved = (self.prefix.clone(), self.vehicle.clone());
+            self.prefix = format!("{}{name}[{i}]({l}).", saved.0);
+            if is_vehicle {
+                self.vehicle = Some(l);
+            }
+            each(self, item);
+            (self.prefix, self.vehicle) = saved;
+        }
+    }
+    fn nested<T>(&mut self, name: &str, item: Option<&T>, each: impl FnOnce(&mut Flat, &T)) {
+        self.b(&format!("{name}.present"), item.is_some());
+        if let Some(item) = item {
+            let saved = self.prefix.clone();
+            self.prefix = format!("{saved}{name}.");
+            each(self, item);
+            self.prefix = saved;
+        }
+    }
+}
+
+fn flat_vehicles(m: &pb::VehicleStates) -> Flat {
+    let mut f = Flat {
+        step: Some(m.step),
+        ..Default::default()
+    };
+    f.f("t", m.t);
+    f.u("step", m.step);
+    f.list(
+        "vehicles",
+        &m.vehicles,
+        |v| v.id.clone(),
+        true,
+        |f, v| {
+            f.s("id", &v.id);
+            f.u("lane", v.lane.into());
+            f.u("target_lane", v.target_lane.into());
+            f.f("x", v.x);
+            f.f("y", v.y);
+            f.f("heading", v.heading);
+            f.f("speed", v.speed);
+            f.f("lateral_speed", v.lateral_speed);
+            f.f("yaw_rate", v.yaw_rate);
+            f.f("accel", v.accel);
+            f.f("steer", v.steer);
+            f.f("q", v.q);
+            f.b("lane_change_active", v.lane_change_active);
+            f.f("lane_change_progress", v.lane_change_progress);
+            f.f("icol", v.icol);
+            f.f("peak_icol", v.peak_icol);
+            f.s("plugin", &v.plugin);
+        },
+    );
+    f
+}
+
+fn flat_decisions(m: &pb::DecisionTick) -> Flat {
+    let mut f = Flat {
+        step: Some(m.step),
+        ..Default::default()
+    };
+    f.f("t", m.t);
+    f.u("step", m.step);
+    f.list(
+        "decisions",
+        &m.decisions,
+        |d| d.vehicle.clone(),
+        true,
+        |f, d| {
+            f.s("vehicle", &d.vehicle);
+            f.s("plugin", &d.plugin);
+            f.u("target_lane", d.target_lane.into());
+            f.i("long_mode", d.long_mode.into());
+            f.f("long_value", d.long_value);
+            f.f("lane_change_duration", d.lane_change_duration);
+            f.nested("observation", d.observation.as_ref(), |f, o| {
+                f.u("lane", o.lane.into());
+                f.u("target_lane", o.target_lane.into());
+                f.b("lane_change_active", o.lane_change_active);
+                f.f("x", o.x);
+                f.f("y", o.y);
+                f.f("heading", o.heading);
+                f.f("speed", o.speed);
+                f.f("accel", o.accel);
+                f.f("q", o.q);
+                f.f("desired_speed", o.desired_speed);
+                f.f("visibility", o.visibility);
+                f.list(
+                    "neighbors",
+                    &o.neighbors,
+                    |n| n.vehicle.clone(),
+                    false,
+                    |f, n| {
+                        f.i("slot", n.slot.into());
+                        f.s("vehicle", &n.vehicle);
+                        f.u("lane", n.lane.into());
+                        f.f("gap", n.gap);
+                        f.f("rel_x", n.rel_x);
+                        f.f("rel_y", n.rel_y);
+                        f.f("speed", n.speed);
+                        f.f("accel", n.accel);
+                    },
+                );
+            });
+        },
+    );
+    f
+}
+
+fn flat_collision(m: &pb::CollisionPairs) -> Flat {
+    let mut f = Flat {
+        step: Some(m.step),
+        ..Default::default()
+    };
+    f.f("t", m.t);
+    f.u("step", m.step);
+    f.f("max_icol", m.max_icol);
+    f.list(
+        "pairs",
+        &m.pairs,
+        |p| format!("{}-{}", p.a, p.b),
+        false,
+        |f, p| {
+            f.s("a", &p.a);
+            f.s("b", &p.b);
+            f.f("icol", p.icol);
+            f.f("d_col_v", p.d_col_v);
+            f.f("d_col_u", p.d_col_u);
+            f.b("contact", p.contact);
+        },
+    );
+    f
+}
+
+fn flat_event(m: &pb::Event) -> Flat {
+    let mut f = Flat {
+        step: Some(m.step),
+        vehicle: (!m.vehicle.is_empty()).then(|| m.vehicle.clone()),
+        ..Default::default()
+    };
+    f.f("t", m.t);
+    f.u("step", m.step);
+    f.i("kind", m.kind.into());
+    f.s("vehicle", &m.vehicle);
+    f.s("other", &m.other);
+    f.u("from_lane", m.from_lane.into());
+    f.u("to_lane", m.to_lane.into());
+    f.f("icol", m.icol);
+    f.s("text", &m.text);
+    f
+}
+
+const VEHICLES: &str = "/laneplay/vehicles";
+const DECISIONS: &str = "/laneplay/decisions";
+const COLLISION: &str = "/laneplay/collision";
+const EVENTS: &str = "/laneplay/events";
+
+/// Decode one of our topics' messages; None for a topic compared as bytes.
+fn flatten(topic: &str, data: &[u8]) -> Option<Result<Flat, String>> {
+    let r = match topic {
+        VEHICLES => pb::VehicleStates::decode(data).map(|m| flat_vehicles(&m)),
+        DECISIONS => pb::DecisionTick::decode(data).map(|m| flat_decisions(&m)),
+        COLLISION => pb::CollisionPairs::decode(data).map(|m| flat_collision(&m)),
+        EVENTS => pb::Event::decode(data).map(|m| flat_event(&m)),
+        _ => return None,
+    };
+    Some(r.map_err(|e| e.to_string()))
+}
+
+/// Where two logs first part ways on one topic.
+#[derive(Debug, Clone)]
+pub struct Divergence {
+    pub t_ns: u64,
+    pub step: Option<u64>,
+    pub topic: String,
+    /// The i-th message of the topic (0-based).
+    pub index: usize,
+    pub vehicle: Option<String>,
+    /// The field path, e.g. `vehicles[1](v2).speed`; None for byte-compared topics.
+    pub field: Option<String>,
+    /// e.g. `25.0 (A) vs 25.1 (B)`, `bytes differ`, `only in A`.
+    pub what: String,
+}
+
+/// The first decision tick at which the runs decided differently.
+#[derive(Debug, Clone)]
+pub struct DecisionDivergence {
+    pub t_ns: u64,
+    pub step: u64,
+    pub vehicle: Option<String>,
+    pub what: String,
+}
+
+#[derive(Debug, Clone)]
+pub struct TopicRow {
+    pub topic: String,
+    pub count_a: usize,
+    pub count_b: usize,
+    /// Pairs that differ plus the messages without a counterpart.
+    pub differing: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct DiffReport {
+    pub rows: Vec<TopicRow>,
+    pub only_a: Vec<(String, usize)>,
+    pub only_b: Vec<(String, usize)>,
+    pub first: Option<Divergence>,
+    pub first_decision: Option<DecisionDivergence>,
+    pub compared: usize,
+}
+
+impl DiffReport {
+    pub fn agrees(&self) -> bool {
+        self.only_a.is_empty() && self.only_b.is_empty() && self.rows.iter().all(|r| r.differing == 0)
+    }
+
+    /// The report for people; `a` and `b` name the two logs.
+    pub fn render(&self, a: &str, b: &str) -> String {
+        let mut s = String::new();
+        if self.agrees() {
+            let _ = writeln!(
+                s,
+                "the logs agree: {} messages on {} topics",
+                self.compared,
+                self.rows.len()
+            );
+            return s;
+        }
+        let _ = writeln!(s, "A = {a}\nB = {b}");
+        if let Some(d) = &self.first {
+            let step = d.step.map_or(String::new(), |k| format!(", step {k}"));
+            let vehicle = d
+                .vehicle
+                .as_ref()
+                .map_or(String::new(), |v| format!(", vehicle {v}"));
+            let field = d.field.as_ref().map_or(String::new(), |f| format!(" {f}:"));
+            let _ = writeln!(
+                s,
+                "first divergence: t = {:.3} s{step}, {} (message {}){vehicle}:{field} {}",
+                d.t_ns as f64 * 1e-9,
+                d.topic,
+                d.index + 1,
+                d.what
+            );
+        }
+        match &self.first_decision {
+            Some(d) => {
+                let vehicle = d
+                    .vehicle
+                    .as_ref()
+                    .map_or(String::new(), |v| format!(", vehicle {v}"));
+                let _ = writeln!(
+                    s,
+                    "first decision tick decided differently: t = {:.3} s, step {}{vehicle}: {}",
+                    d.t_ns as f64 * 1e-9,
+                    d.step,
+                    d.what
+                );
+            }
+            None => {
+                let _ = writeln!(s, "the runs decided alike at every common decision tick");
+            }
+        }
+        let _ = writeln!(s, "{:<24} {:>9} {:>9} {:>10}", "topic", "A", "B", "differing");
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "{:<24} {:>9} {:>9} {:>10}",
+                r.topic, r.count_a, r.count_b, r.differing
+            );
+        }
+        for (topic, n) in &self.only_a {
+            let _ = writeln!(s, "only in A: {topic} ({n} messages)");
+        }
+        for (topic, n) in &self.only_b {
+            let _ = writeln!(s, "only in B: {topic} ({n} messages)");
+        }
+        s
+    }
+}
+
+/// Compare message `i` of `topic`: None when they agree.
+fn compare_pair(topic: &str, i: usize, a: &Msg, b: &Msg, tolerance: f64) -> Option<Divergence> {
+    if a.data == b.data && a.log_time == b.log_time {
+        return None;
+    }
+    let mut d = Divergence {
+        t_ns: a.log_time.min(b.log_time),
+        step: None,
+        topic: topic.to_string(),
+        index: i,
+        vehicle: None,
+        field: None,
+        what: String::new(),
+    };
+    if a.log_time != b.log_time {
+        d.what = format!(
+            "log time {:.3} s (A) vs {:.3} s (B)",
+            a.log_time as f64 * 1e-9,
+            b.log_time as f64 * 1e-9
+        );
+        return Some(d);
+    }
+    let (fa, fb) = match (flatten(topic, &a.data), flatten(topic, &b.data)) {
+        (None, _) | (_, None) => {
+            d.what = "bytes differ".into();
+            return Some(d);
+        }
+        (Some(Err(e)), _) => {
+            d.what = format!("cannot decode A's message: {e}");
+            return Some(d);
+        }
+        (_, Some(Err(e))) => {
+            d.what = format!("cannot decode B's message: {e}");
+            return Some(d);
+        }
+        (Some(Ok(fa)), Some(Ok(fb))) => (fa, fb),
+    };
+    d.step = fa.step;
+    for (x, y) in fa.fields.iter().zip(&fb.fields) {
+        if x.path != y.path {
+            // Cannot happen while the values before agree (lengths come first); said plainly
+            // rather than trusted.
+            d.field = Some(x.path.clone());
+            d.vehicle = x.vehicle.clone();
+            d.what = format!("field {} (A) vs {} (B)", x.path, y.path);
+            return Some(d);
+        }
+        if !same(&x.val, &y.val, tolerance) {
+            d.field = Some(x.path.clone());
+            d.vehicle = x.vehicle.clone();
+            d.what = format!("{} (A) vs {} (B)", x.val, y.val);
+            return Some(d);
+        }
+    }
+    if fa.fields.len() != fb.fields.len() {
+        d.what = format!("{} fields (A) vs {} (B)", fa.fields.len(), fb.fields.len());
+        return Some(d);
+    }
+    None
+}
+
+/// The decisions of one tick against the other's: None when they decided alike.
+fn compare_decisions(a: &Msg, b: &Msg, tolerance: f64) -> Option<DecisionDivergence> {
+    let (Ok(da), Ok(db)) = (
+        pb::DecisionTick::decode(&a.data[..]),
+        pb::DecisionTick::decode(&b.data[..]),
+    ) else {
+        return (a.data != b.data).then(|| DecisionDivergence {
+            t_ns: a.log_time,
+            step: 0,
+            vehicle: None,
+            what: "a decision tick cannot be decoded".into(),
+        });
+    };
+    let mut out = DecisionDivergence {
+        t_ns: a.log_time,
+        step: da.step,
+        vehicle: None,
+        what: String::new(),
+    };
+    if da.decisions.len() != db.decisions.len() {
+        out.what = format!(
+            "{} decisions (A) vs {} (B)",
+            da.decisions.len(),
+            db.decisions.len()
+        );
+        return Some(out);
+    }
+    for (x, y) in da.decisions.iter().zip(&db.decisions) {
+        out.vehicle = Some(x.vehicle.clone());
+        let mode = |m: i32| {
+            pb::decision::LongMode::try_from(m).map_or(format!("mode {m}"), |m| m.as_str_name().to_string())
+        };
+        out.what = if x.vehicle != y.vehicle {
+            format!("vehicle {} (A) vs {} (B)", x.vehicle, y.vehicle)
+        } else if x.target_lane != y.target_lane {
+            format!("target_lane {} (A) vs {} (B)", x.target_lane, y.target_lane)
+        } else if x.long_mode != y.long_mode {
+            format!("long_mode {} (A) vs {} (B)", mode(x.long_mode), mode(y.long_mode))
+        } else if !same(&Val::F(x.long_value), &Val::F(y.long_value), tolerance) {
+            format!("long_value {:?} (A) vs {:?} (B)", x.long_value, y.long_value)
+        } else {
+            continue;
+        };
+        return Some(out);
+    }
+    None
+}
+
+/// Topics in the order a tie in time is broken: the decisions cause what the others show.
+fn topic_rank(topic: &str) -> usize {
+    [DECISIONS, VEHICLES, COLLISION, EVENTS]
+        .iter()
+        .position(|t| *t == topic)
+        .unwrap_or(4)
+}
+
+/// Compare two logs read by `read_log`.
+pub fn diff(a: &Log, b: &Log, tolerance: f64) -> DiffReport {
+    let mut report = DiffReport::default();
+    for (topic, ma) in &a.topics {
+        let Some(mb) = b.topics.get(topic) else {
+            report.only_a.push((topic.clone(), ma.len()));
+            continue;
+        };
+        let mut row = TopicRow {
+            topic: topic.clone(),
+            count_a: ma.len(),
+            count_b: mb.len(),
+            differing: ma.len().abs_diff(mb.len()),
+        };
+        let mut first: Option<Divergence> = None;
+        for (i, (x, y)) in ma.iter().zip(mb).enumerate() {
+            report.compared += 1;
+            if let Some(d) = compare_pair(topic, i, x, y, tolerance) {
+                row.differing += 1;
+                first.get_or_insert(d);
+            }
+        }
+        if first.is_none() && ma.len() != mb.len() {
+            let n = ma.len().min(mb.len());
+            let (extra, side) = if ma.len() > n {
+                (&ma[n], "A")
+            } else {
+                (&mb[n], "B")
+            };
+            first = Some(Divergence {
+                t_ns: extra.log_time,
+                step: None,
+                topic: topic.clone(),
+                index: n,
+                vehicle: None,
+                field: None,
+                what: format!(
+                    "only {side} has this message ({} messages in A, {} in B)",
+                    ma.len(),
+                    mb.len()
+                ),
+            });
+        }
+        if let Some(d) = first {
+            let earlier = report
+                .first
+                .as_ref()
+                .is_none_or(|f| (d.t_ns, topic_rank(&d.topic)) < (f.t_ns, topic_rank(&f.topic)));
+            if earlier {
+                report.first = Some(d);
+            }
+        }
+        if topic == DECISIONS {
+            report.first_decision = ma
+                .iter()
+                .zip(mb)
+                .find_map(|(x, y)| compare_decisions(x, y, tolerance));
+        }
+        report.rows.push(row);
+    }
+    for (topic, mb) in &b.topics {
+        if !a.topics.contains_key(topic) {
+            report.only_b.push((topic.clone(), mb.len()));
+        }
+    }
+    // A topic only one run has is a divergence too; its first message says when.
+    let only = a
+        .topics
+        .iter()
+        .filter(|(t, _)| !b.topics.contains_key(*t))
+        .map(|(t, m)| (t, m, "A"))
+        .chain(
+            b.topics
+                .iter()
+                .filter(|(t, _)| !a.topics.contains_key(*t))
+                .map(|(t, m)| (t, m, "B")),
+        );
+    for (topic, msgs, side) in only {
+        let Some(m) = msgs.first() else { continue };
+        if report.first.as_ref().is_none_or(|f| m.log_time < f.t_ns) {
+            report.first = Some(Divergence {
+                t_ns: m.log_time,
+                step: None,
+                topic: topic.clone(),
+                index: 0,
+                vehicle: None,
+                field: None,
+                what: format!("the topic is only in {side}"),
+            });
+        }
+    }
+    report
+}
+
+/// `laneplay diff`: read both logs and compare them.
+pub fn diff_files(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport, ReplayError> {
+    let la = read_log(a)?;
+    let lb = read_log(b)?;
+    Ok(diff(&la, &lb, tolerance))
+}
+
+/// What `replay` needs from the caller.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayOptions {
+    /// `--plugin NAME=PATH`, as for `laneplay run`.
+    pub plugin_overrides: BTreeMap<String, PathBuf>,
+    pub tolerance: f64,
+}
+
+/// The run a replay re-created, and how it compares with the log.
+#[derive(Debug, Clone)]
+pub struct ReplayOutcome {
+    pub scenario: String,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub report: DiffReport,
+}
+
+/// Removes the temporary log (and its `.partial`) however the replay ends.
+struct TempLog(PathBuf);
+
+impl Drop for TempLog {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+        let mut partial = self.0.clone().into_os_string();
+        partial.push(".partial");
+        let _ = std::fs::remove_file(partial);
+    }
+}
+
+fn temp_log_path() -> PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    std::env::temp_dir().join(format!(
+        "laneplay-replay-{}-{nanos}-{}.mcap",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+/// `laneplay replay`: re-run `log_path` from its scenario attachment, seed, duration and
+/// plugins, and diff the new run against it. `notice` gets what the user should know but that
+/// does not stop the replay (a plugin whose file changed, another engine version).
+pub fn replay(
+    log_path: &Path,
+    options: &ReplayOptions,
+    mut notice: impl FnMut(String),
+) -> Result<ReplayOutcome, ReplayError> {
+    let p = log_path.display().to_string();
+    let recorded = read_log(log_path)?;
+    let Some(meta) = recorded.metadata.get("laneplay") else {
+        return fail(format!(
+            "{p} has no `laneplay` metadata record: it was not written by `laneplay run`, so there is nothing to replay"
+        ));
+    };
+    let format = meta.get("log_format").map_or("(none)", String::as_str);
+    if format != "1" {
+        return fail(format!(
+            "{p} has log_format {format}, this laneplay ({}) reads log_format 1: replay it with the laneplay version that wrote it (engine_version {})",
+            env!("CARGO_PKG_VERSION"),
+            meta.get("engine_version").map_or("unknown", String::as_str)
+        ));
+    }
+    match meta.get("engine_version") {
+        Some(v) if v == env!("CARGO_PKG_VERSION") => {}
+        v => notice(format!(
+            "the log was written by laneplay {}, this is {}: a divergence may come from the engine",
+            v.map_or("(unknown)", String::as_str),
+            env!("CARGO_PKG_VERSION")
+        )),
+    }
+    let Some((name, _, data)) = recorded
+        .attachments
+        .iter()
+        .find(|(_, media, _)| media == "application/toml")
+    else {
+        return fail(format!(
+            "{p} has no scenario attachment (an application/toml attachment holding the scenario file): it cannot be replayed"
+        ));
+    };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return fail(format!("{p}: the scenario attachment {name} is not UTF-8 text"));
+    };
+    let number = |key: &str| -> Result<&String, ReplayError> {
+        meta.get(key)
+            .ok_or_else(|| ReplayError(format!("{p}: the `laneplay` metadata record has no `{key}`")))
+    };
+    let seed: u64 = number("seed")?
+        .parse()
+        .map_err(|e| ReplayError(format!("{p}: metadata seed: {e}")))?;
+    let duration_s: f64 = number("duration_s")?
+        .parse()
+        .map_err(|e| ReplayError(format!("{p}: metadata duration_s: {e}")))?;
+    let scenario = crate::scenario::Scenario::from_str(text, None)
+        .map_err(|e| ReplayError(e.with_file(format!("{p} (attachment {name})")).to_string()))?;
+
+    // Relative plugin paths resolve against the current folder (the scenario text carries no
+    // folder of its own), exactly as the simulation below will resolve them.
+    let cwd = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+    // `./lib.so` joined to `.` reads `././lib.so`; people want the folder it was looked in.
+    let shown = |path: &Path| {
+        let clean: PathBuf = path
+            .components()
+            .filter(|c| *c != std::path::Component::CurDir)
+            .collect();
+        cwd.join(clean).display().to_string()
+    };
+    for (record, m) in recorded.metadata.range("laneplay.plugin.".to_string()..) {
+        if !record.starts_with("laneplay.plugin.") {
+            break;
+        }
+        let get = |k: &str| m.get(k).map_or("", String::as_str);
+        let (reference, id, sha) = (get("reference"), get("id"), get("sha256"));
+        let path = crate::plugin::resolve(reference, &options.plugin_overrides, Path::new("."))
+            .map_err(|e| {
+                ReplayError(format!(
+                    "plugin {id} (`{reference}` in the scenario) cannot be found: {e}\n  help: map it with --plugin {reference}=PATH"
+                ))
+            })?;
+        let bytes = std::fs::read(&path).map_err(|e| {
+            ReplayError(format!(
+                "plugin {id} (`{reference}` in the scenario): looked for {} (relative paths are taken from the current folder) and cannot read it: {e}\n  help: map it with --plugin {reference}=PATH (the log recorded the file {})",
+                shown(&path),
+                get("file")
+            ))
+        })?;
+        let found = format!("{:x}", Sha256::digest(&bytes));
+        if found != sha {
+            let short = |s: &str| s.chars().take(12).collect::<String>();
+            notice(format!(
+                "plugin {id}: the file differs from the recorded one (sha256 {}… vs {}…, {}): this replay tests the new build",
+                short(sha),
+                short(&found),
+                shown(&path)
+            ));
+        }
+    }
+
+    let sim_options = crate::sim::SimOptions {
+        seed: Some(seed),
+        duration_s: Some(duration_s),
+        plugin_overrides: options.plugin_overrides.clone(),
+    };
+    let sim = crate::sim::Simulation::new(&scenario, &sim_options).map_err(|e| ReplayError(e.to_string()))?;
+    let temp = TempLog(temp_log_path());
+    let recorder = crate::record::Recorder::create(
+        &temp.0,
+        &sim.run_info,
+        crate::record::RecordOptions {
+            viewer_every: scenario.record.viewer_every,
+            icol_threshold: scenario.record.icol_log_threshold,
+        },
+        sim.world(),
+    )
+    .map_err(|e| ReplayError(e.to_string()))?;
+    sim.run(Some(recorder))
+        .map_err(|e| ReplayError(format!("the replayed run failed: {e}")))?;
+    let rerun = read_log(&temp.0)?;
+    Ok(ReplayOutcome {
+        scenario: scenario.name.clone(),
+        seed,
+        duration_s,
+        report: diff(&recorded, &rerun, options.tolerance),
+    })
+}

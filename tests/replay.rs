@@ -1,0 +1,171 @@
+//! `laneplay replay` and `laneplay diff`: an unchanged log replays with no divergence, runs with
+//! different seeds or a swapped plugin build part ways at a named time, topic and field, and bad
+//! logs (truncated, not MCAP, no scenario attachment) get one clear error, never a panic.
+
+use laneplay_tests::*;
+use std::path::Path;
+
+/// The bundled demo (perception noise, Stackelberg and IDM drivers), shortened, written to `out`.
+fn run_demo(dir: &Path, out: &str, seed: &str) {
+    let o = laneplay(dir, &["run", "-o", out, "--seed", seed, "--duration", "6"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn replay_of_the_demo_log_agrees() {
+    let dir = scratch("replay-demo");
+    run_demo(&dir, "demo.mcap", "1");
+    let o = laneplay(&dir, &["replay", "demo.mcap"]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).contains("the logs agree"), "{}", stdout(&o));
+    assert!(!stderr(&o).contains("differs"), "{}", stderr(&o));
+}
+
+#[test]
+fn diff_of_a_log_with_itself_agrees() {
+    let dir = scratch("diff-self");
+    run_demo(&dir, "a.mcap", "1");
+    let o = laneplay(&dir, &["diff", "a.mcap", "a.mcap"]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).contains("the logs agree"), "{}", stdout(&o));
+}
+
+#[test]
+fn diff_of_two_seeds_names_the_first_divergence() {
+    let dir = scratch("diff-seeds");
+    run_demo(&dir, "a.mcap", "1");
+    run_demo(&dir, "b.mcap", "2");
+    let o = laneplay(&dir, &["diff", "a.mcap", "b.mcap"]);
+    let out = stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}\n{}", stderr(&o));
+    let first = out
+        .lines()
+        .find(|l| l.starts_with("first divergence: t = "))
+        .unwrap_or_else(|| panic!("no first divergence line:\n{out}"));
+    assert!(first.contains("/laneplay/"), "{first}");
+    assert!(first.contains(" (A) vs "), "{first}");
+    assert!(
+        out.contains("first decision tick decided differently: t = "),
+        "perception noise makes seeds decide differently:\n{out}"
+    );
+    assert!(out.contains("/laneplay/vehicles"), "the per-topic table:\n{out}");
+    // A tolerance larger than any value makes every float field agree: the vehicle states then
+    // match, while the run-start sentence still names the other seed.
+    let o = laneplay(&dir, &["diff", "a.mcap", "b.mcap", "--tolerance", "1e9"]);
+    let out = stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}\n{}", stderr(&o));
+    let vehicles = out
+        .lines()
+        .find(|l| l.starts_with("/laneplay/vehicles"))
+        .unwrap_or_default();
+    assert!(vehicles.ends_with(" 0"), "{out}");
+    assert!(out.contains("seed 1") && out.contains("seed 2"), "{out}");
+    let o = laneplay(&dir, &["diff", "a.mcap", "b.mcap", "--tolerance", "-1"]);
+    assert_eq!(o.status.code(), Some(2), "a negative tolerance is a usage error");
+}
+
+#[test]
+fn replay_with_a_swapped_plugin_build_warns_and_diverges() {
+    let dir = scratch("replay-swap");
+    let src = repo_root().join("tests/fixtures/trace_plugin.c");
+    compile_c_plugin(&src, &dir.join("libtrace.so"), &[]);
+    let v = "[[vehicle]]\nid = \"a\"\nlane = 1\nx = 10.0\nspeed = 20.0\nplugin = \"./libtrace.so\"\n\n[[vehicle]]\nid = \"b\"\nlane = 2\nx = 10.0\nspeed = 22.0\nplugin = \"./libtrace.so\"\n";
+    std::fs::write(dir.join("t.toml"), scenario_with(2.0, v)).unwrap();
+    let o = laneplay(&dir, &["run", "t.toml", "-o", "t.mcap"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // Unchanged: identical.
+    let o = laneplay(&dir, &["replay", "t.mcap"]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+
+    // From another folder the relative path is not found: the error names what and where.
+    let elsewhere = dir.join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let o = laneplay(&elsewhere, &["replay", "../t.mcap"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("./libtrace.so") && e.contains("--plugin"), "{e}");
+    // ... and --plugin maps it.
+    let map = format!("./libtrace.so={}", dir.join("libtrace.so").display());
+    let o = laneplay(&elsewhere, &["replay", "../t.mcap", "--plugin", &map]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+
+    // The ABI 1.0 build of the same source emits no traces.
+    compile_c_plugin(&src, &dir.join("libtrace.so"), &["-DAS_ABI_1_0"]);
+    let o = laneplay(&dir, &["replay", "t.mcap"]);
+    let (out, err) = (stdout(&o), stderr(&o));
+    assert_eq!(o.status.code(), Some(1), "{out}\n{err}");
+    assert!(
+        err.contains("the file differs from the recorded one (sha256 ")
+            && err.contains("this replay tests the new build"),
+        "{err}"
+    );
+    assert!(out.contains("first divergence: t = "), "{out}");
+    assert!(out.contains("/fixture/trace"), "{out}");
+}
+
+#[test]
+fn truncated_and_non_mcap_logs_give_one_clear_error() {
+    let dir = scratch("replay-bad");
+    run_demo(&dir, "a.mcap", "1");
+    let bytes = std::fs::read(dir.join("a.mcap")).unwrap();
+    std::fs::write(dir.join("half.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::write(dir.join("text.mcap"), "this is not a log\n").unwrap();
+    for args in [
+        &["diff", "half.mcap", "a.mcap"][..],
+        &["replay", "half.mcap"],
+        &["diff", "a.mcap", "text.mcap"],
+        &["replay", "text.mcap"],
+        &["replay", "missing.mcap"],
+    ] {
+        let o = laneplay(&dir, args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+        assert!(!e.contains("panicked"), "{args:?}: {e}");
+        assert_eq!(
+            e.lines().filter(|l| l.starts_with("error:")).count(),
+            1,
+            "{args:?}: {e}"
+        );
+        if args.contains(&"half.mcap") {
+            assert!(
+                e.contains("not a complete MCAP file") && e.contains("before the file ends"),
+                "{e}"
+            );
+        } else if args.contains(&"text.mcap") {
+            assert!(e.contains("is not an MCAP file"), "{e}");
+        } else {
+            assert!(e.contains("cannot read missing.mcap"), "{e}");
+        }
+    }
+}
+
+#[test]
+fn a_log_without_the_scenario_attachment_cannot_be_replayed() {
+    let dir = scratch("replay-noscenario");
+    let file = std::fs::File::create(dir.join("bare.mcap")).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
+    let meta = [("log_format", "1"), ("seed", "1"), ("duration_s", "1")]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    w.write_metadata(&mcap::records::Metadata {
+        name: "laneplay".into(),
+        metadata: meta,
+    })
+    .unwrap();
+    let ch = w.add_channel(0, "/x", "json", &Default::default()).unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 1,
+        log_time: 0,
+        publish_time: 0,
+    };
+    w.write_to_known_channel(&header, b"{}").unwrap();
+    w.finish().unwrap();
+    drop(w);
+    let o = laneplay(&dir, &["replay", "bare.mcap"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("has no scenario attachment"), "{e}");
+}
