@@ -105,11 +105,13 @@ fn merged_shards_are_byte_identical_to_one_sweep() {
             "league.csv",
             "plot.png",
             "plot.svg",
+            "populations.png",
+            "populations.svg",
             "runs.csv",
             "runs.jsonl",
             "summary.json"
         ],
-        "every output of a sweep with [plot]"
+        "every output of a sweep with [plot] and two cases"
     );
     assert_eq!(full.keys().collect::<Vec<_>>(), merged.keys().collect::<Vec<_>>());
     for (name, bytes) in &full {

@@ -136,6 +136,8 @@ pub fn write(
     let _ = std::fs::create_dir_all(&figures);
     let mc_png = montecarlo.join("plot.png");
     let has_mc_plot = std::fs::copy(&mc_png, figures.join("montecarlo.png")).is_ok();
+    let has_t6_plot = std::fs::copy(traffic6.join("populations.png"), figures.join("traffic6.png")).is_ok();
+    let has_t8_plot = std::fs::copy(traffic8.join("populations.png"), figures.join("traffic8.png")).is_ok();
 
     let mut s = String::new();
     let _ = writeln!(
@@ -175,10 +177,20 @@ pub fn write(
     let _ = writeln!(s);
 
     // Table 2 and Figure 13.
-    for (density, summary) in [(6, &d6), (8, &d8)] {
+    for (density, summary, has_plot) in [(6, &d6, has_t6_plot), (8, &d8, has_t8_plot)] {
         let _ = writeln!(
             s,
-            "## Table 2 / Figure 13: crashes and near crashes, density {density}\n\n\
+            "## Table 2 / Figure 13: crashes and near crashes, density {density}\n"
+        );
+        if has_plot {
+            let _ = writeln!(
+                s,
+                "![Figures 13-14 reproduced, density {density}](figures/traffic{density}.png)\n"
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\
              | population | runs | vehicles | vehicle miles | crashes | near crashes | crashes per MVMT | near crashes per MVMT | crash : near crash |\n\
              |---|---:|---:|---:|---:|---:|---:|---:|---|"
         );
@@ -216,7 +228,12 @@ pub fn write(
         s,
         "## Figure 14: cumulative collision possibility\n\n\
          CCP is the sum over vehicles of each vehicle's peak I_col; per vehicle it is comparable \
-         across densities.\n\n| population | CCP, density 6 | per vehicle | CCP, density 8 | per vehicle |\n|---|---:|---:|---:|---:|"
+         across densities.{}\n\n| population | CCP, density 6 | per vehicle | CCP, density 8 | per vehicle |\n|---|---:|---:|---:|---:|",
+        if has_t6_plot || has_t8_plot {
+            " Panel (b) of the figures above draws it per vehicle with its 95 % interval."
+        } else {
+            ""
+        }
     );
     if let Some(pops) = d6["populations"].as_array() {
         for p in pops {

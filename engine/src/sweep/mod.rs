@@ -19,6 +19,7 @@
 //! The file format is in README ("Bulk runs") and `scenarios/paper/montecarlo.toml`.
 
 mod aggregate;
+mod bars;
 mod output;
 mod plot;
 mod run;

@@ -1,6 +1,7 @@
 //! The files a sweep writes, all rendered from the parsed `runs.jsonl` lines so that a sweep
 //! and a merge of its shards write the same bytes: `runs.jsonl`, `runs.csv`, `summary.json`,
-//! `league.csv` and, with `[plot]`, `plot.png` and `plot.svg`; and the console tables.
+//! `league.csv`, with two or more cases `populations.png` and `populations.svg`, and with
+//! `[plot]`, `plot.png` and `plot.svg`; and the console tables.
 //!
 //! Numbers are written exactly: floats with Rust's shortest round-trip form (`{}`), JSON by
 //! serde_json (also shortest round-trip), so nothing is lost between the files.
@@ -21,7 +22,8 @@ pub(crate) struct Outputs {
     pub files: Vec<(&'static str, Vec<u8>)>,
     pub populations: Vec<Population>,
     pub league: Vec<LeagueRow>,
-    /// Set when the `[plot]` could not be drawn; every other file is still written.
+    /// Set when the `[plot]` or `populations.png` could not be drawn; every other file is still
+    /// written.
     pub plot_error: Option<String>,
 }
 
@@ -106,6 +108,17 @@ pub(crate) fn render(meta: &SweepMeta, lines: &[String], runs: &[Run]) -> Result
                 files.push(("plot.svg", svg));
             }
             Err(e) => plot_error = Some(e),
+        }
+    }
+    if populations.len() >= 2 {
+        match super::bars::render(&meta.name, &populations) {
+            Ok((png, svg)) => {
+                files.push(("populations.png", png));
+                files.push(("populations.svg", svg));
+            }
+            Err(e) => {
+                plot_error.get_or_insert(e);
+            }
         }
     }
     Ok(Outputs {
