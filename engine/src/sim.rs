@@ -192,10 +192,6 @@ pub fn derive_seed(seed: u64, stream: u64) -> u64 {
 /// Seed streams: plugin instances use 1.., perception noise PERCEPTION_STREAM + vehicle index.
 const PERCEPTION_STREAM: u64 = 1 << 32;
 
-fn spanned_file_name(info: &RunInfo) -> String {
-    info.scenario_file_name.clone()
-}
-
 fn spanned_file(s: &Scenario) -> String {
     s.source
         .path
@@ -329,6 +325,7 @@ impl Simulation {
             vehicles,
             bodies: Vec::with_capacity(n),
             roster_version: 0,
+            on_road: n,
         };
         world.refresh_bodies();
         let run_info = RunInfo {
@@ -394,7 +391,7 @@ impl Simulation {
         while placed < density {
             if attempts >= ATTEMPTS_PER_VEHICLE * density {
                 return Err(SimError::TrafficPlacement {
-                    file: spanned_file_name(&self.run_info),
+                    file: self.run_info.scenario_file_name.clone(),
                     density,
                     length,
                     placed,
@@ -454,6 +451,7 @@ impl Simulation {
         let body = self.world.vehicles[index as usize].body();
         self.world.bodies.push(body);
         self.world.roster_version += 1;
+        self.world.on_road += 1;
         let s = &mut self.slots[slot];
         s.vehicles.push(index);
         s.observations.push(LpObservation::default());
@@ -490,6 +488,7 @@ impl Simulation {
                 v.active = false;
                 self.world.bodies[i].active = false;
                 self.world.roster_version += 1;
+                self.world.on_road -= 1;
                 t.exits += 1;
                 if let Driver::Plugin(d) = &v.driver {
                     let s = &mut self.slots[d.instance];
@@ -511,8 +510,7 @@ impl Simulation {
         if t.done() {
             return;
         }
-        let on_road = self.world.vehicles.iter().filter(|v| v.active).count() as u32;
-        if on_road < t.spec.density {
+        if (self.world.on_road as u32) < t.spec.density {
             let (entry, lane, speed) = t.draw();
             let vehicle_length = t.spec.population[entry].params.length_m;
             let x = vehicle_length / 2.0;
@@ -648,7 +646,7 @@ impl Simulation {
         self.world.refresh_bodies();
         self.traffic_step();
         self.collide();
-        self.vehicle_steps += self.world.bodies.iter().filter(|b| b.active).count() as u64;
+        self.vehicle_steps += self.world.on_road as u64;
         self.flush(recorder)
     }
 

@@ -93,6 +93,8 @@ pub struct World {
     pub bodies: Vec<Body>,
     /// Bumped whenever a vehicle enters or leaves, so the recorder knows to rebuild its lists.
     pub roster_version: u64,
+    /// How many vehicles are on the road (active), kept as they enter and leave.
+    pub on_road: usize,
 }
 
 impl World {
