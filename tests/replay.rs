@@ -1,6 +1,7 @@
 //! `laneplay replay` and `laneplay diff`: an unchanged log replays with no divergence, runs with
 //! different seeds or a swapped plugin build part ways at a named time, topic and field, and bad
-//! logs (truncated, not MCAP, no scenario attachment) get one clear error, never a panic.
+//! logs (truncated, not MCAP, no scenario attachment, another engine version) get one clear
+//! error, never a panic.
 
 use laneplay_tests::*;
 use std::path::Path;
@@ -140,20 +141,27 @@ fn truncated_and_non_mcap_logs_give_one_clear_error() {
     }
 }
 
-#[test]
-fn a_log_without_the_scenario_attachment_cannot_be_replayed() {
-    let dir = scratch("replay-noscenario");
-    let file = std::fs::File::create(dir.join("bare.mcap")).unwrap();
+/// A minimal MCAP with a `laneplay` metadata record of `meta`, one message, and the demo
+/// scenario attached when `attach`.
+fn bare_log(path: &Path, meta: &[(&str, &str)], attach: bool) {
+    let file = std::fs::File::create(path).unwrap();
     let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
-    let meta = [("log_format", "1"), ("seed", "1"), ("duration_s", "1")]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
+    let meta = meta.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     w.write_metadata(&mcap::records::Metadata {
         name: "laneplay".into(),
         metadata: meta,
     })
     .unwrap();
+    if attach {
+        w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "demo.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(laneplay::DEMO_SCENARIO.as_bytes()),
+        })
+        .unwrap();
+    }
     let ch = w.add_channel(0, "/x", "json", &Default::default()).unwrap();
     let header = mcap::records::MessageHeader {
         channel_id: ch,
@@ -163,9 +171,85 @@ fn a_log_without_the_scenario_attachment_cannot_be_replayed() {
     };
     w.write_to_known_channel(&header, b"{}").unwrap();
     w.finish().unwrap();
-    drop(w);
+}
+
+const OURS: &str = env!("CARGO_PKG_VERSION");
+
+#[test]
+fn a_log_without_the_scenario_attachment_cannot_be_replayed() {
+    let dir = scratch("replay-noscenario");
+    let meta = [
+        ("engine_version", OURS),
+        ("log_format", "1"),
+        ("seed", "1"),
+        ("duration_s", "1"),
+    ];
+    bare_log(&dir.join("bare.mcap"), &meta, false);
     let o = laneplay(&dir, &["replay", "bare.mcap"]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains("has no scenario attachment"), "{e}");
+}
+
+#[test]
+fn a_log_from_an_incompatible_engine_version_is_refused_with_both_versions() {
+    let dir = scratch("replay-version");
+    // Another major version (for 0.x, another minor), an unknown log format, no version at all.
+    let (major, minor) = {
+        let mut p = OURS.split('.').map(|x| x.parse::<u64>().unwrap());
+        (p.next().unwrap(), p.next().unwrap())
+    };
+    let other = if major == 0 {
+        format!("0.{}.0", minor + 1)
+    } else {
+        format!("{}.0.0", major + 1)
+    };
+    type Case<'a> = (&'a str, Vec<(&'a str, &'a str)>, &'a str);
+    let cases: [Case; 3] = [
+        (
+            "newer.mcap",
+            vec![("engine_version", &other), ("log_format", "1")],
+            "is not compatible with this laneplay",
+        ),
+        (
+            "format.mcap",
+            vec![("engine_version", OURS), ("log_format", "7")],
+            "has log_format 7, this laneplay",
+        ),
+        (
+            "unversioned.mcap",
+            vec![("log_format", "1")],
+            "does not say which laneplay version wrote it",
+        ),
+    ];
+    for (name, mut meta, expected) in cases {
+        meta.extend([("seed", "1"), ("duration_s", "1"), ("physics_dt_s", "0.01")]);
+        bare_log(&dir.join(name), &meta, true);
+        for args in [
+            vec!["replay", name],
+            vec!["run", "--replay-agents", name, "--ego", "v1", "--no-log"],
+        ] {
+            let o = laneplay(&dir, &args);
+            let e = stderr(&o);
+            assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+            assert!(e.contains(expected), "{args:?}: {e}");
+            assert!(e.contains("help:"), "{args:?}: {e}");
+            assert_eq!(e.matches("error:").count(), 1, "one error: {e}");
+            assert!(!e.contains("panicked"), "{e}");
+        }
+        if name == "newer.mcap" {
+            let o = laneplay(&dir, &["replay", name]);
+            let e = stderr(&o);
+            assert!(e.contains(&other) && e.contains(OURS), "names both versions: {e}");
+        }
+    }
+    // A patch release of the same series replays, with a notice.
+    let patch = format!("{major}.{minor}.999");
+    assert!(
+        laneplay::replay::compatibility(Some(&patch), Some("1"))
+            .unwrap()
+            .is_some_and(|n| n.contains(&patch)),
+        "a patch release is compatible, with a notice"
+    );
+    assert_eq!(laneplay::replay::compatibility(Some(OURS), Some("1")), Ok(None));
 }

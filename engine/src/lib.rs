@@ -4,7 +4,8 @@
 //! manipulation (`control`), what each driver sees (`perception`) and the collision core
 //! (`collision`). Decision models are plugins behind a stable C ABI (`plugin`, and the
 //! `laneplay-abi` crate); every step is logged to MCAP (`record`). `sim` is the step pipeline
-//! that ties them together, reading a `scenario`.
+//! that ties them together, reading a `scenario`; `replay` re-runs and compares logs, and
+//! `agents` turns a log into log-replay agents.
 //!
 //! Use it through the `laneplay` binary (`laneplay run scenarios/demo.toml -o run.mcap`) or as a
 //! library:
@@ -16,6 +17,7 @@
 //! println!("{} crashes", summary.crashes);
 //! ```
 
+pub mod agents;
 pub mod bench;
 pub mod clock;
 pub mod collision;

@@ -44,6 +44,19 @@ enum Command {
         /// Also write the summary as JSON.
         #[arg(long, value_name = "FILE")]
         summary_json: Option<PathBuf>,
+        /// Log-replay agents: every vehicle but the --ego ones follows its trajectory in this
+        /// log exactly. Without a scenario, the log's own scenario is run; the seed defaults to
+        /// the log's and the run ends where the log ends.
+        #[arg(long, value_name = "LOG.mcap", requires = "ego")]
+        replay_agents: Option<PathBuf>,
+        /// The vehicles the plugins drive in a --replay-agents run.
+        #[arg(
+            long,
+            value_name = "ID[,ID...]",
+            value_delimiter = ',',
+            requires = "replay_agents"
+        )]
+        ego: Vec<String>,
     },
     /// List plugins (the bundled ones, or the given files) with ABI version, id and version.
     Plugins { paths: Vec<PathBuf> },
@@ -149,6 +162,10 @@ enum Command {
         /// Float fields within this absolute difference count as equal. Default: exact.
         #[arg(long, default_value_t = 0.0, value_parser = laneplay::replay::parse_tolerance)]
         tolerance: f64,
+        /// For a log recorded with --replay-agents: where its agent log is now (default: where
+        /// the run was given it).
+        #[arg(long, value_name = "LOG.mcap")]
+        agents: Option<PathBuf>,
     },
 }
 
@@ -182,10 +199,31 @@ fn execute(command: Command) -> Result<(), String> {
             duration,
             plugins,
             summary_json,
+            replay_agents,
+            ego,
         } => {
-            let scenario = match &scenario {
-                Some(path) => Scenario::from_file(path).map_err(|e| e.to_string())?,
-                None => Scenario::from_str(laneplay::DEMO_SCENARIO, None)
+            let notice = |n: String| eprintln!("notice: {n}");
+            let agents = match &replay_agents {
+                Some(path) => {
+                    Some(laneplay::agents::AgentLog::read(path, &mut { notice }).map_err(|e| e.to_string())?)
+                }
+                None => None,
+            };
+            let scenario = match (&scenario, &agents) {
+                (Some(path), _) => Scenario::from_file(path).map_err(|e| e.to_string())?,
+                (None, Some(log)) => {
+                    let Some((name, text)) = &log.scenario else {
+                        return Err(format!(
+                            "{} has no scenario attachment\n  help: name the scenario to run: laneplay run SCENARIO --replay-agents ...",
+                            log.path.display()
+                        ));
+                    };
+                    Scenario::from_str(text, None).map_err(|e| {
+                        e.with_file(format!("{} (attachment {name})", log.path.display()))
+                            .to_string()
+                    })?
+                }
+                (None, None) => Scenario::from_str(laneplay::DEMO_SCENARIO, None)
                     .map_err(|e| e.with_file("<bundled demo.toml>").to_string())?,
             };
             if let Some(d) = duration
@@ -198,7 +236,11 @@ fn execute(command: Command) -> Result<(), String> {
                 duration_s: duration,
                 plugin_overrides: plugins.into_iter().collect::<BTreeMap<_, _>>(),
             };
-            let sim = Simulation::new(&scenario, &options).map_err(|e| e.to_string())?;
+            let sim = match agents {
+                None => Simulation::new(&scenario, &options),
+                Some(log) => Simulation::with_replay_agents(&scenario, &options, log, &ego, notice),
+            }
+            .map_err(|e| e.to_string())?;
             let recorder = if no_log {
                 None
             } else {
@@ -371,10 +413,12 @@ fn execute(command: Command) -> Result<(), String> {
             log,
             plugins,
             tolerance,
+            agents,
         } => {
             let options = laneplay::replay::ReplayOptions {
                 plugin_overrides: plugins.into_iter().collect(),
                 tolerance,
+                agents,
             };
             let outcome = laneplay::replay::replay(&log, &options, |n| eprintln!("notice: {n}"))
                 .map_err(|e| e.to_string())?;

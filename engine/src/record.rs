@@ -54,6 +54,8 @@ pub struct RunInfo {
     pub decision_period_s: f64,
     /// (plugin id, version, sha256, path, abi "major.minor")
     pub plugins: Vec<PluginInfo>,
+    /// The log the agents of a `--replay-agents` run came from.
+    pub replay_agents: Option<crate::agents::ReplayAgentsInfo>,
 }
 
 #[derive(Debug, Clone)]
@@ -145,6 +147,8 @@ fn state_entry(v: &crate::world::Vehicle) -> pb::VehicleState {
         id: v.id.clone(),
         q: v.disposition.q,
         plugin: v.label.clone(),
+        length: v.params.length_m,
+        width: v.params.width_m,
         ..Default::default()
     }
 }
@@ -161,7 +165,7 @@ fn frame_transform(v: &crate::world::Vehicle) -> fg::FrameTransform {
 
 fn scene_entity(v: &crate::world::Vehicle) -> fg::SceneEntity {
     let color = vehicle_color(&v.label, v.disposition.q, v.is_prop());
-    let label = if v.is_prop() {
+    let mut label = if v.is_prop() {
         format!("{} (prop)", v.id)
     } else {
         format!(
@@ -171,6 +175,10 @@ fn scene_entity(v: &crate::world::Vehicle) -> fg::SceneEntity {
             v.disposition.q
         )
     };
+    if v.is_replayed() {
+        // The viewer should tell the logged agents from the egos driving in this run.
+        label.push_str(" [log]");
+    }
     fg::SceneEntity {
         timestamp: Some(stamp(0)),
         frame_id: vehicle_frame(&v.id),
@@ -448,6 +456,19 @@ impl Recorder {
                 })
                 .map_err(|e| err(path, e))?;
         }
+        if let Some(a) = &info.replay_agents {
+            let m = BTreeMap::from([
+                ("log".to_string(), a.log.clone()),
+                ("sha256".to_string(), a.sha256.clone()),
+                ("egos".to_string(), a.egos.join(",")),
+            ]);
+            writer
+                .write_metadata(&Metadata {
+                    name: "laneplay.replay_agents".into(),
+                    metadata: m,
+                })
+                .map_err(|e| err(path, e))?;
+        }
         writer
             .attach(&mcap::Attachment {
                 log_time: 0,
@@ -509,20 +530,26 @@ impl Recorder {
 
         let ids: Vec<String> = world.vehicles.iter().map(|v| v.id.clone()).collect();
         let roster: Vec<u32> = world.active_indices().collect();
-        let pick = |i: &u32| &world.vehicles[*i as usize];
-        let states = pb::VehicleStates {
+        // Every vehicle's entries are built now, also for those not on the road yet (log-replay
+        // agents that enter later); the lists take those on the road.
+        let mut state_pool: Vec<_> = world.vehicles.iter().map(state_entry).collect();
+        let mut tf_pool: Vec<_> = world.vehicles.iter().map(frame_transform).collect();
+        let mut entity_pool: Vec<_> = world.vehicles.iter().map(scene_entity).collect();
+        let mut states = pb::VehicleStates {
             t: 0.0,
             step: 0,
-            vehicles: roster.iter().map(|i| state_entry(pick(i))).collect(),
+            vehicles: Vec::new(),
         };
-        let scene_msg = fg::SceneUpdate {
+        let mut scene_msg = fg::SceneUpdate {
             deletions: vec![],
-            entities: roster.iter().map(|i| scene_entity(pick(i))).collect(),
+            entities: Vec::new(),
         };
-        let transforms = fg::FrameTransforms {
-            transforms: roster.iter().map(|i| frame_transform(pick(i))).collect(),
+        let mut transforms = fg::FrameTransforms {
+            transforms: Vec::new(),
         };
-        let n = world.vehicles.len();
+        reroster(&mut states.vehicles, &mut state_pool, &[], &roster);
+        reroster(&mut transforms.transforms, &mut tf_pool, &[], &roster);
+        reroster(&mut scene_msg.entities, &mut entity_pool, &[], &roster);
         Ok(Recorder {
             writer,
             final_path: path.to_path_buf(),
@@ -546,9 +573,9 @@ impl Recorder {
             transforms,
             roster,
             roster_version: world.roster_version,
-            state_pool: vec![Default::default(); n],
-            tf_pool: vec![Default::default(); n],
-            entity_pool: vec![Default::default(); n],
+            state_pool,
+            tf_pool,
+            entity_pool,
             collision: pb::CollisionPairs::default(),
             pending_decisions: Vec::new(),
             spare_pairs: Vec::new(),
@@ -599,8 +626,9 @@ impl Recorder {
             m.yaw_rate = v.state.r;
             m.accel = v.state.accel;
             m.steer = v.state.steer;
-            m.lane_change_active = v.lane_change.is_some();
-            m.lane_change_progress = v.lane_change.map_or(0.0, |lc| lc.progress(t));
+            let progress = v.lane_change_progress(t);
+            m.lane_change_active = progress.is_some();
+            m.lane_change_progress = progress.unwrap_or(0.0);
             m.icol = v.icol;
             m.peak_icol = v.peak_icol;
         }

@@ -253,6 +253,8 @@ fn flat_vehicles(m: &pb::VehicleStates) -> Flat {
             f.f("icol", v.icol);
             f.f("peak_icol", v.peak_icol);
             f.s("plugin", &v.plugin);
+            f.f("length", v.length);
+            f.f("width", v.width);
         },
     );
     f
@@ -354,7 +356,7 @@ fn flat_event(m: &pb::Event) -> Flat {
     f
 }
 
-const VEHICLES: &str = "/laneplay/vehicles";
+pub const VEHICLES: &str = "/laneplay/vehicles";
 const DECISIONS: &str = "/laneplay/decisions";
 const COLLISION: &str = "/laneplay/collision";
 const EVENTS: &str = "/laneplay/events";
@@ -702,12 +704,136 @@ pub fn diff_files(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport, Repl
     Ok(diff(&la, &lb, tolerance))
 }
 
+/// The log formats this engine reads. A new format number means the meaning of recorded fields
+/// changed, so an old log cannot be compared with a new run field by field.
+pub const LOG_FORMATS: &[&str] = &["1"];
+
+/// Can this engine re-simulate a log written by `engine_version` in `log_format`? The rule is
+/// Cargo's semver rule: the same major version (for 0.x, the same minor) promises the same
+/// physics, scenario language and log format, so a divergence is the plugin's or the patch's
+/// (noticed, not refused); another major (0.x: minor) version may have changed any of them,
+/// so a divergence would say nothing and replay refuses.
+pub fn compatibility(
+    engine_version: Option<&str>,
+    log_format: Option<&str>,
+) -> Result<Option<String>, String> {
+    let ours = env!("CARGO_PKG_VERSION");
+    let help = "\n  help: replay it with the laneplay version that wrote it, or re-record it with this one (`laneplay diff` compares any two logs)";
+    let Some(theirs) = engine_version else {
+        return Err(format!(
+            "the log does not say which laneplay version wrote it (no engine_version in its `laneplay` metadata){help}"
+        ));
+    };
+    match log_format {
+        Some(f) if LOG_FORMATS.contains(&f) => {}
+        f => {
+            return Err(format!(
+                "the log has log_format {}, this laneplay ({ours}) reads log_format {}{help}",
+                f.unwrap_or("(none)"),
+                LOG_FORMATS.join(", ")
+            ));
+        }
+    }
+    let series = |v: &str| -> Option<(u64, u64)> {
+        let mut parts = v.split(['.', '-', '+']);
+        let major = parts.next()?.parse().ok()?;
+        let minor = parts.next()?.parse().ok()?;
+        Some(if major == 0 { (0, minor) } else { (major, 0) })
+    };
+    match (series(theirs), series(ours)) {
+        (Some(a), Some(b)) if a == b => Ok((theirs != ours).then(|| {
+            format!("the log was written by laneplay {theirs}, this is {ours}: a divergence may come from the engine")
+        })),
+        (Some(_), _) => Err(format!(
+            "the log was written by laneplay {theirs}, which is not compatible with this laneplay ({ours}): physics, scenarios or the log format may differ between them{help}"
+        )),
+        (None, _) => Err(format!(
+            "the log's engine_version `{theirs}` is not a version number (MAJOR.MINOR.PATCH){help}"
+        )),
+    }
+}
+
+/// The log's `laneplay` metadata record, once the log is known to be one this engine can
+/// re-simulate (see `compatibility`); notices go to `notice`.
+pub fn laneplay_metadata<'a>(
+    log: &'a Log,
+    path: &Path,
+    notice: &mut impl FnMut(String),
+) -> Result<&'a BTreeMap<String, String>, ReplayError> {
+    let p = path.display();
+    let Some(meta) = log.metadata.get("laneplay") else {
+        return fail(format!(
+            "{p} has no `laneplay` metadata record: it was not written by `laneplay run`, so there is nothing to replay"
+        ));
+    };
+    let get = |k: &str| meta.get(k).map(String::as_str);
+    match compatibility(get("engine_version"), get("log_format")) {
+        Ok(Some(n)) => notice(n),
+        Ok(None) => {}
+        Err(e) => return fail(format!("{p}: {e}")),
+    }
+    Ok(meta)
+}
+
 /// What `replay` needs from the caller.
 #[derive(Debug, Clone, Default)]
 pub struct ReplayOptions {
     /// `--plugin NAME=PATH`, as for `laneplay run`.
     pub plugin_overrides: BTreeMap<String, PathBuf>,
     pub tolerance: f64,
+    /// `--agents PATH`: where the agent log of a `--replay-agents` run is now.
+    pub agents: Option<PathBuf>,
+}
+
+/// The agent log and egos a `run --replay-agents` log was recorded with. The agents are found
+/// at `--agents`, else where the run was given them (from the current folder, then from the
+/// log's folder), and must be the same file (sha256): other agents would be another test.
+fn agents_of(
+    record: &BTreeMap<String, String>,
+    log_path: &Path,
+    given: Option<&Path>,
+    notice: &mut impl FnMut(String),
+) -> Result<(crate::agents::AgentLog, Vec<String>), ReplayError> {
+    let p = log_path.display();
+    let get = |k: &str| record.get(k).map_or("", String::as_str);
+    let (recorded, sha) = (get("log"), get("sha256"));
+    let egos: Vec<String> = get("egos")
+        .split(',')
+        .filter(|e| !e.is_empty())
+        .map(String::from)
+        .collect();
+    let candidates: Vec<PathBuf> = match given {
+        Some(g) => vec![g.to_path_buf()],
+        None => {
+            let beside = log_path.parent().unwrap_or(Path::new(".")).join(recorded);
+            let mut c = vec![PathBuf::from(recorded)];
+            if beside != c[0] {
+                c.push(beside);
+            }
+            c
+        }
+    };
+    let Some(path) = candidates.iter().find(|c| c.is_file()) else {
+        return fail(format!(
+            "{p} was recorded with log-replay agents from {recorded} (egos {}), and that log is not at {}\n  help: give it with --agents PATH",
+            egos.join(","),
+            candidates
+                .iter()
+                .map(|c| c.display().to_string())
+                .collect::<Vec<_>>()
+                .join(" or ")
+        ));
+    };
+    let log = crate::agents::AgentLog::read(path, notice)?;
+    if log.sha256 != sha {
+        return fail(format!(
+            "{}: this agent log is not the one {p} was recorded with (sha256 {}… vs {}…): its agents would drive differently\n  help: give the original with --agents PATH",
+            path.display(),
+            log.sha256.chars().take(12).collect::<String>(),
+            sha.chars().take(12).collect::<String>()
+        ));
+    }
+    Ok((log, egos))
 }
 
 /// The run a replay re-created, and how it compares with the log.
@@ -754,27 +880,7 @@ pub fn replay(
 ) -> Result<ReplayOutcome, ReplayError> {
     let p = log_path.display().to_string();
     let recorded = read_log(log_path)?;
-    let Some(meta) = recorded.metadata.get("laneplay") else {
-        return fail(format!(
-            "{p} has no `laneplay` metadata record: it was not written by `laneplay run`, so there is nothing to replay"
-        ));
-    };
-    let format = meta.get("log_format").map_or("(none)", String::as_str);
-    if format != "1" {
-        return fail(format!(
-            "{p} has log_format {format}, this laneplay ({}) reads log_format 1: replay it with the laneplay version that wrote it (engine_version {})",
-            env!("CARGO_PKG_VERSION"),
-            meta.get("engine_version").map_or("unknown", String::as_str)
-        ));
-    }
-    match meta.get("engine_version") {
-        Some(v) if v == env!("CARGO_PKG_VERSION") => {}
-        v => notice(format!(
-            "the log was written by laneplay {}, this is {}: a divergence may come from the engine",
-            v.map_or("(unknown)", String::as_str),
-            env!("CARGO_PKG_VERSION")
-        )),
-    }
+    let meta = laneplay_metadata(&recorded, log_path, &mut notice)?;
     let Some((name, _, data)) = recorded
         .attachments
         .iter()
@@ -847,7 +953,14 @@ pub fn replay(
         duration_s: Some(duration_s),
         plugin_overrides: options.plugin_overrides.clone(),
     };
-    let sim = crate::sim::Simulation::new(&scenario, &sim_options).map_err(|e| ReplayError(e.to_string()))?;
+    let sim = match recorded.metadata.get("laneplay.replay_agents") {
+        None => crate::sim::Simulation::new(&scenario, &sim_options),
+        Some(a) => {
+            let (log, egos) = agents_of(a, log_path, options.agents.as_deref(), &mut notice)?;
+            crate::sim::Simulation::with_replay_agents(&scenario, &sim_options, log, &egos, &mut notice)
+        }
+    }
+    .map_err(|e| ReplayError(e.to_string()))?;
     let temp = TempLog(temp_log_path());
     let recorder = crate::record::Recorder::create(
         &temp.0,

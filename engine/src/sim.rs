@@ -10,6 +10,7 @@
 //! scenario, seed and binaries. One plugin instance drives every vehicle that names the same
 //! plugin file with the same config; it gets all of them in one call per tick.
 
+use crate::agents::{AgentLog, ReplayAgentsInfo};
 use crate::clock::Clock;
 use crate::collision::{self, EventCounter, PairEvent, Rect};
 use crate::control::{self, Disposition, LaneChange, LateralGains, LeaderGap, LongitudinalGains};
@@ -21,7 +22,7 @@ use crate::road::Road;
 use crate::scenario::{SafeGap, Scenario, SourceSpan, SpeedDist, TrafficSpec};
 use crate::schema::event::Kind;
 use crate::vehicle::{VehicleState, integrate};
-use crate::world::{Driver, PluginDriver, PropPath, Vehicle, World};
+use crate::world::{Driver, PluginDriver, PropPath, ReplayDriver, Vehicle, World};
 use laneplay_abi::ffi::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -79,6 +80,8 @@ pub enum SimError {
         placed: u32,
         attempts: u32,
     },
+    #[error("{0}")]
+    ReplayAgents(String),
     #[error(transparent)]
     Record(#[from] RecordError),
 }
@@ -177,7 +180,19 @@ pub struct Simulation {
     traffic: Option<Traffic>,
     /// Vehicle-steps actually simulated (vehicles on the road times steps).
     vehicle_steps: u64,
+    /// The log-replay agents of a `--replay-agents` run.
+    agents: Option<Agents>,
     pub run_info: RunInfo,
+}
+
+/// A `--replay-agents` run's log and the egos still to come.
+struct Agents {
+    log: AgentLog,
+    /// Egos that were traffic vehicles of the log enter when they entered there:
+    /// (step, vehicle index, slot), by step.
+    arriving: Vec<(u64, u32, usize)>,
+    /// In a traffic scenario an ego leaves at the road's end, as traffic vehicles do.
+    exit_at_end: bool,
 }
 
 /// SplitMix64: derives independent seeds from the run seed, so each plugin instance's stream
@@ -203,6 +218,325 @@ fn spanned_file(s: &Scenario) -> String {
 impl Simulation {
     /// Build the world and load every plugin the scenario names.
     pub fn new(scenario: &Scenario, options: &SimOptions) -> Result<Simulation, SimError> {
+        Self::build(scenario, options)?.with_initial_traffic()
+    }
+
+    /// A run whose `egos` are driven by their plugins while every other vehicle follows its
+    /// track in `log` (log-replay agents). Every plugin the scenario names is loaded as in a
+    /// plain run, so each ego's plugin instance gets the same seed as there; the seed defaults
+    /// to the log's, and the run ends where the log ends. `notice` gets what the user should
+    /// know but that does not stop the run.
+    pub fn with_replay_agents(
+        scenario: &Scenario,
+        options: &SimOptions,
+        log: AgentLog,
+        egos: &[String],
+        mut notice: impl FnMut(String),
+    ) -> Result<Simulation, SimError> {
+        let lp = log.path.display().to_string();
+        let refuse = |m: String| Err(SimError::ReplayAgents(m));
+        if log.physics_dt_s != scenario.physics_dt_s {
+            return refuse(format!(
+                "{lp} was recorded with physics_dt {} s, the scenario steps {} s: log-replay agents need the same physics step\n  help: set `physics_dt = {}` in the scenario's [sim] table",
+                log.physics_dt_s, scenario.physics_dt_s, log.physics_dt_s
+            ));
+        }
+        if let Some((name, text)) = &log.scenario
+            && let Ok(logged) = Scenario::from_str(text, None)
+            && (logged.road.lanes, logged.road.lane_width_m, logged.road.length_m)
+                != (
+                    scenario.road.lanes,
+                    scenario.road.lane_width_m,
+                    scenario.road.length_m,
+                )
+        {
+            return refuse(format!(
+                "{lp} was recorded on another road ({} lanes of {} m, {} m long, in {name}) than the scenario's ({} lanes of {} m, {} m long)\n  help: replay agents on the road they drove",
+                logged.road.lanes,
+                logged.road.lane_width_m,
+                logged.road.length_m,
+                scenario.road.lanes,
+                scenario.road.lane_width_m,
+                scenario.road.length_m
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for ego in egos {
+            if !seen.insert(ego) {
+                return refuse(format!("--ego names `{ego}` twice"));
+            }
+        }
+        let options = SimOptions {
+            seed: options.seed.or(Some(log.seed)),
+            ..options.clone()
+        };
+        let mut sim = Self::build(scenario, &options)?;
+        if sim.clock.total_steps > log.last_step {
+            notice(format!(
+                "the run ends at {:.2} s, where {lp} ends (the scenario asked for {:.2} s)",
+                log.duration_s(),
+                sim.run_info.duration_s
+            ));
+            sim.clock.total_steps = log.last_step;
+            sim.run_info.duration_s = log.duration_s();
+        }
+        sim.run_info.replay_agents = Some(ReplayAgentsInfo {
+            log: lp.clone(),
+            sha256: log.sha256.clone(),
+            egos: egos.to_vec(),
+        });
+        // The log's traffic is the traffic: nothing spawns.
+        let populations = sim.traffic.take().map(|t| (t.spec, t.entries));
+        sim.attach_agents(log, egos, populations)?;
+        Ok(sim)
+    }
+
+    /// Turn every vehicle but the egos into a log-replay agent, and add the log's vehicles the
+    /// scenario does not list (its traffic).
+    fn attach_agents(
+        &mut self,
+        log: AgentLog,
+        egos: &[String],
+        populations: Option<(TrafficSpec, Vec<(usize, String)>)>,
+    ) -> Result<(), SimError> {
+        let lp = log.path.display().to_string();
+        let is_ego = |id: &str| egos.iter().any(|e| e == id);
+        let mut used = vec![false; log.tracks.len()];
+        for i in 0..self.world.vehicles.len() {
+            let id = self.world.vehicles[i].id.clone();
+            let track = log.track(&id);
+            if is_ego(&id) {
+                if !self.world.vehicles[i].is_driven() {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {id}: `{id}` is a prop of the scenario; an ego is a [[vehicle]] a plugin drives"
+                    )));
+                }
+                // Re-simulated: its logged track is what it is tested against, not what it does.
+                if let Some(k) = track {
+                    used[k] = true;
+                }
+                continue;
+            }
+            let Some(k) = track else {
+                return Err(SimError::ReplayAgents(format!(
+                    "vehicle `{id}` of the scenario is not in {lp}, and is not an ego: it has neither a track to follow nor a plugin to drive it here\n  help: add it to --ego, or run the scenario the log was recorded from"
+                )));
+            };
+            used[k] = true;
+            if let Driver::Plugin(d) = &self.world.vehicles[i].driver {
+                let s = &mut self.slots[d.instance];
+                s.vehicles.retain(|&v| v as usize != i);
+                s.observations.truncate(s.vehicles.len());
+                s.decisions.truncate(s.vehicles.len());
+            }
+            let t = &log.tracks[k];
+            let v = &mut self.world.vehicles[i];
+            v.driver = Driver::Replay(ReplayDriver {
+                track: k,
+                target_lane: v.lane,
+                lane_change_progress: None,
+                lane_change_from: v.lane,
+            });
+            v.label = t.plugin.clone();
+            v.disposition = Disposition { q: t.q };
+            v.params.length_m = t.length_m;
+            v.params.width_m = t.width_m;
+            v.lane_change = None;
+            v.active = set_replay_pose(v, t, 0);
+        }
+        let mut arriving = Vec::new();
+        for (k, t) in log.tracks.iter().enumerate() {
+            if used[k] {
+                continue;
+            }
+            let Some(first) = t.poses.first() else { continue };
+            let index = self.world.vehicles.len() as u32;
+            let vehicle = if is_ego(&t.id) {
+                // A traffic vehicle of the log: its population entry is the one with its plugin,
+                // disposition and footprint.
+                let entry = populations.as_ref().and_then(|(spec, entries)| {
+                    spec.population.iter().zip(entries).find(|(p, (_, label))| {
+                        *label == t.plugin
+                            && p.q == t.q
+                            && p.params.length_m == t.length_m
+                            && p.params.width_m == t.width_m
+                    })
+                });
+                let Some((p, (slot, label))) = entry else {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {}: in {lp} `{}` was driven by {} with q = {}, and the scenario has no [[vehicle]] `{}` and no [[traffic.population]] entry with that plugin, q and vehicle size to drive it",
+                        t.id, t.id, t.plugin, t.q, t.id
+                    )));
+                };
+                let mut v = plugin_vehicle(
+                    t.id.clone(),
+                    label.clone(),
+                    p.params,
+                    &self.world.road,
+                    first.lane,
+                    first.state.x,
+                    first.state.v,
+                    first.state.v,
+                    p.q,
+                    *slot,
+                );
+                v.state = first.state;
+                v.active = t.first_step == 0;
+                if v.active {
+                    self.slots[*slot].vehicles.push(index);
+                } else {
+                    arriving.push((t.first_step, index, *slot));
+                }
+                v
+            } else {
+                let mut v = Vehicle {
+                    id: t.id.clone(),
+                    label: t.plugin.clone(),
+                    params: crate::vehicle::VehicleParams {
+                        length_m: t.length_m,
+                        width_m: t.width_m,
+                        ..Default::default()
+                    },
+                    state: first.state,
+                    disposition: Disposition { q: t.q },
+                    desired_speed_mps: first.state.v,
+                    lane: first.lane,
+                    lane_change: None,
+                    driver: Driver::Replay(ReplayDriver {
+                        track: k,
+                        target_lane: first.lane,
+                        lane_change_progress: None,
+                        lane_change_from: first.lane,
+                    }),
+                    icol: 0.0,
+                    peak_icol: 0.0,
+                    stats: Default::default(),
+                    active: true,
+                };
+                v.active = set_replay_pose(&mut v, t, 0);
+                v
+            };
+            self.world.vehicles.push(vehicle);
+            self.perception_rngs.push(ChaCha8Rng::seed_from_u64(derive_seed(
+                self.run_info.seed,
+                PERCEPTION_STREAM + index as u64,
+            )));
+        }
+        for ego in egos {
+            if !self.world.vehicles.iter().any(|v| v.id == *ego) {
+                return Err(SimError::ReplayAgents(format!(
+                    "--ego {ego}: there is no vehicle `{ego}` in the scenario or in {lp}\n  help: vehicles a plugin can drive here: {}",
+                    id_list(
+                        self.world
+                            .vehicles
+                            .iter()
+                            .filter(|v| !v.is_prop())
+                            .map(|v| v.id.as_str())
+                    )
+                )));
+            }
+        }
+        for slot in &mut self.slots {
+            let n = slot.vehicles.len();
+            slot.observations.resize(n, LpObservation::default());
+            slot.decisions.resize(n, LpDecision::default());
+            slot.instance
+                .set_vehicle_names(self.world.vehicles.iter().map(|v| v.id.as_str()));
+        }
+        arriving.sort_by_key(|a| a.0);
+        self.world.on_road = self.world.vehicles.iter().filter(|v| v.active).count();
+        self.world.roster_version += 1;
+        self.world.refresh_bodies();
+        self.agents = Some(Agents {
+            log,
+            arriving,
+            exit_at_end: populations.is_some(),
+        });
+        Ok(())
+    }
+
+    /// Move the log-replay agents to their logged poses at the current step; let them (and the
+    /// egos that were traffic in the log) enter and leave.
+    fn agents_step(&mut self) {
+        let Some(agents) = self.agents.as_mut() else {
+            return;
+        };
+        let step = self.clock.step;
+        let dt = self.clock.dt_s;
+        let length = self.world.road.length_m;
+        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            let vi = i as u32;
+            if let Driver::Replay(r) = &v.driver {
+                let track = &agents.log.tracks[r.track];
+                let was_changing = r.lane_change_progress.is_some();
+                let (lane_before, from_lane, to_lane) = (v.lane, r.lane_change_from, r.target_lane);
+                let entering = !v.active && track.pose(step).is_some();
+                if !set_replay_pose(v, track, step) {
+                    if v.active {
+                        v.active = false;
+                        self.world.roster_version += 1;
+                        self.world.on_road -= 1;
+                        self.events.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
+                    }
+                    continue;
+                }
+                if entering {
+                    self.world.roster_version += 1;
+                    self.world.on_road += 1;
+                    self.events.push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
+                    continue;
+                }
+                let (vx, _) = v.state.world_velocity();
+                v.stats.step(vx, v.state.accel, dt);
+                // The log's lane changes show in this run's event log too: one starts at the
+                // decision step before the first state that shows it, and ends at the first
+                // state that no longer does (as `apply_decision` and `update_lanes` time them).
+                let changing = v.lane_change_progress(0.0).is_some();
+                if changing && !was_changing {
+                    if let Driver::Replay(r) = &mut v.driver {
+                        r.lane_change_from = lane_before;
+                    }
+                    let mut e = enter_exit(step - 1, Kind::LaneChangeStart, vi, lane_before);
+                    e.to_lane = v.target_lane();
+                    self.events.push(e);
+                } else if was_changing && !changing {
+                    let mut e = enter_exit(step, Kind::LaneChangeEnd, vi, from_lane);
+                    e.to_lane = to_lane;
+                    self.events.push(e);
+                }
+            } else if agents.exit_at_end
+                && v.active
+                && v.state.x > length
+                && let Driver::Plugin(d) = &v.driver
+            {
+                v.active = false;
+                self.world.roster_version += 1;
+                self.world.on_road -= 1;
+                let s = &mut self.slots[d.instance];
+                s.vehicles.retain(|&k| k != vi);
+                s.observations.truncate(s.vehicles.len());
+                s.decisions.truncate(s.vehicles.len());
+                self.events.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
+            }
+        }
+        while let Some(&(at, vi, slot)) = agents.arriving.first()
+            && at <= step
+        {
+            agents.arriving.remove(0);
+            let v = &mut self.world.vehicles[vi as usize];
+            v.active = true;
+            self.world.roster_version += 1;
+            self.world.on_road += 1;
+            let s = &mut self.slots[slot];
+            s.vehicles.push(vi);
+            s.observations.push(LpObservation::default());
+            s.decisions.push(LpDecision::default());
+            self.events.push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
+        }
+    }
+
+    /// Everything but the initial traffic.
+    fn build(scenario: &Scenario, options: &SimOptions) -> Result<Simulation, SimError> {
         let seed = options.seed.unwrap_or(scenario.seed);
         let duration_s = options.duration_s.unwrap_or(scenario.duration_s);
         let road = Road {
@@ -343,8 +677,9 @@ impl Simulation {
             physics_dt_s: scenario.physics_dt_s,
             decision_period_s: scenario.decision_period_s,
             plugins,
+            replay_agents: None,
         };
-        Simulation {
+        Ok(Simulation {
             world,
             clock: Clock::new(scenario.physics_dt_s, scenario.decision_period_s, duration_s),
             slots,
@@ -374,9 +709,9 @@ impl Simulation {
             shared_events: BTreeMap::new(),
             traffic,
             vehicle_steps: 0,
+            agents: None,
             run_info,
-        }
-        .with_initial_traffic()
+        })
     }
 
     /// Place a traffic run's first `density` vehicles at random with safe gaps.
@@ -566,7 +901,7 @@ impl Simulation {
                 .world
                 .vehicles
                 .iter()
-                .filter(|v| !v.is_prop())
+                .filter(|v| v.is_driven())
                 .map(|v| v.stats.distance_m)
                 .sum::<f64>()
                 / metrics::METRES_PER_MILE,
@@ -574,7 +909,7 @@ impl Simulation {
                 .world
                 .vehicles
                 .iter()
-                .filter(|v| !v.is_prop())
+                .filter(|v| v.is_driven())
                 .map(|v| v.peak_icol)
                 .sum(),
             pair_peak_icol: self
@@ -587,7 +922,7 @@ impl Simulation {
                 self.world
                     .vehicles
                     .iter()
-                    .filter(|v| !v.is_prop())
+                    .filter(|v| v.is_driven())
                     .map(|v| VehicleRow {
                         plugin: &v.label,
                         stats: &v.stats,
@@ -604,13 +939,18 @@ impl Simulation {
     fn run_steps(&mut self, mut recorder: Option<&mut Recorder>) -> Result<(), SimError> {
         self.collide();
         if let Some(r) = recorder.as_deref_mut() {
-            let props = self.world.vehicles.iter().filter(|v| v.is_prop()).count();
+            let count = |f: fn(&Vehicle) -> bool| self.world.vehicles.iter().filter(|v| f(v)).count();
+            let (driven, replayed) = (count(Vehicle::is_driven), count(Vehicle::is_replayed));
+            let props = self.world.vehicles.len() - driven - replayed;
+            let agents = match &self.run_info.replay_agents {
+                Some(a) => format!(", {replayed} replayed from {}", a.log),
+                None => String::new(),
+            };
             let text = format!(
-                "run started: scenario {}, seed {}, {} vehicles ({} plugin-driven, {props} props), {} s",
+                "run started: scenario {}, seed {}, {} vehicles ({driven} plugin-driven, {props} props{agents}), {} s",
                 self.run_info.scenario_name,
                 self.run_info.seed,
                 self.world.vehicles.len(),
-                self.world.vehicles.len() - props,
                 self.run_info.duration_s
             );
             r.record_run_note(0, Kind::RunStart, text)?;
@@ -642,6 +982,7 @@ impl Simulation {
         let dt = self.clock.dt_s;
         self.control_and_integrate(t, dt);
         self.clock.advance();
+        self.agents_step();
         self.update_lanes();
         self.world.refresh_bodies();
         self.traffic_step();
@@ -768,8 +1109,17 @@ impl Simulation {
                     integrate(&v.params, &mut v.state, accel, steer, dt);
                 }
                 Driver::Prop(path) => {
-                    advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
+                    if advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
+                        && let Some(lc) = v.lane_change
+                    {
+                        let mut e =
+                            enter_exit(self.clock.step, Kind::LaneChangeStart, i as u32, lc.from_lane);
+                        e.to_lane = lc.to_lane;
+                        self.events.push(e);
+                    }
                 }
+                // Moved to its logged pose after the clock advances (`agents_step`).
+                Driver::Replay(_) => continue,
             }
             let (vx, _) = v.state.world_velocity();
             v.stats.step(vx, v.state.accel, dt);
@@ -781,7 +1131,8 @@ impl Simulation {
         let step = self.clock.step;
         let road = self.world.road;
         for (i, v) in self.world.vehicles.iter_mut().enumerate() {
-            if !v.active {
+            // A replayed agent's lane is the log's (`agents_step`).
+            if !v.active || v.is_replayed() {
                 continue;
             }
             v.lane = road.lane_at(v.state.y);
@@ -857,7 +1208,7 @@ impl Simulation {
             if let Some(kind) = self.counter.update(a, b, icol, contact) {
                 let same_plugin = {
                     let (va, vb) = (&self.world.vehicles[a as usize], &self.world.vehicles[b as usize]);
-                    (!va.is_prop() && va.label == vb.label).then(|| va.label.clone())
+                    (va.is_driven() && vb.is_driven() && va.label == vb.label).then(|| va.label.clone())
                 };
                 for vi in [a, b] {
                     let st = &mut self.world.vehicles[vi as usize].stats;
@@ -1239,7 +1590,47 @@ fn apply_decision(
     driver.leader = leader.map(|n| n.vehicle_id as u32);
 }
 
-/// Props follow their lane at a set speed, with scheduled quintic lane changes.
+/// Put a log-replay agent at its logged pose at `step` and mark it on the road; false (and
+/// nothing changed) when the log has none: it has not entered yet, or has left.
+fn set_replay_pose(v: &mut Vehicle, track: &crate::agents::Track, step: u64) -> bool {
+    let Some(p) = track.pose(step) else {
+        return false;
+    };
+    v.active = true;
+    v.state = p.state;
+    v.lane = p.lane;
+    if let Driver::Replay(r) = &mut v.driver {
+        r.target_lane = p.target_lane;
+        r.lane_change_progress = p.lane_change_progress;
+    }
+    true
+}
+
+/// Up to a dozen ids, comma-separated, for a help line.
+fn id_list<'a>(ids: impl Iterator<Item = &'a str>) -> String {
+    let ids: Vec<&str> = ids.collect();
+    let mut s = ids.iter().take(12).copied().collect::<Vec<_>>().join(", ");
+    if ids.len() > 12 {
+        s.push_str(&format!(" and {} more", ids.len() - 12));
+    }
+    s
+}
+
+/// An event about one vehicle in one lane (entering, leaving, a lane change's ends).
+fn enter_exit(step: u64, kind: Kind, vehicle: u32, lane: u32) -> EventRecord {
+    EventRecord {
+        step,
+        kind,
+        vehicle,
+        other: None,
+        from_lane: lane,
+        to_lane: lane,
+        icol: 0.0,
+    }
+}
+
+/// Props follow their lane at a set speed, with scheduled quintic lane changes. True when a
+/// lane change started this step.
 #[allow(clippy::too_many_arguments)]
 fn advance_prop(
     state: &mut VehicleState,
@@ -1249,11 +1640,13 @@ fn advance_prop(
     path: &mut PropPath,
     t: f64,
     dt: f64,
-) {
+) -> bool {
+    let mut started = false;
     if lane_change.is_none()
         && let Some(&(at, to, duration)) = path.lane_changes.get(path.next)
         && t >= at - 1e-9
     {
+        started = true;
         path.next += 1;
         *lane_change = Some(LaneChange {
             from_lane: lane,
@@ -1280,4 +1673,5 @@ fn advance_prop(
     state.r = 0.0;
     state.accel = 0.0;
     state.steer = 0.0;
+    started
 }

@@ -12,6 +12,22 @@ pub enum Driver {
     Plugin(PluginDriver),
     /// A prop: a set path at a set speed, no plugin.
     Prop(PropPath),
+    /// A log-replay agent (`run --replay-agents`): its state at every step is the log's.
+    Replay(ReplayDriver),
+}
+
+/// Where a log-replay agent is in its logged track, and the lane-change status the log gives
+/// for the current step (carried over, not re-derived, so the new log shows what the old one
+/// did).
+#[derive(Debug, Clone)]
+pub struct ReplayDriver {
+    /// Index of its track in the simulation's agent log.
+    pub track: usize,
+    pub target_lane: u32,
+    /// Progress 0..1 of a logged lane change under way.
+    pub lane_change_progress: Option<f64>,
+    /// The lane that lane change started from (for its end event).
+    pub lane_change_from: u32,
 }
 
 /// The standing command of a plugin-driven vehicle between decision ticks.
@@ -59,11 +75,33 @@ pub struct Vehicle {
 
 impl Vehicle {
     pub fn target_lane(&self) -> u32 {
-        self.lane_change.map_or(self.lane, |lc| lc.to_lane)
+        match &self.driver {
+            Driver::Replay(r) => r.target_lane,
+            _ => self.lane_change.map_or(self.lane, |lc| lc.to_lane),
+        }
     }
 
+    /// The progress (0..1) of the lane change under way at time `t`, if any.
+    pub fn lane_change_progress(&self, t: f64) -> Option<f64> {
+        match &self.driver {
+            Driver::Replay(r) => r.lane_change_progress,
+            _ => self.lane_change.map(|lc| lc.progress(t)),
+        }
+    }
+
+    /// A prop of this run, or a replayed agent that was a prop in its log.
     pub fn is_prop(&self) -> bool {
-        matches!(self.driver, Driver::Prop(_))
+        matches!(self.driver, Driver::Prop(_)) || self.label == "prop"
+    }
+
+    /// Driven by a plugin in this run: what the league, vehicle miles and the cumulative
+    /// collision possibility count (props and replayed agents only set the scene).
+    pub fn is_driven(&self) -> bool {
+        matches!(self.driver, Driver::Plugin(_))
+    }
+
+    pub fn is_replayed(&self) -> bool {
+        matches!(self.driver, Driver::Replay(_))
     }
 
     pub fn body(&self) -> Body {
