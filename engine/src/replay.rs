@@ -953,7 +953,7 @@ pub fn replay(
         duration_s: Some(duration_s),
         plugin_overrides: options.plugin_overrides.clone(),
     };
-    let sim = match recorded.metadata.get("laneplay.replay_agents") {
+    let mut sim = match recorded.metadata.get("laneplay.replay_agents") {
         None => crate::sim::Simulation::new(&scenario, &sim_options),
         Some(a) => {
             let (log, egos) = agents_of(a, log_path, options.agents.as_deref(), &mut notice)?;
@@ -961,6 +961,14 @@ pub fn replay(
         }
     }
     .map_err(|e| ReplayError(e.to_string()))?;
+    // The agent log keeps the name the recorded run gave it, wherever --agents found it, so
+    // the log's texts and metadata compare equal.
+    if let (Some(info), Some(a)) = (
+        sim.run_info.replay_agents.as_mut(),
+        recorded.metadata.get("laneplay.replay_agents"),
+    ) {
+        info.log = a.get("log").cloned().unwrap_or_default();
+    }
     let temp = TempLog(temp_log_path());
     let recorder = crate::record::Recorder::create(
         &temp.0,

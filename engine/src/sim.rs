@@ -1091,8 +1091,9 @@ impl Simulation {
                         let leader = d.leader.and_then(|l| {
                             let b = bodies[l as usize];
                             let gap = b.x - v.state.x - (b.length + v.params.length_m) / 2.0;
-                            // A leader that fell behind (we passed it) is no longer followed.
-                            (b.x > v.state.x && l as usize != i).then_some(LeaderGap {
+                            // A leader that fell behind (we passed it) or left the road is no
+                            // longer followed.
+                            (b.active && b.x > v.state.x && l as usize != i).then_some(LeaderGap {
                                 gap_m: gap,
                                 speed_mps: b.speed_x,
                             })
