@@ -130,7 +130,7 @@ fn truncated_and_non_mcap_logs_give_one_clear_error() {
         );
         if args.contains(&"half.mcap") {
             assert!(
-                e.contains("not a complete MCAP file") && e.contains("before the file ends"),
+                e.contains("not a complete MCAP file") && e.contains("could be read"),
                 "{e}"
             );
         } else if args.contains(&"text.mcap") {
@@ -139,6 +139,30 @@ fn truncated_and_non_mcap_logs_give_one_clear_error() {
             assert!(e.contains("cannot read missing.mcap"), "{e}");
         }
     }
+}
+
+#[test]
+fn a_log_damaged_inside_a_chunk_is_reported_not_replayed() {
+    // The summary at the end is intact, so replay starts and meets the damage while it streams
+    // the recorded messages against the run.
+    let dir = scratch("replay-damaged");
+    run_demo(&dir, "a.mcap", "1");
+    let mut bytes = std::fs::read(dir.join("a.mcap")).unwrap();
+    let middle = bytes.len() / 2;
+    for b in &mut bytes[middle..middle + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(dir.join("damaged.mcap"), &bytes).unwrap();
+    let o = laneplay(&dir, &["replay", "damaged.mcap"]);
+    let (out, e) = (stdout(&o), stderr(&o));
+    assert_eq!(o.status.code(), Some(1), "{out}\n{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    assert!(
+        e.contains("is not a complete MCAP file")
+            && e.contains("messages up to t =")
+            && e.contains("could be read"),
+        "says how much could be read: {out}\n{e}"
+    );
 }
 
 /// A minimal MCAP with a `laneplay` metadata record of `meta`, one message, and the demo

@@ -1,6 +1,8 @@
 //! `laneplay bench`: throughput of the whole step pipeline on a long 3-lane road of IDM (or
-//! `--plugin`) drivers, with logging off and with every step logged. A benchmark, not a test: it prints
-//! figures (vehicle-steps per second, log MB per second) for README, and asserts nothing.
+//! `--plugin`) drivers, with logging off and with every step logged, and of `laneplay replay` of
+//! that log against the logged run. A benchmark, not a test: it prints figures (vehicle-steps
+//! per second, log MB per second, replay speed as a ratio to the run) for README, and asserts
+//! nothing.
 
 use crate::record::{RecordOptions, Recorder};
 use crate::scenario::Scenario;
@@ -47,6 +49,12 @@ pub struct BenchRow {
     pub on_vsps: f64,
     pub log_mb: f64,
     pub log_mb_per_s: f64,
+    /// Vehicle-steps per second of `laneplay replay` of the logged run (read the log, load the
+    /// plugins, re-run, compare).
+    pub replay_vsps: f64,
+    /// Wall time of the logged run (plugin loading included) over that of its replay: above 1,
+    /// replay is the faster.
+    pub replay_speedup: f64,
 }
 
 /// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
@@ -59,8 +67,9 @@ pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<Benc
         .map_err(e)?
         .run(None)
         .map_err(e)?;
-    let sim = Simulation::new(&scenario, &opts).map_err(e)?;
     let path = dir.join(format!("bench-{n}.mcap"));
+    let loading = Instant::now();
+    let sim = Simulation::new(&scenario, &opts).map_err(e)?;
     let started = Instant::now();
     let rec = Recorder::create(
         &path,
@@ -74,8 +83,20 @@ pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<Benc
     .map_err(|e| e.to_string())?;
     let on = sim.run(Some(rec)).map_err(e)?;
     let wall = started.elapsed().as_secs_f64();
+    // What `laneplay run` costs, loading the plugins included, as replay's time includes them.
+    let run_wall = loading.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64;
+    let started = Instant::now();
+    let replayed = crate::replay::replay(&path, &Default::default(), |_| {});
+    let replay_wall = started.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&path);
+    let replayed = replayed.map_err(|e| e.to_string())?;
+    if !replayed.report.agrees() {
+        return Err(format!(
+            "bench: the replay of the {n}-vehicle log diverged:\n{}",
+            replayed.report.render("the logged run", "the replay")
+        ));
+    }
     let vehicle_steps = on.steps as f64 * n as f64;
     Ok(BenchRow {
         vehicles: n,
@@ -84,24 +105,28 @@ pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<Benc
         on_vsps: vehicle_steps / wall,
         log_mb: bytes / 1e6,
         log_mb_per_s: bytes / 1e6 / wall,
+        replay_vsps: vehicle_steps / replay_wall,
+        replay_speedup: run_wall / replay_wall,
     })
 }
 
 pub fn render(rows: &[BenchRow]) -> String {
     let mut s = String::from(
-        "vehicles  steps  logging off (veh-steps/s)  logging on (veh-steps/s)  on/off  log MB  log MB/s\n",
+        "vehicles  steps  logging off (veh-steps/s)  logging on (veh-steps/s)  on/off  log MB  log MB/s  replay (veh-steps/s)  run/replay time\n",
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "{:>8}  {:>5}  {:>25.3e}  {:>24.3e}  {:>6.2}  {:>6.1}  {:>8.1}",
+            "{:>8}  {:>5}  {:>25.3e}  {:>24.3e}  {:>6.2}  {:>6.1}  {:>8.1}  {:>20.3e}  {:>15.2}",
             r.vehicles,
             r.steps,
             r.off_vsps,
             r.on_vsps,
             r.on_vsps / r.off_vsps,
             r.log_mb,
-            r.log_mb_per_s
+            r.log_mb_per_s,
+            r.replay_vsps,
+            r.replay_speedup
         );
     }
     s

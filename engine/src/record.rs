@@ -32,7 +32,7 @@ use mcap::records::{MessageHeader, Metadata};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -111,8 +111,56 @@ struct Channels {
     events: u16,
 }
 
+/// Where the MCAP bytes go: the log file, or nowhere (a replay compares each message with the
+/// recorded one as it is made, through a `Tap`, and needs no file).
+enum Out {
+    File(BufWriter<File>),
+    Discard { pos: u64 },
+}
+
+impl Write for Out {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self {
+            Out::File(f) => f.write(buf),
+            Out::Discard { pos } => {
+                *pos += buf.len() as u64;
+                Ok(buf.len())
+            }
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self {
+            Out::File(f) => f.flush(),
+            Out::Discard { .. } => Ok(()),
+        }
+    }
+}
+
+impl Seek for Out {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        match self {
+            Out::File(f) => f.seek(to),
+            // Nothing is kept, so every position is the end.
+            Out::Discard { pos } => {
+                *pos = match to {
+                    SeekFrom::Start(n) => n,
+                    SeekFrom::Current(d) | SeekFrom::End(d) => pos.saturating_add_signed(d),
+                };
+                Ok(*pos)
+            }
+        }
+    }
+}
+
+/// Gets every message as it is written: topic, log time (ns), encoded bytes.
+pub type Tap = Box<dyn FnMut(&str, u64, &[u8]) + Send>;
+
 pub struct Recorder {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<Out>,
+    /// Channel id -> topic, for the tap.
+    topics: BTreeMap<u16, String>,
+    tap: Option<Tap>,
     final_path: PathBuf,
     partial_path: PathBuf,
     channels: Channels,
@@ -404,16 +452,47 @@ impl Recorder {
             std::fs::create_dir_all(dir).map_err(|e| err(path, e))?;
         }
         let file = File::create(&partial_path).map_err(|e| err(path, e))?;
-        let mut writer = mcap::WriteOptions::new()
+        let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
             // A fixed worker count keeps the compressed bytes identical on every machine.
             .compression_threads(1)
             .chunk_size(Some(4 * 1024 * 1024))
             .library(format!("laneplay {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::with_capacity(1 << 20, file))
+            .create(Out::File(BufWriter::with_capacity(1 << 20, file)))
             .map_err(|e| err(path, e))?;
+        Self::with_writer(writer, path, partial_path, info, options, world, None)
+    }
 
+    /// A recorder that writes no file and hands every message to `tap` as it is made (what
+    /// `laneplay replay` compares with the recorded log). Messages are built exactly as for a
+    /// file, so they are the bytes a logged run would have written.
+    pub fn tapped(
+        info: &RunInfo,
+        options: RecordOptions,
+        world: &World,
+        tap: Tap,
+    ) -> Result<Recorder, RecordError> {
+        let name = Path::new("<replay>");
+        let writer = mcap::WriteOptions::new()
+            .use_chunks(false)
+            .emit_message_indexes(false)
+            .emit_summary_records(false)
+            .emit_statistics(false)
+            .create(Out::Discard { pos: 0 })
+            .map_err(|e| err(name, e))?;
+        Self::with_writer(writer, name, PathBuf::new(), info, options, world, Some(tap))
+    }
+
+    fn with_writer(
+        mut writer: mcap::Writer<Out>,
+        path: &Path,
+        partial_path: PathBuf,
+        info: &RunInfo,
+        options: RecordOptions,
+        world: &World,
+        tap: Option<Tap>,
+    ) -> Result<Recorder, RecordError> {
         // Metadata and attachments live outside chunks; writing them first keeps the first chunk
         // from holding only schema and channel records, which has no message index (Foxglove
         // refuses such a chunk).
@@ -550,8 +629,28 @@ impl Recorder {
         reroster(&mut states.vehicles, &mut state_pool, &[], &roster);
         reroster(&mut transforms.transforms, &mut tf_pool, &[], &roster);
         reroster(&mut scene_msg.entities, &mut entity_pool, &[], &roster);
+        let mut topics: BTreeMap<u16, String> = [
+            (tf, "/tf"),
+            (scene, "/scene"),
+            (road_ch, "/road"),
+            (log, "/log"),
+            (vehicles, "/laneplay/vehicles"),
+            (decisions, "/laneplay/decisions"),
+            (collision, "/laneplay/collision"),
+            (events, "/laneplay/events"),
+        ]
+        .into_iter()
+        .map(|(c, t)| (c, t.to_string()))
+        .collect();
+        for (topic, plugin) in &trace_topics {
+            if let Some(&c) = trace_channels.get(plugin) {
+                topics.insert(c, topic.clone());
+            }
+        }
         Ok(Recorder {
             writer,
+            topics,
+            tap,
             final_path: path.to_path_buf(),
             partial_path,
             channels: Channels {
@@ -596,6 +695,9 @@ impl Recorder {
             log_time,
             publish_time: log_time,
         };
+        if let Some(tap) = &mut self.tap {
+            tap(&self.topics[&channel], log_time, &self.buf);
+        }
         self.writer
             .write_to_known_channel(&header, &self.buf)
             .map_err(|e| err(&self.final_path, e))
@@ -856,6 +958,9 @@ impl Recorder {
                 log_time: ns,
                 publish_time: ns,
             };
+            if let Some(tap) = &mut self.tap {
+                tap(&self.topics[&channel], ns, m);
+            }
             self.writer
                 .write_to_known_channel(&header, m)
                 .map_err(|e| err(&self.final_path, e))?;
@@ -937,20 +1042,25 @@ impl Recorder {
         self.write(self.channels.log, ns, &log)
     }
 
-    /// Write the summary and indexes, then move the file into place.
-    pub fn finish(mut self) -> Result<PathBuf, RecordError> {
+    /// Write the summary and indexes, then move the file into place; its path (None for a
+    /// tapped recorder, which writes no file).
+    pub fn finish(mut self) -> Result<Option<PathBuf>, RecordError> {
         self.writer.finish().map_err(|e| err(&self.final_path, e))?;
-        let inner = self.writer.into_inner();
+        let Out::File(inner) = self.writer.into_inner() else {
+            return Ok(None);
+        };
         let file = inner.into_inner().map_err(|e| err(&self.final_path, e.error()))?;
         file.sync_all().map_err(|e| err(&self.final_path, e))?;
         std::fs::rename(&self.partial_path, &self.final_path).map_err(|e| err(&self.final_path, e))?;
-        Ok(self.final_path)
+        Ok(Some(self.final_path))
     }
 
     /// Remove the partial file of a run that failed.
     pub fn abandon(self) {
         let partial = self.partial_path.clone();
         drop(self);
-        let _ = std::fs::remove_file(partial);
+        if !partial.as_os_str().is_empty() {
+            let _ = std::fs::remove_file(partial);
+        }
     }
 }

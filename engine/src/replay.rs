@@ -11,7 +11,6 @@
 
 use crate::schema as pb;
 use prost::Message as _;
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -40,6 +39,22 @@ pub struct Msg {
     pub data: Vec<u8>,
 }
 
+/// A message borrowed: what the comparison reads.
+#[derive(Debug, Clone, Copy)]
+pub struct MsgView<'a> {
+    pub log_time: u64,
+    pub data: &'a [u8],
+}
+
+impl Msg {
+    pub fn view(&self) -> MsgView<'_> {
+        MsgView {
+            log_time: self.log_time,
+            data: &self.data,
+        }
+    }
+}
+
 /// A log read whole: messages per topic in log-time order, metadata records and attachments.
 #[derive(Debug, Clone, Default)]
 pub struct Log {
@@ -49,8 +64,8 @@ pub struct Log {
     pub attachments: Vec<(String, String, Vec<u8>)>,
 }
 
-/// Read a log, refusing with one message a file that is missing, not MCAP, or incomplete.
-pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
+/// A log's bytes, refusing a file that is missing or not MCAP.
+fn read_bytes(path: &Path) -> Result<Vec<u8>, ReplayError> {
     let p = path.display();
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
@@ -61,6 +76,39 @@ pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
             "{p} is not an MCAP file (it does not start with the MCAP magic bytes)\n  help: give a log written by `laneplay run`"
         ));
     }
+    Ok(bytes)
+}
+
+/// How much of a log that ends early could be read.
+fn incomplete(path: &Path, cause: &str, count: u64, last_ns: u64) -> ReplayError {
+    ReplayError(format!(
+        "{} is not a complete MCAP file ({cause}): {count} messages up to t = {:.3} s could be read\n  help: a log that is still being written is named *.mcap.partial; a truncated log can be recovered with `mcap recover` from the MCAP CLI",
+        path.display(),
+        last_ns as f64 * 1e-9
+    ))
+}
+
+/// The metadata records and attachments, from the summary section (Err: why it cannot be read).
+fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
+    let summary = match mcap::Summary::read(bytes) {
+        Ok(Some(s)) => s,
+        Ok(None) => return Err("it has no summary section".into()),
+        Err(e) => return Err(e.to_string()),
+    };
+    for idx in &summary.metadata_indexes {
+        let m = mcap::read::metadata(bytes, idx).map_err(|e| format!("metadata record {}: {e}", idx.name))?;
+        log.metadata.insert(m.name, m.metadata);
+    }
+    for idx in &summary.attachment_indexes {
+        let a = mcap::read::attachment(bytes, idx).map_err(|e| format!("attachment {}: {e}", idx.name))?;
+        log.attachments.push((a.name, a.media_type, a.data.into_owned()));
+    }
+    Ok(())
+}
+
+/// Read a log, refusing with one message a file that is missing, not MCAP, or incomplete.
+pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
+    let bytes = read_bytes(path)?;
     let mut log = Log::default();
     let (mut count, mut last_ns) = (0u64, 0u64);
     let mut stream_error = None;
@@ -85,34 +133,10 @@ pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
         }
         Err(e) => stream_error = Some(e.to_string()),
     }
-    let incomplete = |cause: String| {
-        fail(format!(
-            "{p} is not a complete MCAP file ({cause}): read {count} messages up to t = {:.3} s before the file ends\n  help: a log that is still being written is named *.mcap.partial; a truncated log can be recovered with `mcap recover` from the MCAP CLI",
-            last_ns as f64 * 1e-9
-        ))
-    };
     if let Some(cause) = stream_error {
-        return incomplete(cause);
+        return Err(incomplete(path, &cause, count, last_ns));
     }
-    let summary = match mcap::Summary::read(&bytes) {
-        Ok(Some(s)) => s,
-        Ok(None) => return incomplete("it has no summary section".into()),
-        Err(e) => return incomplete(e.to_string()),
-    };
-    for idx in &summary.metadata_indexes {
-        match mcap::read::metadata(&bytes, idx) {
-            Ok(m) => {
-                log.metadata.insert(m.name, m.metadata);
-            }
-            Err(e) => return incomplete(format!("metadata record {}: {e}", idx.name)),
-        }
-    }
-    for idx in &summary.attachment_indexes {
-        match mcap::read::attachment(&bytes, idx) {
-            Ok(a) => log.attachments.push((a.name, a.media_type, a.data.into_owned())),
-            Err(e) => return incomplete(format!("attachment {}: {e}", idx.name)),
-        }
-    }
+    read_summary(&bytes, &mut log).map_err(|cause| incomplete(path, &cause, count, last_ns))?;
     // The file is written in log-time order already; a stable sort keeps same-time messages in
     // file order and makes the pairing hold for logs written by other tools too.
     for msgs in log.topics.values_mut() {
@@ -487,7 +511,7 @@ impl DiffReport {
 }
 
 /// Compare message `i` of `topic`: None when they agree.
-fn compare_pair(topic: &str, i: usize, a: &Msg, b: &Msg, tolerance: f64) -> Option<Divergence> {
+fn compare_pair(topic: &str, i: usize, a: MsgView, b: MsgView, tolerance: f64) -> Option<Divergence> {
     if a.data == b.data && a.log_time == b.log_time {
         return None;
     }
@@ -508,7 +532,7 @@ fn compare_pair(topic: &str, i: usize, a: &Msg, b: &Msg, tolerance: f64) -> Opti
         );
         return Some(d);
     }
-    let (fa, fb) = match (flatten(topic, &a.data), flatten(topic, &b.data)) {
+    let (fa, fb) = match (flatten(topic, a.data), flatten(topic, b.data)) {
         (None, _) | (_, None) => {
             d.what = "bytes differ".into();
             return Some(d);
@@ -548,11 +572,8 @@ fn compare_pair(topic: &str, i: usize, a: &Msg, b: &Msg, tolerance: f64) -> Opti
 }
 
 /// The decisions of one tick against the other's: None when they decided alike.
-fn compare_decisions(a: &Msg, b: &Msg, tolerance: f64) -> Option<DecisionDivergence> {
-    let (Ok(da), Ok(db)) = (
-        pb::DecisionTick::decode(&a.data[..]),
-        pb::DecisionTick::decode(&b.data[..]),
-    ) else {
+fn compare_decisions(a: MsgView, b: MsgView, tolerance: f64) -> Option<DecisionDivergence> {
+    let (Ok(da), Ok(db)) = (pb::DecisionTick::decode(a.data), pb::DecisionTick::decode(b.data)) else {
         return (a.data != b.data).then(|| DecisionDivergence {
             t_ns: a.log_time,
             step: 0,
@@ -603,98 +624,166 @@ fn topic_rank(topic: &str) -> usize {
         .unwrap_or(4)
 }
 
+/// What the diff knows of one topic so far.
+#[derive(Debug, Default)]
+struct TopicState {
+    count_a: usize,
+    count_b: usize,
+    differing: usize,
+    first: Option<Divergence>,
+    /// The first message one side has beyond the other's count: (log time, index, side).
+    first_extra: Option<(u64, usize, &'static str)>,
+    first_time: Option<u64>,
+}
+
+/// Compares two message sequences topic by topic, message by message, as they come (from two
+/// logs read whole, or from a recorded log and a run in progress), and builds the report.
+#[derive(Debug, Default)]
+pub struct Differ {
+    tolerance: f64,
+    topics: BTreeMap<String, TopicState>,
+    first_decision: Option<DecisionDivergence>,
+    compared: usize,
+}
+
+impl Differ {
+    pub fn new(tolerance: f64) -> Differ {
+        Differ {
+            tolerance,
+            ..Default::default()
+        }
+    }
+
+    /// Message `i` of `topic` from both sides.
+    pub fn pair(&mut self, topic: &str, a: MsgView, b: MsgView) {
+        let tolerance = self.tolerance;
+        let st = self.topic(topic, a.log_time.min(b.log_time));
+        let i = st.count_a;
+        st.count_a += 1;
+        st.count_b += 1;
+        if let Some(d) = compare_pair(topic, i, a, b, tolerance) {
+            st.differing += 1;
+            st.first.get_or_insert(d);
+        }
+        self.compared += 1;
+        // Equal bytes decide alike; decoding every tick (observations and all) would cost more
+        // than the run that made them.
+        if topic == DECISIONS && self.first_decision.is_none() && a.data != b.data {
+            self.first_decision = compare_decisions(a, b, tolerance);
+        }
+    }
+
+    /// A message of `topic` that only `side` ("A" or "B") has: the other side ran out.
+    pub fn extra(&mut self, topic: &str, side: &'static str, m: MsgView) {
+        let st = self.topic(topic, m.log_time);
+        let index = if side == "A" {
+            st.count_a += 1;
+            st.count_a - 1
+        } else {
+            st.count_b += 1;
+            st.count_b - 1
+        };
+        st.differing += 1;
+        st.first_extra.get_or_insert((m.log_time, index, side));
+    }
+
+    fn topic(&mut self, topic: &str, t_ns: u64) -> &mut TopicState {
+        if !self.topics.contains_key(topic) {
+            self.topics.insert(topic.to_string(), TopicState::default());
+        }
+        let st = self.topics.get_mut(topic).expect("inserted above");
+        st.first_time = Some(st.first_time.map_or(t_ns, |t| t.min(t_ns)));
+        st
+    }
+
+    pub fn finish(self) -> DiffReport {
+        let mut report = DiffReport {
+            compared: self.compared,
+            first_decision: self.first_decision,
+            ..Default::default()
+        };
+        for (topic, st) in self.topics {
+            // A topic only one run has is a divergence too; its first message says when.
+            let only = match (st.count_a, st.count_b) {
+                (_, 0) => Some("A"),
+                (0, _) => Some("B"),
+                _ => None,
+            };
+            let candidate = if let Some(side) = only {
+                let n = st.count_a.max(st.count_b);
+                if side == "A" {
+                    report.only_a.push((topic.clone(), n));
+                } else {
+                    report.only_b.push((topic.clone(), n));
+                }
+                Some(Divergence {
+                    t_ns: st.first_time.unwrap_or(0),
+                    step: None,
+                    topic: topic.clone(),
+                    index: 0,
+                    vehicle: None,
+                    field: None,
+                    what: format!("the topic is only in {side}"),
+                })
+            } else {
+                report.rows.push(TopicRow {
+                    topic: topic.clone(),
+                    count_a: st.count_a,
+                    count_b: st.count_b,
+                    differing: st.differing,
+                });
+                st.first.or_else(|| {
+                    st.first_extra.map(|(t_ns, index, side)| Divergence {
+                        t_ns,
+                        step: None,
+                        topic: topic.clone(),
+                        index,
+                        vehicle: None,
+                        field: None,
+                        what: format!(
+                            "only {side} has this message ({} messages in A, {} in B)",
+                            st.count_a, st.count_b
+                        ),
+                    })
+                })
+            };
+            if let Some(d) = candidate {
+                let earlier = report
+                    .first
+                    .as_ref()
+                    .is_none_or(|f| (d.t_ns, topic_rank(&d.topic)) < (f.t_ns, topic_rank(&f.topic)));
+                if earlier {
+                    report.first = Some(d);
+                }
+            }
+        }
+        report
+    }
+}
+
 /// Compare two logs read by `read_log`.
 pub fn diff(a: &Log, b: &Log, tolerance: f64) -> DiffReport {
-    let mut report = DiffReport::default();
+    let mut differ = Differ::new(tolerance);
     for (topic, ma) in &a.topics {
-        let Some(mb) = b.topics.get(topic) else {
-            report.only_a.push((topic.clone(), ma.len()));
-            continue;
-        };
-        let mut row = TopicRow {
-            topic: topic.clone(),
-            count_a: ma.len(),
-            count_b: mb.len(),
-            differing: ma.len().abs_diff(mb.len()),
-        };
-        let mut first: Option<Divergence> = None;
-        for (i, (x, y)) in ma.iter().zip(mb).enumerate() {
-            report.compared += 1;
-            if let Some(d) = compare_pair(topic, i, x, y, tolerance) {
-                row.differing += 1;
-                first.get_or_insert(d);
-            }
+        let mb = b.topics.get(topic).map_or(&[][..], Vec::as_slice);
+        for (x, y) in ma.iter().zip(mb) {
+            differ.pair(topic, x.view(), y.view());
         }
-        if first.is_none() && ma.len() != mb.len() {
-            let n = ma.len().min(mb.len());
-            let (extra, side) = if ma.len() > n {
-                (&ma[n], "A")
-            } else {
-                (&mb[n], "B")
-            };
-            first = Some(Divergence {
-                t_ns: extra.log_time,
-                step: None,
-                topic: topic.clone(),
-                index: n,
-                vehicle: None,
-                field: None,
-                what: format!(
-                    "only {side} has this message ({} messages in A, {} in B)",
-                    ma.len(),
-                    mb.len()
-                ),
-            });
+        for x in ma.iter().skip(mb.len()) {
+            differ.extra(topic, "A", x.view());
         }
-        if let Some(d) = first {
-            let earlier = report
-                .first
-                .as_ref()
-                .is_none_or(|f| (d.t_ns, topic_rank(&d.topic)) < (f.t_ns, topic_rank(&f.topic)));
-            if earlier {
-                report.first = Some(d);
-            }
+        for y in mb.iter().skip(ma.len()) {
+            differ.extra(topic, "B", y.view());
         }
-        if topic == DECISIONS {
-            report.first_decision = ma
-                .iter()
-                .zip(mb)
-                .find_map(|(x, y)| compare_decisions(x, y, tolerance));
-        }
-        report.rows.push(row);
     }
     for (topic, mb) in &b.topics {
         if !a.topics.contains_key(topic) {
-            report.only_b.push((topic.clone(), mb.len()));
+            for y in mb {
+                differ.extra(topic, "B", y.view());
+            }
         }
     }
-    // A topic only one run has is a divergence too; its first message says when.
-    let only = a
-        .topics
-        .iter()
-        .filter(|(t, _)| !b.topics.contains_key(*t))
-        .map(|(t, m)| (t, m, "A"))
-        .chain(
-            b.topics
-                .iter()
-                .filter(|(t, _)| !a.topics.contains_key(*t))
-                .map(|(t, m)| (t, m, "B")),
-        );
-    for (topic, msgs, side) in only {
-        let Some(m) = msgs.first() else { continue };
-        if report.first.as_ref().is_none_or(|f| m.log_time < f.t_ns) {
-            report.first = Some(Divergence {
-                t_ns: m.log_time,
-                step: None,
-                topic: topic.clone(),
-                index: 0,
-                vehicle: None,
-                field: None,
-                what: format!("the topic is only in {side}"),
-            });
-        }
-    }
-    report
+    differ.finish()
 }
 
 /// `laneplay diff`: read both logs and compare them.
@@ -845,29 +934,134 @@ pub struct ReplayOutcome {
     pub report: DiffReport,
 }
 
-/// Removes the temporary log (and its `.partial`) however the replay ends.
-struct TempLog(PathBuf);
+/// Messages of the recorded log, read ahead in batches: (topic, message); Err ends the stream
+/// with why, how many messages were read and the last log time.
+type Batch = Result<Vec<(String, Msg)>, (String, u64, u64)>;
 
-impl Drop for TempLog {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-        let mut partial = self.0.clone().into_os_string();
-        partial.push(".partial");
-        let _ = std::fs::remove_file(partial);
+/// Read the messages of `bytes` in file order and send them in batches; stops early when the
+/// receiver is gone.
+fn stream_messages(bytes: &[u8], tx: std::sync::mpsc::SyncSender<Batch>) {
+    // A batch is sent at this many messages or bytes, whichever comes first, so the read-ahead
+    // (the channel holds a few batches) stays a few MB however large a log's messages are.
+    const BATCH: usize = 256;
+    const BATCH_BYTES: usize = 1 << 20;
+    let mut batch_bytes = 0;
+    let (mut count, mut last_ns) = (0u64, 0u64);
+    let stream = match mcap::MessageStream::new(bytes) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = tx.send(Err((e.to_string(), 0, 0)));
+            return;
+        }
+    };
+    let mut batch = Vec::with_capacity(BATCH);
+    for m in stream {
+        match m {
+            Ok(m) => {
+                count += 1;
+                last_ns = last_ns.max(m.log_time);
+                batch_bytes += m.data.len();
+                batch.push((
+                    m.channel.topic.clone(),
+                    Msg {
+                        log_time: m.log_time,
+                        data: m.data.into_owned(),
+                    },
+                ));
+                if (batch.len() == BATCH || batch_bytes >= BATCH_BYTES)
+                    && tx
+                        .send(Ok(std::mem::replace(&mut batch, Vec::with_capacity(BATCH))))
+                        .is_err()
+                {
+                    return;
+                }
+                if batch.is_empty() {
+                    batch_bytes = 0;
+                }
+            }
+            Err(e) => {
+                let _ = tx.send(Ok(batch));
+                let _ = tx.send(Err((e.to_string(), count, last_ns)));
+                return;
+            }
+        }
     }
+    let _ = tx.send(Ok(batch));
 }
 
-fn temp_log_path() -> PathBuf {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos());
-    std::env::temp_dir().join(format!(
-        "laneplay-replay-{}-{nanos}-{}.mcap",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ))
+/// Pairs each message the run makes with the next recorded message of its topic, reading the
+/// recorded log only as far as needed, so memory holds only what one side is ahead by.
+struct StreamCompare {
+    rx: std::sync::mpsc::Receiver<Batch>,
+    differ: Differ,
+    /// Recorded messages read but not yet paired, per topic.
+    pending: BTreeMap<String, std::collections::VecDeque<Msg>>,
+    recorded_done: bool,
+    error: Option<(String, u64, u64)>,
+}
+
+impl StreamCompare {
+    fn new(rx: std::sync::mpsc::Receiver<Batch>, tolerance: f64) -> StreamCompare {
+        StreamCompare {
+            rx,
+            differ: Differ::new(tolerance),
+            pending: BTreeMap::new(),
+            recorded_done: false,
+            error: None,
+        }
+    }
+
+    /// Read the next batch of recorded messages; false when there are no more.
+    fn read_more(&mut self) -> bool {
+        if self.recorded_done {
+            return false;
+        }
+        match self.rx.recv() {
+            Ok(Ok(batch)) => {
+                for (topic, m) in batch {
+                    self.pending.entry(topic).or_default().push_back(m);
+                }
+                true
+            }
+            Ok(Err(e)) => {
+                self.error = Some(e);
+                self.recorded_done = true;
+                false
+            }
+            Err(_) => {
+                self.recorded_done = true;
+                false
+            }
+        }
+    }
+
+    fn push_run(&mut self, topic: &str, m: MsgView) {
+        loop {
+            if let Some(a) = self.pending.get_mut(topic).and_then(|q| q.pop_front()) {
+                self.differ.pair(topic, a.view(), m);
+                return;
+            }
+            if !self.read_more() {
+                self.differ.extra(topic, "B", m);
+                return;
+            }
+        }
+    }
+
+    /// The report, once the recorded messages the run did not make are counted; Err when the
+    /// recorded log ended early.
+    fn finish(mut self) -> Result<DiffReport, (String, u64, u64)> {
+        while self.read_more() {}
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        for (topic, rest) in std::mem::take(&mut self.pending) {
+            for m in &rest {
+                self.differ.extra(&topic, "A", m.view());
+            }
+        }
+        Ok(self.differ.finish())
+    }
 }
 
 /// `laneplay replay`: re-run `log_path` from its scenario attachment, seed, duration and
@@ -879,7 +1073,13 @@ pub fn replay(
     mut notice: impl FnMut(String),
 ) -> Result<ReplayOutcome, ReplayError> {
     let p = log_path.display().to_string();
-    let recorded = read_log(log_path)?;
+    let bytes = read_bytes(log_path)?;
+    let mut recorded = Log::default();
+    if read_summary(&bytes, &mut recorded).is_err() {
+        // Read it whole for the error that says how much of it there is.
+        read_log(log_path)?;
+        return fail(format!("{p}: its summary section cannot be read"));
+    }
     let meta = laneplay_metadata(&recorded, log_path, &mut notice)?;
     let Some((name, _, data)) = recorded
         .attachments
@@ -929,20 +1129,21 @@ pub fn replay(
                     "plugin {id} (`{reference}` in the scenario) cannot be found: {e}\n  help: map it with --plugin {reference}=PATH"
                 ))
             })?;
-        let bytes = std::fs::read(&path).map_err(|e| {
+        // Loading hashes the file once; the run below takes the loaded plugin from the registry.
+        let loaded = crate::plugin::load(&path).map_err(|e| {
             ReplayError(format!(
-                "plugin {id} (`{reference}` in the scenario): looked for {} (relative paths are taken from the current folder) and cannot read it: {e}\n  help: map it with --plugin {reference}=PATH (the log recorded the file {})",
+                "plugin {id} (`{reference}` in the scenario): looked for {} (relative paths are taken from the current folder) and cannot load it: {e}\n  help: map it with --plugin {reference}=PATH (the log recorded the file {})",
                 shown(&path),
                 get("file")
             ))
         })?;
-        let found = format!("{:x}", Sha256::digest(&bytes));
+        let found = &loaded.sha256;
         if found != sha {
             let short = |s: &str| s.chars().take(12).collect::<String>();
             notice(format!(
                 "plugin {id}: the file differs from the recorded one (sha256 {}… vs {}…, {}): this replay tests the new build",
                 short(sha),
-                short(&found),
+                short(found),
                 shown(&path)
             ));
         }
@@ -969,24 +1170,40 @@ pub fn replay(
     ) {
         info.log = a.get("log").cloned().unwrap_or_default();
     }
-    let temp = TempLog(temp_log_path());
-    let recorder = crate::record::Recorder::create(
-        &temp.0,
-        &sim.run_info,
-        crate::record::RecordOptions {
-            viewer_every: scenario.record.viewer_every,
-            icol_threshold: scenario.record.icol_log_threshold,
-        },
-        sim.world(),
-    )
-    .map_err(|e| ReplayError(e.to_string()))?;
-    sim.run(Some(recorder))
-        .map_err(|e| ReplayError(format!("the replayed run failed: {e}")))?;
-    let rerun = read_log(&temp.0)?;
+    // The recorded log is read (and decompressed) on a second thread while the run is made on
+    // this one, and every message the run makes is compared with the recorded one as it is
+    // made: no second log is written or read back, which is what keeps replay faster than the
+    // run it replays.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(4);
+    let compare = std::sync::Arc::new(std::sync::Mutex::new(StreamCompare::new(rx, options.tolerance)));
+    let tap_compare = std::sync::Arc::clone(&compare);
+    let tap: crate::record::Tap = Box::new(move |topic: &str, log_time: u64, data: &[u8]| {
+        if let Ok(mut c) = tap_compare.lock() {
+            c.push_run(topic, MsgView { log_time, data });
+        }
+    });
+    let record_options = crate::record::RecordOptions {
+        viewer_every: scenario.record.viewer_every,
+        icol_threshold: scenario.record.icol_log_threshold,
+    };
+    let recorder = crate::record::Recorder::tapped(&sim.run_info, record_options, sim.world(), tap)
+        .map_err(|e| ReplayError(e.to_string()))?;
+    let run = std::thread::scope(|scope| {
+        scope.spawn(|| stream_messages(&bytes, tx));
+        sim.run(Some(recorder))
+    });
+    run.map_err(|e| ReplayError(format!("the replayed run failed: {e}")))?;
+    let compare = std::sync::Arc::try_unwrap(compare)
+        .map_err(|_| ReplayError("internal: the run still holds the comparison".into()))?
+        .into_inner()
+        .map_err(|_| ReplayError("internal: the comparison panicked".into()))?;
+    let report = compare
+        .finish()
+        .map_err(|(cause, count, last_ns)| incomplete(log_path, &cause, count, last_ns))?;
     Ok(ReplayOutcome {
         scenario: scenario.name.clone(),
         seed,
         duration_s,
-        report: diff(&recorded, &rerun, options.tolerance),
+        report,
     })
 }

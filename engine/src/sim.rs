@@ -875,7 +875,7 @@ impl Simulation {
             return Err(e);
         }
         let log = match recorder {
-            Some(r) => Some(r.finish()?),
+            Some(r) => r.finish()?,
             None => None,
         };
         let wall = started.elapsed().as_secs_f64();
