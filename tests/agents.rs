@@ -28,17 +28,32 @@ fn differing(dir: &Path, a: &str, b: &str) -> std::collections::BTreeMap<String,
         .collect()
 }
 
-/// Every `/laneplay/vehicles` message of a log.
-fn states(path: &Path) -> Vec<pb::VehicleStates> {
+/// Every message of `topic` in a log, decoded.
+fn messages<M: prost::Message + Default>(path: &Path, topic: &str) -> Vec<M> {
     let bytes = std::fs::read(path).unwrap();
     let mut out = Vec::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        if m.channel.topic == "/laneplay/vehicles" {
-            out.push(pb::VehicleStates::decode(&m.data[..]).unwrap());
+        if m.channel.topic == topic {
+            out.push(M::decode(&m.data[..]).unwrap());
         }
     }
     out
+}
+
+fn states(path: &Path) -> Vec<pb::VehicleStates> {
+    messages(path, "/laneplay/vehicles")
+}
+
+/// The events of a log but the run's start and end notes (whose texts say how it was run).
+fn events(path: &Path) -> Vec<pb::Event> {
+    messages::<pb::Event>(path, "/laneplay/events")
+        .into_iter()
+        .filter(|e| {
+            let k = pb::event::Kind::try_from(e.kind).unwrap();
+            !matches!(k, pb::event::Kind::RunStart | pb::event::Kind::RunEnd)
+        })
+        .collect()
 }
 
 #[test]
@@ -54,6 +69,10 @@ fn egos_driven_by_their_logged_plugins_reproduce_the_logged_run_exactly() {
     assert_eq!(d["/laneplay/vehicles"], 0, "{d:?}");
     assert_eq!(d["/laneplay/collision"], 0, "{d:?}");
     assert!(d["/laneplay/decisions"] > 0, "only v1 decides in B: {d:?}");
+    // The replayed vehicles' lane changes (v2 starts one at 2.6 s) are in the event log, in order.
+    let (ea, eb) = (events(&dir.join("a.mcap")), events(&dir.join("b.mcap")));
+    assert!(ea.iter().any(|e| e.vehicle == "v2"), "{ea:?}");
+    assert_eq!(ea, eb);
     // Every plugin vehicle an ego (the props replayed): the decisions are the logged ones too.
     run_ok(
         &dir,
@@ -76,6 +95,7 @@ fn egos_driven_by_their_logged_plugins_reproduce_the_logged_run_exactly() {
     ] {
         assert_eq!(d[topic], 0, "{topic}: {d:?}");
     }
+    assert_eq!(events(&dir.join("a.mcap")), events(&dir.join("c.mcap")));
     // Deterministic like any run.
     run_ok(
         &dir,
@@ -203,6 +223,14 @@ fn a_traffic_vehicle_that_enters_mid_run_can_be_the_ego() {
     let d = differing(&dir, "t.mcap", "e.mcap");
     assert_eq!(d["/laneplay/vehicles"], 0, "{d:?}");
     assert_eq!(d["/laneplay/collision"], 0, "{d:?}");
+    // Entries, exits and lane changes of egos and agents alike, in the logged run's order.
+    let (ea, eb) = (events(&dir.join("t.mcap")), events(&dir.join("e.mcap")));
+    let kinds = |k: pb::event::Kind| ea.iter().filter(|e| e.kind == k as i32).count();
+    assert!(kinds(pb::event::Kind::VehicleEnter) > 0 && kinds(pb::event::Kind::VehicleExit) > 0);
+    assert_eq!(ea, eb);
+    // And the agent run is itself a regression test.
+    let o = laneplay(&dir, &["replay", "e.mcap"]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
 }
 
 #[test]
@@ -229,7 +257,15 @@ fn replay_of_a_log_with_agents_finds_them_by_checksum() {
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains("a.mcap") && e.contains("--agents"), "{e}");
     let o = laneplay(&away, &["replay", "b.mcap", "--agents", "../a.mcap"]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+    // A different a.mcap in the current folder does not hide the right one beside the log.
+    std::fs::copy(dir.join("other.mcap"), away.join("a.mcap")).unwrap();
+    let nested = away.join("logs");
+    std::fs::create_dir_all(&nested).unwrap();
+    std::fs::copy(dir.join("b.mcap"), nested.join("b.mcap")).unwrap();
+    std::fs::copy(dir.join("a.mcap"), nested.join("a.mcap")).unwrap();
+    let o = laneplay(&away, &["replay", "logs/b.mcap"]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
     // Other agents would be another test.
     let o = laneplay(&away, &["replay", "b.mcap", "--agents", "../other.mcap"]);
     let e = stderr(&o);
@@ -299,7 +335,7 @@ fn a_log_without_footprints_cannot_give_agents() {
     let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
     let meta = [
         ("engine_version", env!("CARGO_PKG_VERSION")),
-        ("log_format", "1"),
+        ("log_format", "2"),
         ("seed", "1"),
         ("duration_s", "1"),
         ("physics_dt_s", "0.01"),
@@ -341,4 +377,68 @@ fn a_log_without_footprints_cannot_give_agents() {
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains("vehicle `v2` has no footprint"), "{e}");
     assert!(e.contains("help: re-record it"), "{e}");
+}
+
+#[test]
+fn a_lane_off_the_road_in_an_agent_log_is_refused_not_a_panic() {
+    let dir = scratch("agents-bad-lane");
+    let file = std::fs::File::create(dir.join("lanes.mcap")).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
+    let meta = [
+        ("engine_version", env!("CARGO_PKG_VERSION")),
+        ("log_format", "2"),
+        ("seed", "1"),
+        ("duration_s", "0.02"),
+        ("physics_dt_s", "0.01"),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    w.write_metadata(&mcap::records::Metadata {
+        name: "laneplay".into(),
+        metadata: meta,
+    })
+    .unwrap();
+    w.attach(&mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: "demo.toml".into(),
+        media_type: "application/toml".into(),
+        data: std::borrow::Cow::Borrowed(laneplay::DEMO_SCENARIO.as_bytes()),
+    })
+    .unwrap();
+    let ch = w
+        .add_channel(0, "/laneplay/vehicles", "protobuf", &Default::default())
+        .unwrap();
+    for step in 0..3u64 {
+        let msg = pb::VehicleStates {
+            t: step as f64 * 0.01,
+            step,
+            vehicles: vec![pb::VehicleState {
+                id: "v2".into(),
+                lane: if step == 2 { 9 } else { 3 },
+                target_lane: 3,
+                length: 4.5,
+                width: 1.8,
+                ..Default::default()
+            }],
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: step as u32 + 1,
+            log_time: step * 10_000_000,
+            publish_time: step * 10_000_000,
+        };
+        w.write_to_known_channel(&header, &msg.encode_to_vec()).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let o = laneplay(
+        &dir,
+        &["run", "--no-log", "--replay-agents", "lanes.mcap", "--ego", "v1"],
+    );
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("vehicle `v2` is in lane 9 at step 2"), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
 }

@@ -142,6 +142,55 @@ fn truncated_and_non_mcap_logs_give_one_clear_error() {
 }
 
 #[test]
+fn a_replay_whose_run_fails_reports_it_promptly() {
+    // The reader of the recorded log runs ahead on its own thread; a run that stops early must
+    // not leave it (and the replay) waiting.
+    let dir = scratch("replay-fails");
+    let good = build_bad_plugin(&dir);
+    let failing = dir.join("libbad_failing.so");
+    compile_c_plugin(
+        &repo_root().join("tests/fixtures/bad_plugin.c"),
+        &failing,
+        &["-DBAD_DEFAULT_FAULT=\"error\""],
+    );
+    let good = good.to_str().unwrap().to_string();
+    let scenario = scenario_with(
+        20.0,
+        &format!("[[vehicle]]\nid = \"b\"\nlane = 2\nx = 0.0\nspeed = 20.0\nplugin = \"{good}\"\n"),
+    );
+    std::fs::write(dir.join("s.toml"), scenario).unwrap();
+    let o = laneplay(&dir, &["run", "s.toml", "-o", "a.mcap"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mapping = format!("{good}={}", failing.display());
+    let mut child = std::process::Command::new(laneplay_bin())
+        .args(["replay", "a.mcap", "--plugin", &mapping])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > std::time::Duration::from_secs(120) {
+            let _ = child.kill();
+            panic!("replay of a failing run did not end within 120 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("the replayed run failed") && e.contains("sensor model diverged"),
+        "{e}"
+    );
+    assert!(
+        e.contains("differs from the recorded one"),
+        "the new build is noticed: {e}"
+    );
+}
+
+#[test]
 fn a_log_damaged_inside_a_chunk_is_reported_not_replayed() {
     // The summary at the end is intact, so replay starts and meets the damage while it streams
     // the recorded messages against the run.
@@ -204,7 +253,7 @@ fn a_log_without_the_scenario_attachment_cannot_be_replayed() {
     let dir = scratch("replay-noscenario");
     let meta = [
         ("engine_version", OURS),
-        ("log_format", "1"),
+        ("log_format", "2"),
         ("seed", "1"),
         ("duration_s", "1"),
     ];
@@ -232,17 +281,18 @@ fn a_log_from_an_incompatible_engine_version_is_refused_with_both_versions() {
     let cases: [Case; 3] = [
         (
             "newer.mcap",
-            vec![("engine_version", &other), ("log_format", "1")],
+            vec![("engine_version", &other), ("log_format", "2")],
             "is not compatible with this laneplay",
         ),
         (
             "format.mcap",
-            vec![("engine_version", OURS), ("log_format", "7")],
-            "has log_format 7, this laneplay",
+            // Written before the footprint fields and the left-the-road fix.
+            vec![("engine_version", OURS), ("log_format", "1")],
+            "has log_format 1, this laneplay",
         ),
         (
             "unversioned.mcap",
-            vec![("log_format", "1")],
+            vec![("log_format", "2")],
             "does not say which laneplay version wrote it",
         ),
     ];
@@ -270,10 +320,10 @@ fn a_log_from_an_incompatible_engine_version_is_refused_with_both_versions() {
     // A patch release of the same series replays, with a notice.
     let patch = format!("{major}.{minor}.999");
     assert!(
-        laneplay::replay::compatibility(Some(&patch), Some("1"))
+        laneplay::replay::compatibility(Some(&patch), Some("2"))
             .unwrap()
             .is_some_and(|n| n.contains(&patch)),
         "a patch release is compatible, with a notice"
     );
-    assert_eq!(laneplay::replay::compatibility(Some(OURS), Some("1")), Ok(None));
+    assert_eq!(laneplay::replay::compatibility(Some(OURS), Some("2")), Ok(None));
 }

@@ -108,14 +108,22 @@ impl AgentLog {
             })?;
             let step = states.step;
             // Poses are looked up by step, so the log must hold every step once, in order.
-            let expected = last_step.map_or(0, |s: u64| s + 1);
-            if step != expected {
-                return fail(format!(
-                    "{p}: {} jumps from step {} to step {step} (t = {:.3} s): log-replay agents need a state at every physics step",
-                    crate::replay::VEHICLES,
-                    expected as i64 - 1,
-                    states.t
-                ));
+            match last_step {
+                None if step != 0 => {
+                    return fail(format!(
+                        "{p}: {} starts at step {step} (t = {:.3} s), not at step 0: log-replay agents need a state at every physics step from the start",
+                        crate::replay::VEHICLES,
+                        states.t
+                    ));
+                }
+                Some(last) if step != last + 1 => {
+                    return fail(format!(
+                        "{p}: {} jumps from step {last} to step {step} (t = {:.3} s): log-replay agents need a state at every physics step",
+                        crate::replay::VEHICLES,
+                        states.t
+                    ));
+                }
+                _ => {}
             }
             last_step = Some(step);
             for v in states.vehicles {
@@ -144,6 +152,12 @@ impl AgentLog {
                 match by_id.get(&v.id) {
                     Some(&k) => {
                         let t = &mut tracks[k];
+                        if t.first_step + t.poses.len() as u64 == step + 1 {
+                            return fail(format!(
+                                "{p}: vehicle `{}` appears twice at step {step}: vehicle ids must be unique",
+                                v.id
+                            ));
+                        }
                         if t.first_step + t.poses.len() as u64 != step {
                             return fail(format!(
                                 "{p}: vehicle `{}` leaves the log at step {} and comes back at step {step}: log-replay agents need an unbroken track per vehicle",

@@ -502,7 +502,7 @@ impl Recorder {
             "engine_version".to_string(),
             env!("CARGO_PKG_VERSION").to_string(),
         );
-        meta.insert("log_format".to_string(), "1".to_string());
+        meta.insert("log_format".to_string(), crate::replay::LOG_FORMAT.to_string());
         meta.insert("scenario".to_string(), info.scenario_name.clone());
         meta.insert("scenario_file".to_string(), info.scenario_file_name.clone());
         meta.insert("seed".to_string(), info.seed.to_string());

@@ -793,9 +793,14 @@ pub fn diff_files(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport, Repl
     Ok(diff(&la, &lb, tolerance))
 }
 
-/// The log formats this engine reads. A new format number means the meaning of recorded fields
-/// changed, so an old log cannot be compared with a new run field by field.
-pub const LOG_FORMATS: &[&str] = &["1"];
+/// The log formats this engine reads. A new format number means what is recorded changed, so
+/// an older log cannot be compared with a new run field by field. Format 2 added the vehicle
+/// footprint (`length`, `width`) to `/laneplay/vehicles` and the start events of props' lane
+/// changes, and came with a physics fix (a vehicle that left the road is no longer followed).
+pub const LOG_FORMATS: &[&str] = &["2"];
+
+/// The format this engine writes.
+pub const LOG_FORMAT: &str = "2";
 
 /// Can this engine re-simulate a log written by `engine_version` in `log_format`? The rule is
 /// Cargo's semver rule: the same major version (for 0.x, the same minor) promises the same
@@ -902,27 +907,31 @@ fn agents_of(
             c
         }
     };
-    let Some(path) = candidates.iter().find(|c| c.is_file()) else {
-        return fail(format!(
-            "{p} was recorded with log-replay agents from {recorded} (egos {}), and that log is not at {}\n  help: give it with --agents PATH",
-            egos.join(","),
-            candidates
-                .iter()
-                .map(|c| c.display().to_string())
-                .collect::<Vec<_>>()
-                .join(" or ")
-        ));
-    };
-    let log = crate::agents::AgentLog::read(path, notice)?;
-    if log.sha256 != sha {
+    let mut mismatch = None;
+    for path in candidates.iter().filter(|c| c.is_file()) {
+        let log = crate::agents::AgentLog::read(path, notice)?;
+        if log.sha256 == sha {
+            return Ok((log, egos));
+        }
+        mismatch.get_or_insert((path.clone(), log.sha256));
+    }
+    if let Some((path, found)) = mismatch {
         return fail(format!(
             "{}: this agent log is not the one {p} was recorded with (sha256 {}… vs {}…): its agents would drive differently\n  help: give the original with --agents PATH",
             path.display(),
-            log.sha256.chars().take(12).collect::<String>(),
+            found.chars().take(12).collect::<String>(),
             sha.chars().take(12).collect::<String>()
         ));
     }
-    Ok((log, egos))
+    fail(format!(
+        "{p} was recorded with log-replay agents from {recorded} (egos {}), and that log is not at {}\n  help: give it with --agents PATH",
+        egos.join(","),
+        candidates
+            .iter()
+            .map(|c| c.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" or ")
+    ))
 }
 
 /// The run a replay re-created, and how it compares with the log.
@@ -1173,33 +1182,36 @@ pub fn replay(
     // The recorded log is read (and decompressed) on a second thread while the run is made on
     // this one, and every message the run makes is compared with the recorded one as it is
     // made: no second log is written or read back, which is what keeps replay faster than the
-    // run it replays.
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(4);
-    let compare = std::sync::Arc::new(std::sync::Mutex::new(StreamCompare::new(rx, options.tolerance)));
-    let tap_compare = std::sync::Arc::clone(&compare);
-    let tap: crate::record::Tap = Box::new(move |topic: &str, log_time: u64, data: &[u8]| {
-        if let Ok(mut c) = tap_compare.lock() {
-            c.push_run(topic, MsgView { log_time, data });
-        }
-    });
+    // run it replays. The comparison (which owns the receiving end) lives inside the scope, so
+    // however the run ends, an error or a panic, it is dropped before the scope waits for the
+    // reader, and the reader's next send fails and ends it.
     let record_options = crate::record::RecordOptions {
         viewer_every: scenario.record.viewer_every,
         icol_threshold: scenario.record.icol_log_threshold,
     };
-    let recorder = crate::record::Recorder::tapped(&sim.run_info, record_options, sim.world(), tap)
-        .map_err(|e| ReplayError(e.to_string()))?;
-    let run = std::thread::scope(|scope| {
-        scope.spawn(|| stream_messages(&bytes, tx));
+    let bytes = &bytes;
+    let report = std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(4);
+        scope.spawn(move || stream_messages(bytes, tx));
+        let compare = std::sync::Arc::new(std::sync::Mutex::new(StreamCompare::new(rx, options.tolerance)));
+        let tap_compare = std::sync::Arc::clone(&compare);
+        let tap: crate::record::Tap = Box::new(move |topic: &str, log_time: u64, data: &[u8]| {
+            if let Ok(mut c) = tap_compare.lock() {
+                c.push_run(topic, MsgView { log_time, data });
+            }
+        });
+        let recorder = crate::record::Recorder::tapped(&sim.run_info, record_options, sim.world(), tap)
+            .map_err(|e| ReplayError(e.to_string()))?;
         sim.run(Some(recorder))
-    });
-    run.map_err(|e| ReplayError(format!("the replayed run failed: {e}")))?;
-    let compare = std::sync::Arc::try_unwrap(compare)
-        .map_err(|_| ReplayError("internal: the run still holds the comparison".into()))?
-        .into_inner()
-        .map_err(|_| ReplayError("internal: the comparison panicked".into()))?;
-    let report = compare
-        .finish()
-        .map_err(|(cause, count, last_ns)| incomplete(log_path, &cause, count, last_ns))?;
+            .map_err(|e| ReplayError(format!("the replayed run failed: {e}")))?;
+        let compare = std::sync::Arc::try_unwrap(compare)
+            .map_err(|_| ReplayError("internal: the run still holds the comparison".into()))?
+            .into_inner()
+            .map_err(|_| ReplayError("internal: the comparison panicked".into()))?;
+        compare
+            .finish()
+            .map_err(|(cause, count, last_ns)| incomplete(log_path, &cause, count, last_ns))
+    })?;
     Ok(ReplayOutcome {
         scenario: scenario.name.clone(),
         seed,

@@ -193,6 +193,10 @@ struct Agents {
     arriving: Vec<(u64, u32, usize)>,
     /// In a traffic scenario an ego leaves at the road's end, as traffic vehicles do.
     exit_at_end: bool,
+    /// This step's events held back until a plain run would make them (see `agents_step`).
+    ends: Vec<EventRecord>,
+    exits: Vec<EventRecord>,
+    enters: Vec<EventRecord>,
 }
 
 /// SplitMix64: derives independent seeds from the run seed, so each plugin instance's stream
@@ -241,14 +245,21 @@ impl Simulation {
                 log.physics_dt_s, scenario.physics_dt_s, log.physics_dt_s
             ));
         }
-        if let Some((name, text)) = &log.scenario
-            && let Ok(logged) = Scenario::from_str(text, None)
-            && (logged.road.lanes, logged.road.lane_width_m, logged.road.length_m)
-                != (
-                    scenario.road.lanes,
-                    scenario.road.lane_width_m,
-                    scenario.road.length_m,
-                )
+        let Some((name, text)) = &log.scenario else {
+            return refuse(format!(
+                "{lp} has no scenario attachment, so it cannot be checked that its agents drove this scenario's road\n  help: use a log written by `laneplay run`"
+            ));
+        };
+        let logged = match Scenario::from_str(text, None) {
+            Ok(s) => s,
+            Err(e) => return refuse(e.with_file(format!("{lp} (attachment {name})")).to_string()),
+        };
+        if (logged.road.lanes, logged.road.lane_width_m, logged.road.length_m)
+            != (
+                scenario.road.lanes,
+                scenario.road.lane_width_m,
+                scenario.road.length_m,
+            )
         {
             return refuse(format!(
                 "{lp} was recorded on another road ({} lanes of {} m, {} m long, in {name}) than the scenario's ({} lanes of {} m, {} m long)\n  help: replay agents on the road they drove",
@@ -301,6 +312,21 @@ impl Simulation {
     ) -> Result<(), SimError> {
         let lp = log.path.display().to_string();
         let is_ego = |id: &str| egos.iter().any(|e| e == id);
+        // A lane off the road would index past the lane tables; refuse it here, with where.
+        let lanes = self.world.road.lanes;
+        for t in &log.tracks {
+            for (k, p) in t.poses.iter().enumerate() {
+                for lane in [p.lane, p.target_lane] {
+                    if !(1..=lanes).contains(&lane) {
+                        return Err(SimError::ReplayAgents(format!(
+                            "{lp}: vehicle `{}` is in lane {lane} at step {}, and the road has lanes 1..={lanes}: the log is damaged or not of this road",
+                            t.id,
+                            t.first_step + k as u64
+                        )));
+                    }
+                }
+            }
+        }
         let mut used = vec![false; log.tracks.len()];
         for i in 0..self.world.vehicles.len() {
             let id = self.world.vehicles[i].id.clone();
@@ -352,16 +378,46 @@ impl Simulation {
             let Some(first) = t.poses.first() else { continue };
             let index = self.world.vehicles.len() as u32;
             let vehicle = if is_ego(&t.id) {
+                if t.plugin == "prop" {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {}: `{}` is a prop in {lp}; an ego is a vehicle a plugin drives",
+                        t.id, t.id
+                    )));
+                }
                 // A traffic vehicle of the log: its population entry is the one with its plugin,
-                // disposition and footprint.
-                let entry = populations.as_ref().and_then(|(spec, entries)| {
-                    spec.population.iter().zip(entries).find(|(p, (_, label))| {
+                // disposition and footprint (the log records no more of it), so two entries
+                // that agree on all of those cannot be told apart.
+                let matches: Vec<_> = populations
+                    .iter()
+                    .flat_map(|(spec, entries)| spec.population.iter().zip(entries).enumerate())
+                    .filter(|(_, (p, (_, label)))| {
                         *label == t.plugin
                             && p.q == t.q
                             && p.params.length_m == t.length_m
                             && p.params.width_m == t.width_m
                     })
-                });
+                    .collect();
+                // Entries that drive alike (one instance, one vehicle type) are one choice.
+                let ambiguous = matches
+                    .windows(2)
+                    .any(|w| (w[0].1.1.0, w[0].1.0.params) != (w[1].1.1.0, w[1].1.0.params));
+                if ambiguous {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {}: [[traffic.population]] entries {} all have plugin {}, q = {} and a {} x {} m vehicle, so which one drove `{}` cannot be told from the log\n  help: pick an ego that is a [[vehicle]], or make the entries differ in q or vehicle size",
+                        t.id,
+                        matches
+                            .iter()
+                            .map(|(k, _)| (k + 1).to_string())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        t.plugin,
+                        t.q,
+                        t.length_m,
+                        t.width_m,
+                        t.id
+                    )));
+                }
+                let entry = matches.first().map(|(_, e)| *e);
                 let Some((p, (slot, label))) = entry else {
                     return Err(SimError::ReplayAgents(format!(
                         "--ego {}: in {lp} `{}` was driven by {} with q = {}, and the scenario has no [[vehicle]] `{}` and no [[traffic.population]] entry with that plugin, q and vehicle size to drive it",
@@ -451,78 +507,71 @@ impl Simulation {
             log,
             arriving,
             exit_at_end: populations.is_some(),
+            ends: Vec::new(),
+            exits: Vec::new(),
+            enters: Vec::new(),
         });
         Ok(())
     }
 
-    /// Move the log-replay agents to their logged poses at the current step; let them (and the
-    /// egos that were traffic in the log) enter and leave.
+    /// Move the log-replay agents to their logged poses at the current step, and let them (and
+    /// the egos that were traffic in the log) enter and leave. Its events are held back and
+    /// given out where a plain run makes them (lane-change ends after `update_lanes`, exits and
+    /// entries where `traffic_step` would), so an agent run's event log is in the order of the
+    /// run it replays.
     fn agents_step(&mut self) {
         let Some(agents) = self.agents.as_mut() else {
             return;
         };
         let step = self.clock.step;
         let dt = self.clock.dt_s;
-        let length = self.world.road.length_m;
         for (i, v) in self.world.vehicles.iter_mut().enumerate() {
             let vi = i as u32;
-            if let Driver::Replay(r) = &v.driver {
-                let track = &agents.log.tracks[r.track];
-                let was_changing = r.lane_change_progress.is_some();
-                let (lane_before, from_lane, to_lane) = (v.lane, r.lane_change_from, r.target_lane);
-                let entering = !v.active && track.pose(step).is_some();
-                if !set_replay_pose(v, track, step) {
-                    if v.active {
-                        v.active = false;
-                        self.world.roster_version += 1;
-                        self.world.on_road -= 1;
-                        self.events.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
-                    }
-                    continue;
-                }
-                if entering {
+            let Driver::Replay(r) = &v.driver else { continue };
+            let track = &agents.log.tracks[r.track];
+            let was_changing = r.lane_change_progress.is_some();
+            let (lane_before, from_lane, to_lane) = (v.lane, r.lane_change_from, r.target_lane);
+            let was_active = v.active;
+            if !set_replay_pose(v, track, step) {
+                if was_active {
+                    v.active = false;
                     self.world.roster_version += 1;
-                    self.world.on_road += 1;
-                    self.events.push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
-                    continue;
+                    self.world.on_road -= 1;
+                    agents.exits.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
                 }
-                let (vx, _) = v.state.world_velocity();
-                v.stats.step(vx, v.state.accel, dt);
-                // The log's lane changes show in this run's event log too: one starts at the
-                // decision step before the first state that shows it, and ends at the first
-                // state that no longer does (as `apply_decision` and `update_lanes` time them).
-                let changing = v.lane_change_progress(0.0).is_some();
-                if changing && !was_changing {
-                    if let Driver::Replay(r) = &mut v.driver {
-                        r.lane_change_from = lane_before;
-                    }
-                    let mut e = enter_exit(step - 1, Kind::LaneChangeStart, vi, lane_before);
-                    e.to_lane = v.target_lane();
-                    self.events.push(e);
-                } else if was_changing && !changing {
-                    let mut e = enter_exit(step, Kind::LaneChangeEnd, vi, from_lane);
-                    e.to_lane = to_lane;
-                    self.events.push(e);
-                }
-            } else if agents.exit_at_end
-                && v.active
-                && v.state.x > length
-                && let Driver::Plugin(d) = &v.driver
-            {
-                v.active = false;
+                continue;
+            }
+            if !was_active {
                 self.world.roster_version += 1;
-                self.world.on_road -= 1;
-                let s = &mut self.slots[d.instance];
-                s.vehicles.retain(|&k| k != vi);
-                s.observations.truncate(s.vehicles.len());
-                s.decisions.truncate(s.vehicles.len());
-                self.events.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
+                self.world.on_road += 1;
+                agents
+                    .enters
+                    .push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
+                continue;
+            }
+            let (vx, _) = v.state.world_velocity();
+            v.stats.step(vx, v.state.accel, dt);
+            // A logged lane change starts at the decision step before the first state that
+            // shows it, and ends at the first state that no longer does (as `apply_decision`
+            // and `update_lanes` time them).
+            let changing = v.lane_change_progress(0.0).is_some();
+            if changing && !was_changing {
+                if let Driver::Replay(r) = &mut v.driver {
+                    r.lane_change_from = lane_before;
+                }
+                let mut e = enter_exit(step.saturating_sub(1), Kind::LaneChangeStart, vi, lane_before);
+                e.to_lane = v.target_lane();
+                self.events.push(e);
+            } else if was_changing && !changing {
+                let mut e = enter_exit(step, Kind::LaneChangeEnd, vi, from_lane);
+                e.to_lane = to_lane;
+                agents.ends.push(e);
             }
         }
-        while let Some(&(at, vi, slot)) = agents.arriving.first()
+        while let Some(&(at, _, _)) = agents.arriving.first()
             && at <= step
         {
-            agents.arriving.remove(0);
+            let (_, vi, slot) = agents.arriving.remove(0);
             let v = &mut self.world.vehicles[vi as usize];
             v.active = true;
             self.world.roster_version += 1;
@@ -531,8 +580,50 @@ impl Simulation {
             s.vehicles.push(vi);
             s.observations.push(LpObservation::default());
             s.decisions.push(LpDecision::default());
-            self.events.push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
+            agents
+                .enters
+                .push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
         }
+    }
+
+    /// The replayed agents' lane-change ends, after the egos' (`update_lanes`).
+    fn agents_lane_change_ends(&mut self) {
+        if let Some(agents) = self.agents.as_mut() {
+            self.events.append(&mut agents.ends);
+        }
+    }
+
+    /// Where a traffic run's vehicles leave and enter: egos that passed the road's end leave
+    /// (in a traffic scenario, as in the logged run), then the exits and entries of this step.
+    fn agents_leave_and_enter(&mut self) {
+        let Some(agents) = self.agents.as_mut() else {
+            return;
+        };
+        let step = self.clock.step;
+        let length = self.world.road.length_m;
+        let mut exits = std::mem::take(&mut agents.exits);
+        if agents.exit_at_end {
+            for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+                let Driver::Plugin(d) = &v.driver else { continue };
+                if !(v.active && v.state.x > length) {
+                    continue;
+                }
+                let vi = i as u32;
+                v.active = false;
+                self.world.bodies[i].active = false;
+                self.world.roster_version += 1;
+                self.world.on_road -= 1;
+                let s = &mut self.slots[d.instance];
+                s.vehicles.retain(|&k| k != vi);
+                s.observations.truncate(s.vehicles.len());
+                s.decisions.truncate(s.vehicles.len());
+                exits.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
+            }
+        }
+        // Vehicle order within the step, as `traffic_step` makes them.
+        exits.sort_by_key(|e| e.vehicle);
+        self.events.append(&mut exits);
+        self.events.append(&mut agents.enters);
     }
 
     /// Everything but the initial traffic.
@@ -984,8 +1075,10 @@ impl Simulation {
         self.clock.advance();
         self.agents_step();
         self.update_lanes();
+        self.agents_lane_change_ends();
         self.world.refresh_bodies();
         self.traffic_step();
+        self.agents_leave_and_enter();
         self.collide();
         self.vehicle_steps += self.world.on_road as u64;
         self.flush(recorder)
