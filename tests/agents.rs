@@ -328,29 +328,20 @@ fn bad_agent_runs_get_one_clear_error() {
     }
 }
 
-#[test]
-fn a_log_without_footprints_cannot_give_agents() {
-    let dir = scratch("agents-old-log");
-    let file = std::fs::File::create(dir.join("old.mcap")).unwrap();
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
-    let meta = [
+/// The `laneplay` metadata of a hand-made agent log of `duration` seconds at 0.01 s steps.
+fn agent_log_meta(duration: &str) -> [(&str, &str); 5] {
+    [
         ("engine_version", env!("CARGO_PKG_VERSION")),
         ("log_format", "2"),
         ("seed", "1"),
-        ("duration_s", "1"),
+        ("duration_s", duration),
         ("physics_dt_s", "0.01"),
     ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v.to_string()))
-    .collect();
-    w.write_metadata(&mcap::records::Metadata {
-        name: "laneplay".into(),
-        metadata: meta,
-    })
-    .unwrap();
-    let ch = w
-        .add_channel(0, "/laneplay/vehicles", "protobuf", &Default::default())
-        .unwrap();
+}
+
+#[test]
+fn a_log_without_footprints_cannot_give_agents() {
+    let dir = scratch("agents-old-log");
     let msg = pb::VehicleStates {
         t: 0.0,
         step: 0,
@@ -360,15 +351,8 @@ fn a_log_without_footprints_cannot_give_agents() {
             ..Default::default()
         }],
     };
-    let header = mcap::records::MessageHeader {
-        channel_id: ch,
-        sequence: 1,
-        log_time: 0,
-        publish_time: 0,
-    };
-    w.write_to_known_channel(&header, &msg.encode_to_vec()).unwrap();
-    w.finish().unwrap();
-    drop(w);
+    let vehicles = [("/laneplay/vehicles", 0, msg.encode_to_vec())];
+    handmade_log(&dir.join("old.mcap"), &agent_log_meta("1"), true, &vehicles);
     let o = laneplay(
         &dir,
         &["run", "--no-log", "--replay-agents", "old.mcap", "--ego", "v1"],
@@ -382,57 +366,24 @@ fn a_log_without_footprints_cannot_give_agents() {
 #[test]
 fn a_lane_off_the_road_in_an_agent_log_is_refused_not_a_panic() {
     let dir = scratch("agents-bad-lane");
-    let file = std::fs::File::create(dir.join("lanes.mcap")).unwrap();
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
-    let meta = [
-        ("engine_version", env!("CARGO_PKG_VERSION")),
-        ("log_format", "2"),
-        ("seed", "1"),
-        ("duration_s", "0.02"),
-        ("physics_dt_s", "0.01"),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v.to_string()))
-    .collect();
-    w.write_metadata(&mcap::records::Metadata {
-        name: "laneplay".into(),
-        metadata: meta,
-    })
-    .unwrap();
-    w.attach(&mcap::Attachment {
-        log_time: 0,
-        create_time: 0,
-        name: "demo.toml".into(),
-        media_type: "application/toml".into(),
-        data: std::borrow::Cow::Borrowed(laneplay::DEMO_SCENARIO.as_bytes()),
-    })
-    .unwrap();
-    let ch = w
-        .add_channel(0, "/laneplay/vehicles", "protobuf", &Default::default())
-        .unwrap();
-    for step in 0..3u64 {
-        let msg = pb::VehicleStates {
-            t: step as f64 * 0.01,
-            step,
-            vehicles: vec![pb::VehicleState {
-                id: "v2".into(),
-                lane: if step == 2 { 9 } else { 3 },
-                target_lane: 3,
-                length: 4.5,
-                width: 1.8,
-                ..Default::default()
-            }],
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: ch,
-            sequence: step as u32 + 1,
-            log_time: step * 10_000_000,
-            publish_time: step * 10_000_000,
-        };
-        w.write_to_known_channel(&header, &msg.encode_to_vec()).unwrap();
-    }
-    w.finish().unwrap();
-    drop(w);
+    let vehicles: Vec<_> = (0..3u64)
+        .map(|step| {
+            let msg = pb::VehicleStates {
+                t: step as f64 * 0.01,
+                step,
+                vehicles: vec![pb::VehicleState {
+                    id: "v2".into(),
+                    lane: if step == 2 { 9 } else { 3 },
+                    target_lane: 3,
+                    length: 4.5,
+                    width: 1.8,
+                    ..Default::default()
+                }],
+            };
+            ("/laneplay/vehicles", step * 10_000_000, msg.encode_to_vec())
+        })
+        .collect();
+    handmade_log(&dir.join("lanes.mcap"), &agent_log_meta("0.02"), true, &vehicles);
     let o = laneplay(
         &dir,
         &["run", "--no-log", "--replay-agents", "lanes.mcap", "--ego", "v1"],

@@ -217,33 +217,7 @@ fn a_log_damaged_inside_a_chunk_is_reported_not_replayed() {
 /// A minimal MCAP with a `laneplay` metadata record of `meta`, one message, and the demo
 /// scenario attached when `attach`.
 fn bare_log(path: &Path, meta: &[(&str, &str)], attach: bool) {
-    let file = std::fs::File::create(path).unwrap();
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
-    let meta = meta.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
-    w.write_metadata(&mcap::records::Metadata {
-        name: "laneplay".into(),
-        metadata: meta,
-    })
-    .unwrap();
-    if attach {
-        w.attach(&mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: "demo.toml".into(),
-            media_type: "application/toml".into(),
-            data: std::borrow::Cow::Borrowed(laneplay::DEMO_SCENARIO.as_bytes()),
-        })
-        .unwrap();
-    }
-    let ch = w.add_channel(0, "/x", "json", &Default::default()).unwrap();
-    let header = mcap::records::MessageHeader {
-        channel_id: ch,
-        sequence: 1,
-        log_time: 0,
-        publish_time: 0,
-    };
-    w.write_to_known_channel(&header, b"{}").unwrap();
-    w.finish().unwrap();
+    handmade_log(path, meta, attach, &[("/x", 0, b"{}".to_vec())]);
 }
 
 const OURS: &str = env!("CARGO_PKG_VERSION");

@@ -1,6 +1,6 @@
 //! Shared helpers for the end-to-end tests: where the built binary and bundled plugins are,
-//! a scratch folder per test, compiling C fixtures with the system C compiler, and running
-//! `laneplay` as a user would.
+//! a scratch folder per test, compiling C fixtures with the system C compiler, running
+//! `laneplay` as a user would, and hand-made logs for the bad-log tests.
 //!
 //! The tests need the workspace built first (`cargo build --workspace`, which the README's test
 //! command does): they run the real `laneplay` binary and load the real plugin `.so` files.
@@ -99,4 +99,48 @@ pub fn scenario_with(duration: f64, vehicles: &str) -> String {
     format!(
         "name = \"e2e\"\nduration = {duration}\nseed = 7\n[road]\nlanes = 3\nlength = 2000.0\n\n{vehicles}"
     )
+}
+
+/// A hand-made MCAP: a `laneplay` metadata record of `meta`, the demo scenario attached when
+/// `attach`, and `messages` as (topic, log time in ns, bytes), protobuf-encoded.
+pub fn handmade_log(path: &Path, meta: &[(&str, &str)], attach: bool, messages: &[(&str, u64, Vec<u8>)]) {
+    let file = std::fs::File::create(path).expect("create the log");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("start the log");
+    let metadata = meta.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    w.write_metadata(&mcap::records::Metadata {
+        name: "laneplay".into(),
+        metadata,
+    })
+    .expect("write metadata");
+    if attach {
+        w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "demo.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(laneplay::DEMO_SCENARIO.as_bytes()),
+        })
+        .expect("attach the scenario");
+    }
+    let mut channels = std::collections::BTreeMap::new();
+    for (i, (topic, log_time, data)) in messages.iter().enumerate() {
+        let ch = match channels.get(topic) {
+            Some(&c) => c,
+            None => {
+                let c = w
+                    .add_channel(0, topic, "protobuf", &Default::default())
+                    .expect("add a channel");
+                channels.insert(*topic, c);
+                c
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: i as u32 + 1,
+            log_time: *log_time,
+            publish_time: *log_time,
+        };
+        w.write_to_known_channel(&header, data).expect("write a message");
+    }
+    w.finish().expect("finish the log");
 }
