@@ -9,7 +9,7 @@
 //! so the log alone gives the agents. This module reads it into one track per vehicle; `sim`
 //! swaps the non-ego vehicles' drivers for their tracks.
 
-use crate::replay::{ReplayError, read_log};
+use crate::replay::{ReplayError, VEHICLES, read_bytes, scan_log};
 use crate::schema as pb;
 use crate::vehicle::VehicleState;
 use prost::Message as _;
@@ -73,11 +73,35 @@ impl AgentLog {
     /// `replay::compatibility`) or one whose tracks are incomplete.
     pub fn read(path: &Path, notice: &mut impl FnMut(String)) -> Result<AgentLog, ReplayError> {
         let p = path.display();
-        let bytes_sha = std::fs::read(path)
-            .map(|b| format!("{:x}", Sha256::digest(&b)))
-            .map_err(|e| ReplayError(format!("cannot read {p}: {e}")))?;
-        let log = read_log(path)?;
-        let meta = crate::replay::laneplay_metadata(&log, path, notice)?;
+        let bytes = read_bytes(path)?;
+        let sha256 = format!("{:x}", Sha256::digest(&bytes));
+        // Which engine wrote it decides whether its tracks can be read at all, so that comes
+        // first; a summary that cannot be read is reported by the scan, with how much it read.
+        let mut head = crate::replay::Log::default();
+        if crate::replay::read_summary(&bytes, &mut head).is_ok() {
+            crate::replay::laneplay_metadata(&head, path, notice)?;
+        }
+        // Tracks are built as the messages stream past: a large log is never held decoded.
+        let mut tracks: Vec<Track> = Vec::new();
+        let mut by_id: HashMap<String, usize> = HashMap::new();
+        let mut last_step = None;
+        let mut index = 0usize;
+        let log = scan_log(&bytes, path, |topic, log_time, data| {
+            if topic != VEHICLES {
+                return Ok(());
+            }
+            let i = index;
+            index += 1;
+            let states = pb::VehicleStates::decode(data).map_err(|e| {
+                ReplayError(format!(
+                    "{p}: {VEHICLES} message {i} (t = {:.3} s) cannot be decoded: {e}",
+                    log_time as f64 * 1e-9
+                ))
+            })?;
+            add_states(&mut tracks, &mut by_id, &mut last_step, states)
+                .map_err(|e| ReplayError(format!("{p}: {e}")))
+        })?;
+        let meta = crate::replay::laneplay_metadata(&log, path, &mut |_| {})?;
         let number = |key: &str| -> Result<&str, ReplayError> {
             meta.get(key)
                 .map(String::as_str)
@@ -89,103 +113,10 @@ impl AgentLog {
         let physics_dt_s: f64 = number("physics_dt_s")?
             .parse()
             .map_err(|e| ReplayError(format!("{p}: metadata physics_dt_s: {e}")))?;
-        let Some(messages) = log.topics.get(crate::replay::VEHICLES) else {
-            return fail(format!(
-                "{p} has no {} messages: there are no trajectories to replay",
-                crate::replay::VEHICLES
-            ));
-        };
-        let mut tracks: Vec<Track> = Vec::new();
-        let mut by_id: HashMap<String, usize> = HashMap::new();
-        let mut last_step = None;
-        for (i, m) in messages.iter().enumerate() {
-            let states = pb::VehicleStates::decode(&m.data[..]).map_err(|e| {
-                ReplayError(format!(
-                    "{p}: {} message {i} (t = {:.3} s) cannot be decoded: {e}",
-                    crate::replay::VEHICLES,
-                    m.log_time as f64 * 1e-9
-                ))
-            })?;
-            let step = states.step;
-            // Poses are looked up by step, so the log must hold every step once, in order.
-            match last_step {
-                None if step != 0 => {
-                    return fail(format!(
-                        "{p}: {} starts at step {step} (t = {:.3} s), not at step 0: log-replay agents need a state at every physics step from the start",
-                        crate::replay::VEHICLES,
-                        states.t
-                    ));
-                }
-                Some(last) if step != last + 1 => {
-                    return fail(format!(
-                        "{p}: {} jumps from step {last} to step {step} (t = {:.3} s): log-replay agents need a state at every physics step",
-                        crate::replay::VEHICLES,
-                        states.t
-                    ));
-                }
-                _ => {}
-            }
-            last_step = Some(step);
-            for v in states.vehicles {
-                if !(v.length > 0.0 && v.width > 0.0) {
-                    return fail(format!(
-                        "{p}: vehicle `{}` has no footprint (length/width) in {}: the log is older than log-replay agents\n  help: re-record it with `laneplay run`",
-                        v.id,
-                        crate::replay::VEHICLES
-                    ));
-                }
-                let pose = Pose {
-                    state: VehicleState {
-                        x: v.x,
-                        y: v.y,
-                        heading: v.heading,
-                        v: v.speed,
-                        v_lat: v.lateral_speed,
-                        r: v.yaw_rate,
-                        accel: v.accel,
-                        steer: v.steer,
-                    },
-                    lane: v.lane,
-                    target_lane: v.target_lane,
-                    lane_change_progress: v.lane_change_active.then_some(v.lane_change_progress),
-                };
-                match by_id.get(&v.id) {
-                    Some(&k) => {
-                        let t = &mut tracks[k];
-                        if t.first_step + t.poses.len() as u64 == step + 1 {
-                            return fail(format!(
-                                "{p}: vehicle `{}` appears twice at step {step}: vehicle ids must be unique",
-                                v.id
-                            ));
-                        }
-                        if t.first_step + t.poses.len() as u64 != step {
-                            return fail(format!(
-                                "{p}: vehicle `{}` leaves the log at step {} and comes back at step {step}: log-replay agents need an unbroken track per vehicle",
-                                v.id,
-                                t.first_step + t.poses.len() as u64
-                            ));
-                        }
-                        t.poses.push(pose);
-                    }
-                    None => {
-                        by_id.insert(v.id.clone(), tracks.len());
-                        tracks.push(Track {
-                            id: v.id,
-                            plugin: v.plugin,
-                            q: v.q,
-                            length_m: v.length,
-                            width_m: v.width,
-                            first_step: step,
-                            poses: vec![pose],
-                        });
-                    }
-                }
-            }
-        }
         let Some(last_step) = last_step else {
             return fail(format!(
                 "{p} has no {} messages: there are no trajectories to replay",
-                crate::replay::VEHICLES
+                VEHICLES
             ));
         };
         let scenario = log
@@ -195,7 +126,7 @@ impl AgentLog {
             .and_then(|(name, _, data)| Some((name.clone(), String::from_utf8(data.clone()).ok()?)));
         Ok(AgentLog {
             path: path.to_path_buf(),
-            sha256: bytes_sha,
+            sha256,
             seed,
             physics_dt_s,
             last_step,
@@ -212,6 +143,88 @@ impl AgentLog {
     pub fn duration_s(&self) -> f64 {
         self.last_step as f64 * self.physics_dt_s
     }
+}
+
+/// Add one `/laneplay/vehicles` message to the tracks; Err says what is wrong with the log.
+fn add_states(
+    tracks: &mut Vec<Track>,
+    by_id: &mut HashMap<String, usize>,
+    last_step: &mut Option<u64>,
+    states: pb::VehicleStates,
+) -> Result<(), String> {
+    let step = states.step;
+    // Poses are looked up by step, so the log must hold every step once, in order.
+    match *last_step {
+        None if step != 0 => {
+            return Err(format!(
+                "{VEHICLES} starts at step {step} (t = {:.3} s), not at step 0: log-replay agents need a state at every physics step from the start",
+                states.t
+            ));
+        }
+        Some(last) if step != last + 1 => {
+            return Err(format!(
+                "{VEHICLES} jumps from step {last} to step {step} (t = {:.3} s): log-replay agents need a state at every physics step",
+                states.t
+            ));
+        }
+        _ => {}
+    }
+    *last_step = Some(step);
+    for v in states.vehicles {
+        if !(v.length > 0.0 && v.width > 0.0) {
+            return Err(format!(
+                "vehicle `{}` has no footprint (length/width) in {VEHICLES}: the log is older than log-replay agents\n  help: re-record it with `laneplay run`",
+                v.id
+            ));
+        }
+        let pose = Pose {
+            state: VehicleState {
+                x: v.x,
+                y: v.y,
+                heading: v.heading,
+                v: v.speed,
+                v_lat: v.lateral_speed,
+                r: v.yaw_rate,
+                accel: v.accel,
+                steer: v.steer,
+            },
+            lane: v.lane,
+            target_lane: v.target_lane,
+            lane_change_progress: v.lane_change_active.then_some(v.lane_change_progress),
+        };
+        match by_id.get(&v.id) {
+            Some(&k) => {
+                let t = &mut tracks[k];
+                if t.first_step + t.poses.len() as u64 == step + 1 {
+                    return Err(format!(
+                        "vehicle `{}` appears twice at step {step}: vehicle ids must be unique",
+                        v.id
+                    ));
+                }
+                if t.first_step + t.poses.len() as u64 != step {
+                    return Err(format!(
+                        "vehicle `{}` leaves the log at step {} and comes back at step {step}: log-replay agents need an unbroken track per vehicle",
+                        v.id,
+                        t.first_step + t.poses.len() as u64
+                    ));
+                }
+                t.poses.push(pose);
+            }
+            None => {
+                by_id.insert(v.id.clone(), tracks.len());
+                tracks.push(Track {
+                    id: v.id,
+                    plugin: v.plugin,
+                    q: v.q,
+                    length_m: v.length,
+                    width_m: v.width,
+                    first_step: step,
+                    poses: vec![pose],
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// What the recorder writes about a run with log-replay agents (metadata record

@@ -5,7 +5,7 @@
 //! against it: an unchanged engine and unchanged plugins must give no divergence, and a changed
 //! one shows where its behaviour first moved.
 //!
-//! Messages are compared per topic in log-time order, the i-th of A against the i-th of B. Our
+//! Messages are compared per topic in stored order, the i-th of A against the i-th of B. Our
 //! own topics are decoded and compared field by field (so the report can name the field);
 //! every other topic (foxglove's, plugin traces) is compared as bytes.
 
@@ -65,7 +65,7 @@ pub struct Log {
 }
 
 /// A log's bytes, refusing a file that is missing or not MCAP.
-fn read_bytes(path: &Path) -> Result<Vec<u8>, ReplayError> {
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ReplayError> {
     let p = path.display();
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
@@ -89,7 +89,7 @@ fn incomplete(path: &Path, cause: &str, count: u64, last_ns: u64) -> ReplayError
 }
 
 /// The metadata records and attachments, from the summary section (Err: why it cannot be read).
-fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
+pub(crate) fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
     let summary = match mcap::Summary::read(bytes) {
         Ok(Some(s)) => s,
         Ok(None) => return Err("it has no summary section".into()),
@@ -109,20 +109,41 @@ fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
 /// Read a log, refusing with one message a file that is missing, not MCAP, or incomplete.
 pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
     let bytes = read_bytes(path)?;
-    let mut log = Log::default();
+    let mut topics: BTreeMap<String, Vec<Msg>> = BTreeMap::new();
+    let mut log = scan_log(&bytes, path, |topic, log_time, data| {
+        topics.entry(topic.to_string()).or_default().push(Msg {
+            log_time,
+            data: data.to_vec(),
+        });
+        Ok(())
+    })?;
+    // The file is written in log-time order already; a stable sort keeps same-time messages in
+    // file order and makes the pairing hold for logs written by other tools too.
+    for msgs in topics.values_mut() {
+        msgs.sort_by_key(|m| m.log_time);
+    }
+    log.topics = topics;
+    Ok(log)
+}
+
+/// Hand every message of the log `bytes` (read from `path`) to `each` in file order, then
+/// return its metadata and attachments (`topics` left empty). A file that ends early or is
+/// damaged is refused saying how much could be read; an error from `each` stops the scan.
+pub fn scan_log(
+    bytes: &[u8],
+    path: &Path,
+    mut each: impl FnMut(&str, u64, &[u8]) -> Result<(), ReplayError>,
+) -> Result<Log, ReplayError> {
     let (mut count, mut last_ns) = (0u64, 0u64);
     let mut stream_error = None;
-    match mcap::MessageStream::new(&bytes) {
+    match mcap::MessageStream::new(bytes) {
         Ok(stream) => {
             for m in stream {
                 match m {
                     Ok(m) => {
                         count += 1;
                         last_ns = last_ns.max(m.log_time);
-                        log.topics.entry(m.channel.topic.clone()).or_default().push(Msg {
-                            log_time: m.log_time,
-                            data: m.data.into_owned(),
-                        });
+                        each(&m.channel.topic, m.log_time, &m.data)?;
                     }
                     Err(e) => {
                         stream_error = Some(e.to_string());
@@ -136,12 +157,8 @@ pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
     if let Some(cause) = stream_error {
         return Err(incomplete(path, &cause, count, last_ns));
     }
-    read_summary(&bytes, &mut log).map_err(|cause| incomplete(path, &cause, count, last_ns))?;
-    // The file is written in log-time order already; a stable sort keeps same-time messages in
-    // file order and makes the pairing hold for logs written by other tools too.
-    for msgs in log.topics.values_mut() {
-        msgs.sort_by_key(|m| m.log_time);
-    }
+    let mut log = Log::default();
+    read_summary(bytes, &mut log).map_err(|cause| incomplete(path, &cause, count, last_ns))?;
     Ok(log)
 }
 
@@ -787,10 +804,41 @@ pub fn diff(a: &Log, b: &Log, tolerance: f64) -> DiffReport {
 }
 
 /// `laneplay diff`: read both logs and compare them.
+///
+/// Both logs are streamed, each decompressed on its own thread, and compared message by message
+/// as they come, so memory holds the two files and what one is ahead of the other by, not the
+/// two logs decoded (a 575 MB log of 10 000 vehicles is 1.5 GB of messages).
 pub fn diff_files(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport, ReplayError> {
-    let la = read_log(a)?;
-    let lb = read_log(b)?;
-    Ok(diff(&la, &lb, tolerance))
+    let (bytes_a, bytes_b) = (read_bytes(a)?, read_bytes(b)?);
+    for (bytes, path) in [(&bytes_a, a), (&bytes_b, b)] {
+        if read_summary(bytes, &mut Log::default()).is_err() {
+            // Read it whole for the error that says how much of it there is.
+            read_log(path)?;
+            return fail(format!("{}: its summary section cannot be read", path.display()));
+        }
+    }
+    let (bytes_a, bytes_b) = (&bytes_a, &bytes_b);
+    std::thread::scope(|scope| {
+        let (tx_a, rx_a) = std::sync::mpsc::sync_channel::<Batch>(4);
+        let (tx_b, rx_b) = std::sync::mpsc::sync_channel::<Batch>(4);
+        scope.spawn(move || stream_messages(bytes_a, tx_a));
+        scope.spawn(move || stream_messages(bytes_b, tx_b));
+        // Returning drops both receivers, which ends both readers.
+        let mut compare = StreamCompare::new(rx_a, tolerance);
+        for batch in rx_b {
+            match batch {
+                Ok(messages) => {
+                    for (topic, m) in &messages {
+                        compare.push_run(topic, m.view());
+                    }
+                }
+                Err((cause, count, last_ns)) => return Err(incomplete(b, &cause, count, last_ns)),
+            }
+        }
+        compare
+            .finish()
+            .map_err(|(cause, count, last_ns)| incomplete(a, &cause, count, last_ns))
+    })
 }
 
 /// The log formats this engine reads. A new format number means what is recorded changed, so
@@ -998,8 +1046,9 @@ fn stream_messages(bytes: &[u8], tx: std::sync::mpsc::SyncSender<Batch>) {
     let _ = tx.send(Ok(batch));
 }
 
-/// Pairs each message the run makes with the next recorded message of its topic, reading the
-/// recorded log only as far as needed, so memory holds only what one side is ahead by.
+/// Pairs each message the run makes (B: a replay's run, or `diff`'s second log) with the next
+/// recorded message of its topic (A), reading the recorded log only as far as needed, so memory
+/// holds only what one side is ahead by.
 struct StreamCompare {
     rx: std::sync::mpsc::Receiver<Batch>,
     differ: Differ,
