@@ -474,11 +474,10 @@ impl Recorder {
         tap: Tap,
     ) -> Result<Recorder, RecordError> {
         let name = Path::new("<replay>");
+        // Only the header records (schemas, channels) go through the writer, to number the
+        // channels as a file would.
         let writer = mcap::WriteOptions::new()
             .use_chunks(false)
-            .emit_message_indexes(false)
-            .emit_summary_records(false)
-            .emit_statistics(false)
             .create(Out::Discard { pos: 0 })
             .map_err(|e| err(name, e))?;
         Self::with_writer(writer, name, PathBuf::new(), info, options, world, Some(tap))
@@ -685,8 +684,23 @@ impl Recorder {
     }
 
     fn write(&mut self, channel: u16, log_time: u64, msg: &impl prost::Message) -> Result<(), RecordError> {
-        self.buf.clear();
-        msg.encode(&mut self.buf).map_err(|e| err(&self.final_path, e))?;
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        let r = match msg.encode(&mut buf) {
+            Ok(()) => self.put(channel, log_time, &buf),
+            Err(e) => Err(err(&self.final_path, e)),
+        };
+        self.buf = buf;
+        r
+    }
+
+    /// One encoded message on `channel`: to the tap of a tapped recorder (which keeps nothing),
+    /// else numbered and into the file.
+    fn put(&mut self, channel: u16, log_time: u64, data: &[u8]) -> Result<(), RecordError> {
+        if let Some(tap) = &mut self.tap {
+            tap(&self.topics[&channel], log_time, data);
+            return Ok(());
+        }
         let seq = self.sequence.entry(channel).or_insert(0);
         *seq += 1;
         let header = MessageHeader {
@@ -695,11 +709,8 @@ impl Recorder {
             log_time,
             publish_time: log_time,
         };
-        if let Some(tap) = &mut self.tap {
-            tap(&self.topics[&channel], log_time, &self.buf);
-        }
         self.writer
-            .write_to_known_channel(&header, &self.buf)
+            .write_to_known_channel(&header, data)
             .map_err(|e| err(&self.final_path, e))
     }
 
@@ -950,20 +961,7 @@ impl Recorder {
         };
         let ns = step_to_ns(step, self.dt_s);
         for m in messages {
-            let seq = self.sequence.entry(channel).or_insert(0);
-            *seq += 1;
-            let header = MessageHeader {
-                channel_id: channel,
-                sequence: *seq,
-                log_time: ns,
-                publish_time: ns,
-            };
-            if let Some(tap) = &mut self.tap {
-                tap(&self.topics[&channel], ns, m);
-            }
-            self.writer
-                .write_to_known_channel(&header, m)
-                .map_err(|e| err(&self.final_path, e))?;
+            self.put(channel, ns, m)?;
         }
         Ok(())
     }
