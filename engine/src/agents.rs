@@ -9,7 +9,7 @@
 //! so the log alone gives the agents. This module reads it into one track per vehicle; `sim`
 //! swaps the non-ego vehicles' drivers for their tracks.
 
-use crate::replay::{ReplayError, VEHICLES, read_bytes, scan_log};
+use crate::replay::{ReplayError, VEHICLES, metadata_number, read_bytes, read_head, scan_log};
 use crate::schema as pb;
 use crate::vehicle::VehicleState;
 use prost::Message as _;
@@ -76,17 +76,17 @@ impl AgentLog {
         let bytes = read_bytes(path)?;
         let sha256 = format!("{:x}", Sha256::digest(&bytes));
         // Which engine wrote it decides whether its tracks can be read at all, so that comes
-        // first; a summary that cannot be read is reported by the scan, with how much it read.
-        let mut head = crate::replay::Log::default();
-        if crate::replay::read_summary(&bytes, &mut head).is_ok() {
-            crate::replay::laneplay_metadata(&head, path, notice)?;
-        }
+        // first.
+        let head = read_head(&bytes, path)?;
+        let meta = crate::replay::laneplay_metadata(&head, path, notice)?;
+        let seed: u64 = metadata_number(meta, "seed", path)?;
+        let physics_dt_s: f64 = metadata_number(meta, "physics_dt_s", path)?;
         // Tracks are built as the messages stream past: a large log is never held decoded.
         let mut tracks: Vec<Track> = Vec::new();
         let mut by_id: HashMap<String, usize> = HashMap::new();
         let mut last_step = None;
         let mut index = 0usize;
-        let log = scan_log(&bytes, path, |topic, log_time, data| {
+        scan_log(&bytes, path, |topic, log_time, data| {
             if topic != VEHICLES {
                 return Ok(());
             }
@@ -101,29 +101,15 @@ impl AgentLog {
             add_states(&mut tracks, &mut by_id, &mut last_step, states)
                 .map_err(|e| ReplayError(format!("{p}: {e}")))
         })?;
-        let meta = crate::replay::laneplay_metadata(&log, path, &mut |_| {})?;
-        let number = |key: &str| -> Result<&str, ReplayError> {
-            meta.get(key)
-                .map(String::as_str)
-                .ok_or_else(|| ReplayError(format!("{p}: the `laneplay` metadata record has no `{key}`")))
-        };
-        let seed: u64 = number("seed")?
-            .parse()
-            .map_err(|e| ReplayError(format!("{p}: metadata seed: {e}")))?;
-        let physics_dt_s: f64 = number("physics_dt_s")?
-            .parse()
-            .map_err(|e| ReplayError(format!("{p}: metadata physics_dt_s: {e}")))?;
         let Some(last_step) = last_step else {
             return fail(format!(
                 "{p} has no {} messages: there are no trajectories to replay",
                 VEHICLES
             ));
         };
-        let scenario = log
-            .attachments
-            .iter()
-            .find(|(_, media, _)| media == "application/toml")
-            .and_then(|(name, _, data)| Some((name.clone(), String::from_utf8(data.clone()).ok()?)));
+        let scenario = head
+            .scenario_attachment()
+            .and_then(|(name, data)| Some((name.to_string(), String::from_utf8(data.to_vec()).ok()?)));
         Ok(AgentLog {
             path: path.to_path_buf(),
             sha256,

@@ -55,10 +55,10 @@ impl Msg {
     }
 }
 
-/// A log read whole: messages per topic in log-time order, metadata records and attachments.
+/// What a log's summary section leads to: its metadata records and attachments (the messages
+/// are streamed, never held).
 #[derive(Debug, Clone, Default)]
 pub struct Log {
-    pub topics: BTreeMap<String, Vec<Msg>>,
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// (name, media type, data)
     pub attachments: Vec<(String, String, Vec<u8>)>,
@@ -89,7 +89,7 @@ fn incomplete(path: &Path, cause: &str, count: u64, last_ns: u64) -> ReplayError
 }
 
 /// The metadata records and attachments, from the summary section (Err: why it cannot be read).
-pub(crate) fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
+fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
     let summary = match mcap::Summary::read(bytes) {
         Ok(Some(s)) => s,
         Ok(None) => return Err("it has no summary section".into()),
@@ -106,28 +106,48 @@ pub(crate) fn read_summary(bytes: &[u8], log: &mut Log) -> Result<(), String> {
     Ok(())
 }
 
-/// Read a log, refusing with one message a file that is missing, not MCAP, or incomplete.
-pub fn read_log(path: &Path) -> Result<Log, ReplayError> {
-    let bytes = read_bytes(path)?;
-    let mut topics: BTreeMap<String, Vec<Msg>> = BTreeMap::new();
-    let mut log = scan_log(&bytes, path, |topic, log_time, data| {
-        topics.entry(topic.to_string()).or_default().push(Msg {
-            log_time,
-            data: data.to_vec(),
-        });
-        Ok(())
-    })?;
-    // The file is written in log-time order already; a stable sort keeps same-time messages in
-    // file order and makes the pairing hold for logs written by other tools too.
-    for msgs in topics.values_mut() {
-        msgs.sort_by_key(|m| m.log_time);
+/// A log's metadata and attachments (its summary section), without its messages; when the
+/// summary cannot be read, the error that says how much of the file could be.
+pub fn read_head(bytes: &[u8], path: &Path) -> Result<Log, ReplayError> {
+    let mut head = Log::default();
+    if read_summary(bytes, &mut head).is_ok() {
+        return Ok(head);
     }
-    log.topics = topics;
-    Ok(log)
+    // The scan reads past every message it can and says where the file gave out.
+    scan_log(bytes, path, |_, _, _| Ok(()))?;
+    fail(format!("{}: its summary section cannot be read", path.display()))
+}
+
+impl Log {
+    /// The scenario file the run attached (an application/toml attachment): name and bytes.
+    pub fn scenario_attachment(&self) -> Option<(&str, &[u8])> {
+        self.attachments
+            .iter()
+            .find(|(_, media, _)| media == "application/toml")
+            .map(|(name, _, data)| (name.as_str(), data.as_slice()))
+    }
+}
+
+/// A number from a log's `laneplay` metadata record, naming the log and the key when it is
+/// missing or is not a number.
+pub fn metadata_number<T: std::str::FromStr>(
+    meta: &BTreeMap<String, String>,
+    key: &str,
+    path: &Path,
+) -> Result<T, ReplayError>
+where
+    T::Err: std::fmt::Display,
+{
+    let p = path.display();
+    let Some(text) = meta.get(key) else {
+        return fail(format!("{p}: the `laneplay` metadata record has no `{key}`"));
+    };
+    text.parse()
+        .map_err(|e| ReplayError(format!("{p}: metadata {key}: {e}")))
 }
 
 /// Hand every message of the log `bytes` (read from `path`) to `each` in file order, then
-/// return its metadata and attachments (`topics` left empty). A file that ends early or is
+/// return its metadata and attachments. A file that ends early or is
 /// damaged is refused saying how much could be read; an error from `each` stops the scan.
 pub fn scan_log(
     bytes: &[u8],
@@ -778,31 +798,6 @@ impl Differ {
     }
 }
 
-/// Compare two logs read by `read_log`.
-pub fn diff(a: &Log, b: &Log, tolerance: f64) -> DiffReport {
-    let mut differ = Differ::new(tolerance);
-    for (topic, ma) in &a.topics {
-        let mb = b.topics.get(topic).map_or(&[][..], Vec::as_slice);
-        for (x, y) in ma.iter().zip(mb) {
-            differ.pair(topic, x.view(), y.view());
-        }
-        for x in ma.iter().skip(mb.len()) {
-            differ.extra(topic, "A", x.view());
-        }
-        for y in mb.iter().skip(ma.len()) {
-            differ.extra(topic, "B", y.view());
-        }
-    }
-    for (topic, mb) in &b.topics {
-        if !a.topics.contains_key(topic) {
-            for y in mb {
-                differ.extra(topic, "B", y.view());
-            }
-        }
-    }
-    differ.finish()
-}
-
 /// `laneplay diff`: read both logs and compare them.
 ///
 /// Both logs are streamed, each decompressed on its own thread, and compared message by message
@@ -810,13 +805,8 @@ pub fn diff(a: &Log, b: &Log, tolerance: f64) -> DiffReport {
 /// two logs decoded (a 575 MB log of 10 000 vehicles is 1.5 GB of messages).
 pub fn diff_files(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport, ReplayError> {
     let (bytes_a, bytes_b) = (read_bytes(a)?, read_bytes(b)?);
-    for (bytes, path) in [(&bytes_a, a), (&bytes_b, b)] {
-        if read_summary(bytes, &mut Log::default()).is_err() {
-            // Read it whole for the error that says how much of it there is.
-            read_log(path)?;
-            return fail(format!("{}: its summary section cannot be read", path.display()));
-        }
-    }
+    read_head(&bytes_a, a)?;
+    read_head(&bytes_b, b)?;
     let (bytes_a, bytes_b) = (&bytes_a, &bytes_b);
     std::thread::scope(|scope| {
         let (tx_a, rx_a) = std::sync::mpsc::sync_channel::<Batch>(4);
@@ -1132,18 +1122,9 @@ pub fn replay(
 ) -> Result<ReplayOutcome, ReplayError> {
     let p = log_path.display().to_string();
     let bytes = read_bytes(log_path)?;
-    let mut recorded = Log::default();
-    if read_summary(&bytes, &mut recorded).is_err() {
-        // Read it whole for the error that says how much of it there is.
-        read_log(log_path)?;
-        return fail(format!("{p}: its summary section cannot be read"));
-    }
+    let recorded = read_head(&bytes, log_path)?;
     let meta = laneplay_metadata(&recorded, log_path, &mut notice)?;
-    let Some((name, _, data)) = recorded
-        .attachments
-        .iter()
-        .find(|(_, media, _)| media == "application/toml")
-    else {
+    let Some((name, data)) = recorded.scenario_attachment() else {
         return fail(format!(
             "{p} has no scenario attachment (an application/toml attachment holding the scenario file): it cannot be replayed"
         ));
@@ -1151,16 +1132,8 @@ pub fn replay(
     let Ok(text) = std::str::from_utf8(data) else {
         return fail(format!("{p}: the scenario attachment {name} is not UTF-8 text"));
     };
-    let number = |key: &str| -> Result<&String, ReplayError> {
-        meta.get(key)
-            .ok_or_else(|| ReplayError(format!("{p}: the `laneplay` metadata record has no `{key}`")))
-    };
-    let seed: u64 = number("seed")?
-        .parse()
-        .map_err(|e| ReplayError(format!("{p}: metadata seed: {e}")))?;
-    let duration_s: f64 = number("duration_s")?
-        .parse()
-        .map_err(|e| ReplayError(format!("{p}: metadata duration_s: {e}")))?;
+    let seed: u64 = metadata_number(meta, "seed", log_path)?;
+    let duration_s: f64 = metadata_number(meta, "duration_s", log_path)?;
     let scenario = crate::scenario::Scenario::from_str(text, None)
         .map_err(|e| ReplayError(e.with_file(format!("{p} (attachment {name})")).to_string()))?;
 
