@@ -150,6 +150,22 @@ struct InstanceSlot {
     decisions: Vec<LpDecision>,
 }
 
+impl InstanceSlot {
+    /// Decide for vehicle `vi` too (it entered the road).
+    fn add(&mut self, vi: u32) {
+        self.vehicles.push(vi);
+        self.observations.push(LpObservation::default());
+        self.decisions.push(LpDecision::default());
+    }
+
+    /// Stop deciding for vehicle `vi` (it left the road, or a log drives it now).
+    fn remove(&mut self, vi: u32) {
+        self.vehicles.retain(|&k| k != vi);
+        self.observations.truncate(self.vehicles.len());
+        self.decisions.truncate(self.vehicles.len());
+    }
+}
+
 pub struct Simulation {
     world: World,
     clock: Clock,
@@ -250,25 +266,20 @@ impl Simulation {
                 "{lp} has no scenario attachment, so it cannot be checked that its agents drove this scenario's road\n  help: use a log written by `laneplay run`"
             ));
         };
-        let logged = match Scenario::from_str(text, None) {
-            Ok(s) => s,
-            Err(e) => return refuse(e.with_file(format!("{lp} (attachment {name})")).to_string()),
+        // The log's own scenario (the usual case, and what runs without SCENARIO) is this one.
+        let logged_road = if *text == scenario.source.text {
+            scenario.road
+        } else {
+            match Scenario::from_str(text, None) {
+                Ok(s) => s.road,
+                Err(e) => return refuse(e.with_file(format!("{lp} (attachment {name})")).to_string()),
+            }
         };
-        if (logged.road.lanes, logged.road.lane_width_m, logged.road.length_m)
-            != (
-                scenario.road.lanes,
-                scenario.road.lane_width_m,
-                scenario.road.length_m,
-            )
-        {
+        if logged_road != scenario.road {
+            let (a, b) = (logged_road, scenario.road);
             return refuse(format!(
                 "{lp} was recorded on another road ({} lanes of {} m, {} m long, in {name}) than the scenario's ({} lanes of {} m, {} m long)\n  help: replay agents on the road they drove",
-                logged.road.lanes,
-                logged.road.lane_width_m,
-                logged.road.length_m,
-                scenario.road.lanes,
-                scenario.road.lane_width_m,
-                scenario.road.length_m
+                a.lanes, a.lane_width_m, a.length_m, b.lanes, b.lane_width_m, b.length_m
             ));
         }
         let mut seen = std::collections::BTreeSet::new();
@@ -350,10 +361,7 @@ impl Simulation {
             };
             used[k] = true;
             if let Driver::Plugin(d) = &self.world.vehicles[i].driver {
-                let s = &mut self.slots[d.instance];
-                s.vehicles.retain(|&v| v as usize != i);
-                s.observations.truncate(s.vehicles.len());
-                s.decisions.truncate(s.vehicles.len());
+                self.slots[d.instance].remove(i as u32);
             }
             let t = &log.tracks[k];
             let v = &mut self.world.vehicles[i];
@@ -439,7 +447,7 @@ impl Simulation {
                 v.state = first.state;
                 v.active = t.first_step == 0;
                 if v.active {
-                    self.slots[*slot].vehicles.push(index);
+                    self.slots[*slot].add(index);
                 } else {
                     arriving.push((t.first_step, index, *slot));
                 }
@@ -493,9 +501,6 @@ impl Simulation {
             }
         }
         for slot in &mut self.slots {
-            let n = slot.vehicles.len();
-            slot.observations.resize(n, LpObservation::default());
-            slot.decisions.resize(n, LpDecision::default());
             slot.instance
                 .set_vehicle_names(self.world.vehicles.iter().map(|v| v.id.as_str()));
         }
@@ -537,7 +542,9 @@ impl Simulation {
                     v.active = false;
                     self.world.roster_version += 1;
                     self.world.on_road -= 1;
-                    agents.exits.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
+                    agents
+                        .exits
+                        .push(vehicle_event(step, Kind::VehicleExit, vi, v.lane, v.lane));
                 }
                 continue;
             }
@@ -546,7 +553,7 @@ impl Simulation {
                 self.world.on_road += 1;
                 agents
                     .enters
-                    .push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
+                    .push(vehicle_event(step, Kind::VehicleEnter, vi, v.lane, v.lane));
                 continue;
             }
             let (vx, _) = v.state.world_velocity();
@@ -559,13 +566,14 @@ impl Simulation {
                 if let Driver::Replay(r) = &mut v.driver {
                     r.lane_change_from = lane_before;
                 }
-                let mut e = enter_exit(step.saturating_sub(1), Kind::LaneChangeStart, vi, lane_before);
-                e.to_lane = v.target_lane();
-                self.events.push(e);
+                let start = step.saturating_sub(1);
+                let to = v.target_lane();
+                self.events
+                    .push(vehicle_event(start, Kind::LaneChangeStart, vi, lane_before, to));
             } else if was_changing && !changing {
-                let mut e = enter_exit(step, Kind::LaneChangeEnd, vi, from_lane);
-                e.to_lane = to_lane;
-                agents.ends.push(e);
+                agents
+                    .ends
+                    .push(vehicle_event(step, Kind::LaneChangeEnd, vi, from_lane, to_lane));
             }
         }
         while let Some(&(at, _, _)) = agents.arriving.first()
@@ -576,13 +584,10 @@ impl Simulation {
             v.active = true;
             self.world.roster_version += 1;
             self.world.on_road += 1;
-            let s = &mut self.slots[slot];
-            s.vehicles.push(vi);
-            s.observations.push(LpObservation::default());
-            s.decisions.push(LpDecision::default());
+            self.slots[slot].add(vi);
             agents
                 .enters
-                .push(enter_exit(step, Kind::VehicleEnter, vi, v.lane));
+                .push(vehicle_event(step, Kind::VehicleEnter, vi, v.lane, v.lane));
         }
     }
 
@@ -613,11 +618,8 @@ impl Simulation {
                 self.world.bodies[i].active = false;
                 self.world.roster_version += 1;
                 self.world.on_road -= 1;
-                let s = &mut self.slots[d.instance];
-                s.vehicles.retain(|&k| k != vi);
-                s.observations.truncate(s.vehicles.len());
-                s.decisions.truncate(s.vehicles.len());
-                exits.push(enter_exit(step, Kind::VehicleExit, vi, v.lane));
+                self.slots[d.instance].remove(vi);
+                exits.push(vehicle_event(step, Kind::VehicleExit, vi, v.lane, v.lane));
             }
         }
         // Vehicle order within the step, as `traffic_step` makes them.
@@ -878,10 +880,7 @@ impl Simulation {
         self.world.bodies.push(body);
         self.world.roster_version += 1;
         self.world.on_road += 1;
-        let s = &mut self.slots[slot];
-        s.vehicles.push(index);
-        s.observations.push(LpObservation::default());
-        s.decisions.push(LpDecision::default());
+        self.slots[slot].add(index);
         self.perception_rngs.push(ChaCha8Rng::seed_from_u64(derive_seed(
             self.run_info.seed,
             PERCEPTION_STREAM + index as u64,
@@ -890,15 +889,8 @@ impl Simulation {
         for s in &mut self.slots {
             s.instance.set_vehicle_names(names.iter().copied());
         }
-        self.events.push(EventRecord {
-            step: self.clock.step,
-            kind: Kind::VehicleEnter,
-            vehicle: index,
-            other: None,
-            from_lane: lane,
-            to_lane: lane,
-            icol: 0.0,
-        });
+        let enter = vehicle_event(self.clock.step, Kind::VehicleEnter, index, lane, lane);
+        self.events.push(enter);
     }
 
     /// Traffic runs: vehicles whose centre passed the road's end leave; while fewer than
@@ -917,20 +909,10 @@ impl Simulation {
                 self.world.on_road -= 1;
                 t.exits += 1;
                 if let Driver::Plugin(d) = &v.driver {
-                    let s = &mut self.slots[d.instance];
-                    s.vehicles.retain(|&k| k as usize != i);
-                    s.observations.truncate(s.vehicles.len());
-                    s.decisions.truncate(s.vehicles.len());
+                    self.slots[d.instance].remove(i as u32);
                 }
-                self.events.push(EventRecord {
-                    step,
-                    kind: Kind::VehicleExit,
-                    vehicle: i as u32,
-                    other: None,
-                    from_lane: v.lane,
-                    to_lane: v.lane,
-                    icol: 0.0,
-                });
+                let exit = vehicle_event(step, Kind::VehicleExit, i as u32, v.lane, v.lane);
+                self.events.push(exit);
             }
         }
         if t.done() {
@@ -1206,9 +1188,8 @@ impl Simulation {
                     if advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
                         && let Some(lc) = v.lane_change
                     {
-                        let mut e =
-                            enter_exit(self.clock.step, Kind::LaneChangeStart, i as u32, lc.from_lane);
-                        e.to_lane = lc.to_lane;
+                        let (step, vi) = (self.clock.step, i as u32);
+                        let e = vehicle_event(step, Kind::LaneChangeStart, vi, lc.from_lane, lc.to_lane);
                         self.events.push(e);
                     }
                 }
@@ -1235,15 +1216,8 @@ impl Simulation {
             {
                 v.lane_change = None;
                 v.lane = lc.to_lane;
-                self.events.push(EventRecord {
-                    step,
-                    kind: Kind::LaneChangeEnd,
-                    vehicle: i as u32,
-                    other: None,
-                    from_lane: lc.from_lane,
-                    to_lane: lc.to_lane,
-                    icol: 0.0,
-                });
+                let end = vehicle_event(step, Kind::LaneChangeEnd, i as u32, lc.from_lane, lc.to_lane);
+                self.events.push(end);
                 if let Some(s) = self
                     .lane_changes
                     .iter_mut()
@@ -1646,15 +1620,7 @@ fn apply_decision(
             y_from: v.state.y,
             y_to: road.lane_center_y(to),
         });
-        events.push(EventRecord {
-            step,
-            kind: Kind::LaneChangeStart,
-            vehicle: vi,
-            other: None,
-            from_lane: v.lane,
-            to_lane: to,
-            icol: 0.0,
-        });
+        events.push(vehicle_event(step, Kind::LaneChangeStart, vi, v.lane, to));
         v.stats.lane_changes += 1;
         lane_changes.push(LaneChangeSummary {
             vehicle: v.id.clone(),
@@ -1710,15 +1676,16 @@ fn id_list<'a>(ids: impl Iterator<Item = &'a str>) -> String {
     s
 }
 
-/// An event about one vehicle in one lane (entering, leaving, a lane change's ends).
-fn enter_exit(step: u64, kind: Kind, vehicle: u32, lane: u32) -> EventRecord {
+/// An event about one vehicle: entering or leaving (in one lane), a lane change starting or
+/// ending (between two).
+fn vehicle_event(step: u64, kind: Kind, vehicle: u32, from_lane: u32, to_lane: u32) -> EventRecord {
     EventRecord {
         step,
         kind,
         vehicle,
         other: None,
-        from_lane: lane,
-        to_lane: lane,
+        from_lane,
+        to_lane,
         icol: 0.0,
     }
 }
