@@ -362,29 +362,35 @@ impl Scenario {
 
     /// Reads and parses a scenario file.
     pub fn from_file(path: &Path) -> Result<Scenario, ScenarioError> {
-        let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            line: 0,
-            column: 0,
-            message: format!("cannot read scenario file: {e}"),
-            help: Some("check the path and that the file is readable".to_owned()),
-        })?;
-        let text = String::from_utf8(bytes).map_err(|e| {
-            let valid = e.utf8_error().valid_up_to();
-            // Only the valid prefix can be measured in characters.
-            let prefix = String::from_utf8_lossy(&e.as_bytes()[..valid]);
-            let (line, column) = line_col(&prefix, valid);
-            ScenarioError {
-                file: file.clone(),
-                line,
-                column,
-                message: "the file is not valid UTF-8".to_owned(),
-                help: Some("TOML files must be UTF-8; re-save the file with that encoding".into()),
-            }
-        })?;
+        let text = read_toml_file(path, "scenario")?;
         Scenario::from_str(&text, Some(path))
     }
+}
+
+/// The text of a TOML file (a scenario or a sweep: `what`), or an error that says why it cannot
+/// be read, and for text that is not UTF-8, where.
+pub(crate) fn read_toml_file(path: &Path, what: &str) -> Result<String, ScenarioError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| ScenarioError {
+        file: file.clone(),
+        line: 0,
+        column: 0,
+        message: format!("cannot read {what} file: {e}"),
+        help: Some("check the path and that the file is readable".to_owned()),
+    })?;
+    String::from_utf8(bytes).map_err(|e| {
+        let valid = e.utf8_error().valid_up_to();
+        // Only the valid prefix can be measured in characters.
+        let prefix = String::from_utf8_lossy(&e.as_bytes()[..valid]);
+        let (line, column) = line_col(&prefix, valid);
+        ScenarioError {
+            file,
+            line,
+            column,
+            message: "the file is not valid UTF-8".to_owned(),
+            help: Some("TOML files must be UTF-8; re-save the file with that encoding".into()),
+        }
+    })
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -392,14 +392,7 @@ fn finite(ctx: &Ctx, span: Range<usize>, what: &str, x: f64) -> Result<f64, Scen
 
 impl SweepSpec {
     pub fn from_file(path: &Path) -> Result<SweepSpec, ScenarioError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            line: 0,
-            column: 0,
-            message: format!("cannot read sweep file: {e}"),
-            help: Some("check the path and that the file is readable UTF-8 text".into()),
-        })?;
+        let text = crate::scenario::read_toml_file(path, "sweep")?;
         SweepSpec::from_str(&text, path)
     }
 
