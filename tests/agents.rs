@@ -314,12 +314,7 @@ fn bad_agent_runs_get_one_clear_error() {
             args.extend(["--replay-agents", "a.mcap"]);
         }
         args.extend_from_slice(extra);
-        let o = laneplay(&dir, &args);
-        let e = stderr(&o);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
-        assert!(e.contains(expected), "{args:?}: {e}");
-        assert_eq!(e.matches("error:").count(), 1, "{args:?}: {e}");
-        assert!(!e.contains("panicked"), "{e}");
+        expect_one_error(&dir, &args, &[expected]);
     }
     // The two flags need each other (a usage error: exit 2).
     for args in [&["run", "--ego", "v1"][..], &["run", "--replay-agents", "a.mcap"]] {

@@ -4,21 +4,6 @@
 use laneplay_tests::*;
 use std::path::Path;
 
-fn run_expect_error(dir: &Path, args: &[&str], needles: &[&str]) -> String {
-    let out = laneplay(dir, args);
-    let err = stderr(&out);
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "expected exit 1 for {args:?}; stderr:\n{err}"
-    );
-    assert!(!err.contains("panicked"), "panic for {args:?}:\n{err}");
-    for n in needles {
-        assert!(err.contains(n), "stderr for {args:?} lacks `{n}`:\n{err}");
-    }
-    err
-}
-
 fn write(dir: &Path, name: &str, text: &str) {
     std::fs::write(dir.join(name), text).unwrap();
 }
@@ -58,13 +43,13 @@ fn scenario_errors_name_file_line_column() {
     ];
     for (name, text, needles) in cases {
         write(&dir, name, text);
-        run_expect_error(&dir, &["run", name, "-o", "x.mcap"], needles);
+        expect_error(&dir, &["run", name, "-o", "x.mcap"], needles);
         assert!(
             !dir.join("x.mcap").exists(),
             "{name}: a log was written for a bad scenario"
         );
     }
-    run_expect_error(&dir, &["run", "missing.toml"], &["missing.toml"]);
+    expect_error(&dir, &["run", "missing.toml"], &["missing.toml"]);
 }
 
 #[test]
@@ -100,7 +85,7 @@ fn plugin_load_errors_name_the_file_and_cause() {
     for (plugin, needles) in cases {
         let text = scenario_with(1.0, &ONE_IDM.replace("\"idm\"", &format!("\"{plugin}\"")));
         write(&dir, "s.toml", &text);
-        let err = run_expect_error(&dir, &["run", "s.toml", "-o", "x.mcap"], needles);
+        let err = expect_error(&dir, &["run", "s.toml", "-o", "x.mcap"], needles);
         assert!(
             err.contains("s.toml:8:1") && err.contains("vehicle `a`"),
             "{plugin}: no location:\n{err}"
@@ -146,7 +131,7 @@ fn bad_decisions_stop_the_run_naming_plugin_vehicle_step_value() {
     for (fault, needles) in cases {
         let v = ONE_IDM.replace("\"idm\"", "\"bad\"") + &format!("config = {{ fault = \"{fault}\" }}\n");
         write(&dir, "s.toml", &scenario_with(2.0, &v));
-        run_expect_error(
+        expect_error(
             &dir,
             &["run", "s.toml", "-o", "x.mcap", "--plugin", &map],
             needles,
@@ -164,7 +149,7 @@ fn idm_config_errors_name_the_key() {
     let dir = scratch("idm-config");
     let v = ONE_IDM.to_string() + "config = { T = -1.0 }\n";
     write(&dir, "s.toml", &scenario_with(1.0, &v));
-    run_expect_error(
+    expect_error(
         &dir,
         &["run", "s.toml", "--no-log"],
         &["s.toml:8:1", "org.laneplay.idm", "T"],
@@ -190,10 +175,10 @@ fn usage_errors_exit_2() {
 fn corrupt_logs_are_reported_not_panicked() {
     let dir = scratch("corrupt");
     write(&dir, "junk.mcap", "definitely not mcap");
-    run_expect_error(
+    expect_error(
         &dir,
         &["inspect", "junk.mcap"],
         &["junk.mcap is not a complete MCAP file"],
     );
-    run_expect_error(&dir, &["inspect", "nope.mcap"], &["cannot read nope.mcap"]);
+    expect_error(&dir, &["inspect", "nope.mcap"], &["cannot read nope.mcap"]);
 }

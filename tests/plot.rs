@@ -107,25 +107,6 @@ fn demo_log_plots_to_png_and_svg() {
     assert!(dir.join("figs/new/fig.png").is_file());
 }
 
-fn expect_error(dir: &Path, args: &[&str], needles: &[&str]) {
-    let out = laneplay(dir, args);
-    let err = stderr(&out);
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "expected exit 1 for {args:?}; stderr:\n{err}"
-    );
-    assert!(!err.contains("panicked"), "panic for {args:?}:\n{err}");
-    assert_eq!(
-        err.matches("error:").count(),
-        1,
-        "one message for {args:?}:\n{err}"
-    );
-    for n in needles {
-        assert!(err.contains(n), "stderr for {args:?} lacks `{n}`:\n{err}");
-    }
-}
-
 /// An MCAP file with one protobuf topic that is not `/laneplay/vehicles`.
 fn write_other_log(path: &Path) {
     let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
@@ -154,14 +135,14 @@ fn bad_inputs_get_one_message_and_exit_1() {
     let dir = scratch("plot-bad");
     demo_log(&dir);
 
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "nope.mcap", "-o", "fig.png"],
         &["cannot read nope.mcap", "No such file"],
     );
 
     std::fs::write(dir.join("text.mcap"), "not a log\n").unwrap();
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "text.mcap", "-o", "fig.png"],
         &["text.mcap is not an MCAP file", "MCAP magic", "laneplay run"],
@@ -169,20 +150,20 @@ fn bad_inputs_get_one_message_and_exit_1() {
 
     let bytes = std::fs::read(dir.join("demo.mcap")).unwrap();
     std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "cut.mcap", "-o", "fig.png"],
         &["cut.mcap is not a complete MCAP file", "mcap recover"],
     );
 
     write_other_log(&dir.join("other.mcap"));
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "other.mcap", "-o", "fig.png"],
         &["other.mcap has no /laneplay/vehicles topic", "/laneplay/events"],
     );
 
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "demo.mcap", "-o", "fig.png", "--vehicles", "v1,v9"],
         &[
@@ -191,21 +172,21 @@ fn bad_inputs_get_one_message_and_exit_1() {
         ],
     );
 
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "demo.mcap", "-o", "fig.jpg"],
         &["fig.jpg", ".png or .svg"],
     );
-    expect_error(&dir, &["plot", "demo.mcap", "-o", "fig"], &[".png or .svg"]);
+    expect_one_error(&dir, &["plot", "demo.mcap", "-o", "fig"], &[".png or .svg"]);
 
     // Under a file, which no folder can be made in (permission bits would not stop root).
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "demo.mcap", "-o", "demo.mcap/fig.png"],
         &["cannot write demo.mcap/fig.png: demo.mcap is a file, not a folder"],
     );
     std::fs::create_dir_all(dir.join("taken.svg")).unwrap();
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "demo.mcap", "-o", "taken.svg"],
         &["cannot write taken.svg", "folder"],
@@ -224,7 +205,7 @@ fn a_road_of_props_needs_all_or_vehicles() {
     std::fs::write(dir.join("props.toml"), scenario).unwrap();
     let out = laneplay(&dir, &["run", "props.toml", "-o", "props.mcap"]);
     assert!(out.status.success(), "run failed: {}", stderr(&out));
-    expect_error(
+    expect_one_error(
         &dir,
         &["plot", "props.mcap", "-o", "fig.png"],
         &["no plugin-driven vehicles", "truck (prop)", "--all"],

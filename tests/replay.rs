@@ -277,13 +277,7 @@ fn a_log_from_an_incompatible_engine_version_is_refused_with_both_versions() {
             vec!["replay", name],
             vec!["run", "--replay-agents", name, "--ego", "v1", "--no-log"],
         ] {
-            let o = laneplay(&dir, &args);
-            let e = stderr(&o);
-            assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
-            assert!(e.contains(expected), "{args:?}: {e}");
-            assert!(e.contains("help:"), "{args:?}: {e}");
-            assert_eq!(e.matches("error:").count(), 1, "one error: {e}");
-            assert!(!e.contains("panicked"), "{e}");
+            expect_one_error(&dir, &args, &[expected, "help:"]);
         }
         if name == "newer.mcap" {
             let o = laneplay(&dir, &["replay", name]);

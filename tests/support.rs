@@ -80,6 +80,34 @@ pub fn compile_c_plugin(source: &Path, out: &Path, extra: &[&str]) {
     assert!(status.success(), "{cc} failed on {}", source.display());
 }
 
+/// Run `laneplay ARGS` in `dir` expecting exit 1, no panic, and each of `needles` in stderr;
+/// returns stderr.
+pub fn expect_error(dir: &Path, args: &[&str], needles: &[&str]) -> String {
+    let out = laneplay(dir, args);
+    let err = stderr(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "expected exit 1 for {args:?}; stderr:\n{err}"
+    );
+    assert!(!err.contains("panicked"), "panic for {args:?}:\n{err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr for {args:?} lacks `{n}`:\n{err}");
+    }
+    err
+}
+
+/// `expect_error`, and the failure is one message (a single `error:`).
+pub fn expect_one_error(dir: &Path, args: &[&str], needles: &[&str]) -> String {
+    let err = expect_error(dir, args, needles);
+    assert_eq!(
+        err.matches("error:").count(),
+        1,
+        "one message for {args:?}:\n{err}"
+    );
+    err
+}
+
 /// The C example plugin of plugins/examples, built into `dir`.
 pub fn build_lane_keeper(dir: &Path) -> PathBuf {
     let out = dir.join("liblane_keeper.so");
