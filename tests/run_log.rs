@@ -245,7 +245,11 @@ fn python_reader_decodes_every_message() {
 #[test]
 fn one_million_vehicle_steps_stream_in_bounded_memory() {
     let dir = scratch("rss");
-    std::fs::write(dir.join("big.toml"), laneplay::bench::scenario_text(1000, 10.0)).unwrap();
+    std::fs::write(
+        dir.join("big.toml"),
+        laneplay::scenario::generated::highway(1000, 10.0),
+    )
+    .unwrap();
     let out = laneplay(
         &dir,
         &["run", "big.toml", "-o", "big.mcap", "--summary-json", "s.json"],

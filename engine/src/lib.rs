@@ -18,23 +18,19 @@
 //! ```
 
 pub mod agents;
-pub mod bench;
 pub mod clock;
 pub mod collision;
 pub mod control;
 pub mod inspect;
 pub mod metrics;
 pub mod perception;
-pub mod plot;
 pub mod plugin;
 pub mod record;
 pub mod replay;
-pub mod report;
 pub mod road;
 pub mod scenario;
 pub mod schema;
 pub mod sim;
-pub mod sweep;
 pub mod vehicle;
 pub mod world;
 

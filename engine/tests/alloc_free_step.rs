@@ -28,7 +28,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn stepping_allocates_nothing_after_warm_up() {
-    let text = laneplay::bench::scenario_text(300, 5.0);
+    let text = laneplay::scenario::generated::highway(300, 5.0);
     let scenario = laneplay::scenario::Scenario::from_str(&text, None).unwrap();
     let mut sim = match laneplay::sim::Simulation::new(&scenario, &Default::default()) {
         Ok(s) => s,

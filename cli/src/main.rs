@@ -1,6 +1,11 @@
 //! The `laneplay` command line: run a scenario, list plugins, inspect a log, benchmark.
 //! Exit codes: 0 ok, 1 simulation or input error, 2 usage error (clap's own).
 
+mod bench;
+mod plot;
+mod report;
+mod sweep;
+
 use clap::{Parser, Subcommand};
 use laneplay::record::{RecordOptions, Recorder};
 use laneplay::scenario::Scenario;
@@ -116,8 +121,8 @@ enum Command {
         keep_logs: bool,
         /// Run only shard K of N (runs whose index i over (case, run) has i % N == K - 1);
         /// join the shards with `laneplay merge`.
-        #[arg(long, value_name = "K/N", value_parser = |s: &str| s.parse::<laneplay::sweep::Shard>())]
-        shard: Option<laneplay::sweep::Shard>,
+        #[arg(long, value_name = "K/N", value_parser = |s: &str| s.parse::<sweep::Shard>())]
+        shard: Option<sweep::Shard>,
     },
     /// Merge the outputs of `sweep --shard K/N` into the files of the whole sweep.
     Merge {
@@ -318,9 +323,9 @@ fn execute(command: Command) -> Result<(), String> {
             let mut rows = Vec::new();
             for n in sizes {
                 eprintln!("bench: {n} {plugin} vehicles, {seconds} s ...");
-                rows.push(laneplay::bench::run_size(n, seconds, &plugin, &dir)?);
+                rows.push(bench::run_size(n, seconds, &plugin, &dir)?);
             }
-            print!("{}", laneplay::bench::render(&rows));
+            print!("{}", bench::render(&rows));
             Ok(())
         }
         Command::Plot {
@@ -331,13 +336,13 @@ fn execute(command: Command) -> Result<(), String> {
             width,
             height,
         } => {
-            let options = laneplay::plot::PlotOptions {
+            let options = plot::PlotOptions {
                 vehicles,
                 include_props: all,
                 width,
                 height,
             };
-            let report = laneplay::plot::plot(&log, &out, &options).map_err(|e| e.to_string())?;
+            let report = plot::plot(&log, &out, &options).map_err(|e| e.to_string())?;
             let drawn = match report.vehicles.len() {
                 n if n <= 8 => report.vehicles.join(", "),
                 n => format!("{n} vehicles, {} ...", report.vehicles[..4].join(", ")),
@@ -349,7 +354,7 @@ fn execute(command: Command) -> Result<(), String> {
                 height,
                 report.samples,
                 if report.decimated {
-                    format!(", drawn as at most {} points", laneplay::plot::MAX_POINTS)
+                    format!(", drawn as at most {} points", plot::MAX_POINTS)
                 } else {
                     String::new()
                 }
@@ -364,19 +369,19 @@ fn execute(command: Command) -> Result<(), String> {
             keep_logs,
             shard,
         } => {
-            let options = laneplay::sweep::SweepOptions {
+            let options = sweep::SweepOptions {
                 runs,
                 jobs: jobs.map(|j| j as usize),
                 out,
                 keep_logs,
                 shard,
             };
-            let report = laneplay::sweep::sweep(&sweep, &options).map_err(|e| e.to_string())?;
+            let report = sweep::sweep(&sweep, &options).map_err(|e| e.to_string())?;
             print!("{report}");
             Ok(())
         }
         Command::Merge { dirs, out } => {
-            let report = laneplay::sweep::merge(&dirs, &out).map_err(|e| e.to_string())?;
+            let report = sweep::merge(&dirs, &out).map_err(|e| e.to_string())?;
             print!("{report}");
             Ok(())
         }
@@ -386,7 +391,7 @@ fn execute(command: Command) -> Result<(), String> {
             traffic8,
             out,
         } => {
-            laneplay::report::write(
+            report::write(
                 &montecarlo,
                 &traffic6,
                 &traffic8,

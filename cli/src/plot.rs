@@ -43,7 +43,7 @@ use std::io::Read as _;
 use std::ops::Range;
 use std::path::Path;
 
-use crate::schema::VehicleStates;
+use laneplay::schema::VehicleStates;
 
 /// The topic the figure is drawn from.
 pub const VEHICLES_TOPIC: &str = "/laneplay/vehicles";
@@ -298,6 +298,7 @@ impl Series {
         first.into_iter().chain(inner).chain(last)
     }
 
+    #[cfg(test)]
     pub fn samples(&self) -> usize {
         self.samples
     }

@@ -30,8 +30,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::ScenarioError;
-pub use run::{Shard, WALL_CLOCK_FIELDS, pure_summary};
+use laneplay::scenario::ScenarioError;
+pub use run::Shard;
 use spec::{SweepMeta, SweepSpec};
 
 #[derive(Debug, thiserror::Error)]

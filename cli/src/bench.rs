@@ -4,42 +4,12 @@
 //! per second, log MB per second, replay speed as a ratio to the run) for README, and asserts
 //! nothing.
 
-use crate::record::{RecordOptions, Recorder};
-use crate::scenario::Scenario;
-use crate::sim::{SimError, SimOptions, Simulation};
+use laneplay::record::{RecordOptions, Recorder};
+use laneplay::scenario::Scenario;
+use laneplay::sim::{SimError, SimOptions, Simulation};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
-
-/// A scenario of `n` IDM vehicles spread over 3 lanes, 50 m apart in each lane (above IDM's
-/// equilibrium gap of 39.5 m at 25 m/s, so the road starts in steady traffic), with desired
-/// speeds in a fixed 24-30 m/s pattern so drivers interact.
-pub fn scenario_text(n: usize, seconds: f64) -> String {
-    scenario_text_with(n, seconds, "idm")
-}
-
-/// The same road driven by `plugin`, with dispositions cycling through 0, 0.25 .. 1 so a
-/// game-theoretic model meets every kind of driver.
-pub fn scenario_text_with(n: usize, seconds: f64, plugin: &str) -> String {
-    let per_lane = n.div_ceil(3);
-    let length = per_lane as f64 * 50.0 + 100.0 + seconds * 40.0;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "name = \"bench-{n}\"\nduration = {seconds}\nseed = 1\n[road]\nlanes = 3\nlength = {length}\n"
-    );
-    for i in 0..n {
-        let lane = i % 3 + 1;
-        let x = 50.0 + (i / 3) as f64 * 50.0;
-        let desired = 24.0 + (i * 7 % 13) as f64 * 0.5;
-        let q = (i % 5) as f64 * 0.25;
-        let _ = writeln!(
-            s,
-            "[[vehicle]]\nid = \"v{i}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\ndesired_speed = {desired}\nq = {q}\nplugin = \"{plugin}\"\n"
-        );
-    }
-    s
-}
 
 #[derive(Debug, Clone)]
 pub struct BenchRow {
@@ -59,7 +29,7 @@ pub struct BenchRow {
 
 /// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
 pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow, String> {
-    let text = scenario_text_with(n, seconds, plugin);
+    let text = laneplay::scenario::generated::highway_with(n, seconds, plugin);
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
     let opts = SimOptions::default();
     let e = |e: SimError| e.to_string();
@@ -87,7 +57,7 @@ pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<Benc
     let run_wall = loading.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64;
     let started = Instant::now();
-    let replayed = crate::replay::replay(&path, &Default::default(), |_| {});
+    let replayed = laneplay::replay::replay(&path, &Default::default(), |_| {});
     let replay_wall = started.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&path);
     let replayed = replayed.map_err(|e| e.to_string())?;

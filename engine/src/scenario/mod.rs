@@ -88,6 +88,8 @@ use toml::Spanned;
 
 use crate::vehicle::VehicleParams;
 
+pub mod generated;
+
 const DEFAULT_DURATION_S: f64 = 20.0;
 const DEFAULT_PHYSICS_DT_S: f64 = 0.01;
 const DEFAULT_DECISION_PERIOD_S: f64 = 0.1;
@@ -369,7 +371,7 @@ impl Scenario {
 
 /// The text of a TOML file (a scenario or a sweep: `what`), or an error that says why it cannot
 /// be read, and for text that is not UTF-8, where.
-pub(crate) fn read_toml_file(path: &Path, what: &str) -> Result<String, ScenarioError> {
+pub fn read_toml_file(path: &Path, what: &str) -> Result<String, ScenarioError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| ScenarioError {
         file: file.clone(),
@@ -1641,7 +1643,7 @@ mod tests {
 
     #[test]
     fn demo_file_parses_to_the_mixed_unit_test_layout() {
-        let text = include_str!("../../scenarios/demo.toml");
+        let text = include_str!("../../../scenarios/demo.toml");
         let s = parse(text);
         assert_eq!(s.name, "demo");
         assert_eq!(s.seed, 1);

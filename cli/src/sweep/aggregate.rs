@@ -28,8 +28,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::spec::{SweepMeta, Trend, split_difference};
-use crate::metrics::METRES_PER_MILE;
-use crate::sim::derive_seed;
+use laneplay::metrics::METRES_PER_MILE;
+use laneplay::sim::derive_seed;
 
 pub(crate) const BOOTSTRAP_RESAMPLES: usize = 1000;
 

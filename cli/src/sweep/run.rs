@@ -19,8 +19,8 @@ use serde_json::Value as Json;
 
 use super::SweepError;
 use super::spec::{Override, SweepSpec};
-use crate::record::{RecordOptions, Recorder};
-use crate::sim::{SimOptions, Simulation, Summary, derive_seed};
+use laneplay::record::{RecordOptions, Recorder};
+use laneplay::sim::{SimOptions, Simulation, Summary, derive_seed};
 
 /// `--shard K/N`: run the runs whose global index i has i % N == K - 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -145,12 +145,12 @@ fn one(spec: &SweepSpec, p: Planned, logs: Option<&Path>) -> Result<String, Swee
         let (line, column) = spec
             .vary
             .get(e.index)
-            .map_or((0, 0), |v| crate::scenario::line_col(&spec.text, v.span.start));
+            .map_or((0, 0), |v| laneplay::scenario::line_col(&spec.text, v.span.start));
         let what = match (spec.vary.get(e.index), overrides.get(e.index)) {
             (Some(v), Some(o)) => format!(" vary `{}` = {}:", v.key, o.value),
             _ => String::new(),
         };
-        SweepError::Located(crate::scenario::ScenarioError {
+        SweepError::Located(laneplay::scenario::ScenarioError {
             file: spec.file.clone(),
             line,
             column,

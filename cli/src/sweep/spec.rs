@@ -24,8 +24,8 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use toml::{Spanned, Value};
 
-use crate::scenario::{Scenario, ScenarioError, line_col};
-use crate::sim::{SimOptions, Simulation};
+use laneplay::scenario::{Scenario, ScenarioError, line_col};
+use laneplay::sim::{SimOptions, Simulation};
 
 /// What `laneplay merge` needs besides the runs themselves to write the same files as the
 /// sweep; stored in every shard's `shard.json`.
@@ -392,7 +392,7 @@ fn finite(ctx: &Ctx, span: Range<usize>, what: &str, x: f64) -> Result<f64, Scen
 
 impl SweepSpec {
     pub fn from_file(path: &Path) -> Result<SweepSpec, ScenarioError> {
-        let text = crate::scenario::read_toml_file(path, "sweep")?;
+        let text = laneplay::scenario::read_toml_file(path, "sweep")?;
         SweepSpec::from_str(&text, path)
     }
 
