@@ -11,7 +11,7 @@
 
 use crate::replay::{ReplayError, VEHICLES, metadata_number, read_bytes, read_head, scan_log};
 use crate::schema as pb;
-use crate::vehicle::VehicleState;
+use crate::world::vehicle::VehicleState;
 use prost::Message as _;
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
@@ -165,14 +165,14 @@ fn add_states(
         }
         let pose = Pose {
             state: VehicleState {
-                x: v.x,
-                y: v.y,
-                heading: v.heading,
-                v: v.speed,
-                v_lat: v.lateral_speed,
-                r: v.yaw_rate,
-                accel: v.accel,
-                steer: v.steer,
+                x_m: v.x,
+                y_m: v.y,
+                heading_rad: v.heading,
+                speed_mps: v.speed,
+                lateral_speed_mps: v.lateral_speed,
+                yaw_rate_radps: v.yaw_rate,
+                accel_mps2: v.accel,
+                steer_rad: v.steer,
             },
             lane: v.lane,
             target_lane: v.target_lane,

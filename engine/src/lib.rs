@@ -19,19 +19,16 @@
 
 pub mod agents;
 pub mod clock;
-pub mod collision;
-pub mod control;
 pub mod inspect;
 pub mod metrics;
 pub mod perception;
+pub mod physics;
 pub mod plugin;
 pub mod record;
 pub mod replay;
-pub mod road;
 pub mod scenario;
 pub mod schema;
 pub mod sim;
-pub mod vehicle;
 pub mod world;
 
 /// The bundled default scenario: the paper's unit-test layout with IDM drivers.

@@ -15,8 +15,8 @@
 //!   driver misjudges more. d is the true bumper gap. A perceived gap never goes below zero
 //!   while the true one is not (no phantom overlaps); rel_x moves with the gap.
 
-use crate::road::Road;
-use crate::vehicle::Body;
+use crate::world::road::Road;
+use crate::world::vehicle::Body;
 use laneplay_abi::ffi::{LP_NEIGHBOR_PRESENT, LpNeighbor, LpObservation};
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -66,16 +66,16 @@ pub fn seen_in_lane(road: &Road, b: &Body, lane: u32, q: f64, boundary_recogniti
     let k = magnification(q);
     let (s, c) = (b.sin_h, b.cos_h);
     // y of the two front corners of the magnified rectangle.
-    let front_y = b.y + s * (k * b.length / 2.0);
-    let half_across = c * (k * b.width / 2.0);
+    let front_y = b.y_m + s * (k * b.length_m / 2.0);
+    let half_across = c * (k * b.width_m / 2.0);
     let (left_corner_y, right_corner_y) = (front_y + half_across, front_y - half_across);
     if lane < b.lane {
         let corner = left_corner_y.max(right_corner_y);
-        let point = (1.0 - q) * corner + q * b.y;
+        let point = (1.0 - q) * corner + q * b.y_m;
         point > road.boundary_y(lane)
     } else {
         let corner = left_corner_y.min(right_corner_y);
-        let point = (1.0 - q) * corner + q * b.y;
+        let point = (1.0 - q) * corner + q * b.y_m;
         point < road.boundary_y(b.lane)
     }
 }
@@ -92,8 +92,8 @@ impl LaneIndex {
         for b in &mut self.buckets {
             b.sort_unstable_by(|&p, &q| {
                 bodies[p as usize]
-                    .x
-                    .total_cmp(&bodies[q as usize].x)
+                    .x_m
+                    .total_cmp(&bodies[q as usize].x_m)
                     .then(p.cmp(&q))
             });
         }
@@ -112,9 +112,9 @@ impl LaneIndex {
         q: f64,
         model: &PerceptionModel,
     ) -> (Option<u32>, Option<u32>) {
-        let x = bodies[me].x;
+        let x = bodies[me].x_m;
         let ahead = |j: u32| {
-            let xj = bodies[j as usize].x;
+            let xj = bodies[j as usize].x_m;
             xj > x || (xj == x && j as usize > me)
         };
         let mut leader: Option<u32> = None;
@@ -131,7 +131,7 @@ impl LaneIndex {
             }
             let bucket = &self.buckets[(bucket_lane - 1) as usize];
             let split = bucket.partition_point(|&j| !ahead(j));
-            let visible = |j: &&u32| (bodies[**j as usize].x - x).abs() <= model.visibility_m;
+            let visible = |j: &&u32| (bodies[**j as usize].x_m - x).abs() <= model.visibility_m;
             let sees = |j: &&u32| {
                 **j as usize != me
                     && seen_in_lane(road, &bodies[**j as usize], lane, q, model.boundary_recognition)
@@ -155,13 +155,13 @@ impl LaneIndex {
 
 /// Is `a` a nearer leader than `b` (smaller x, then smaller index)?
 fn closer_ahead(bodies: &[Body], a: u32, b: u32) -> bool {
-    let (xa, xb) = (bodies[a as usize].x, bodies[b as usize].x);
+    let (xa, xb) = (bodies[a as usize].x_m, bodies[b as usize].x_m);
     xa < xb || (xa == xb && a < b)
 }
 
 /// Is `a` a nearer follower than `b` (larger x, then larger index)?
 fn closer_behind(bodies: &[Body], a: u32, b: u32) -> bool {
-    let (xa, xb) = (bodies[a as usize].x, bodies[b as usize].x);
+    let (xa, xb) = (bodies[a as usize].x_m, bodies[b as usize].x_m);
     xa > xb || (xa == xb && a > b)
 }
 
@@ -189,9 +189,9 @@ pub fn observe_neighbors(
         for (slot, other) in [(slot_pair, leader), (slot_pair + 1, follower)] {
             let Some(j) = other else { continue };
             let b = bodies[j as usize];
-            let rel_x = b.x - own.x;
-            let gap = rel_x.abs() - (b.length + own.length) / 2.0;
-            let (mut gap_p, mut rel_x_p, mut speed_p) = (gap, rel_x, b.speed_x);
+            let rel_x = b.x_m - own.x_m;
+            let gap = rel_x.abs() - (b.length_m + own.length_m) / 2.0;
+            let (mut gap_p, mut rel_x_p, mut speed_p) = (gap, rel_x, b.speed_x_mps);
             if model.noise {
                 let e_d: f64 = rng.sample::<f64, _>(StandardNormal) * 0.02 * gap.abs() * (0.5 + q);
                 let e_v: f64 = rng.sample::<f64, _>(StandardNormal) * 0.3 * (0.5 + q);
@@ -200,7 +200,7 @@ pub fn observe_neighbors(
                     gap_p = gap_p.max(0.0);
                 }
                 rel_x_p = rel_x + rel_x.signum() * (gap_p - gap);
-                speed_p = b.speed_x + e_v;
+                speed_p = b.speed_x_mps + e_v;
             }
             obs.neighbors[slot] = LpNeighbor {
                 flags: LP_NEIGHBOR_PRESENT,
@@ -208,11 +208,11 @@ pub fn observe_neighbors(
                 vehicle_id: j as u64,
                 gap_m: gap_p,
                 rel_x_m: rel_x_p,
-                rel_y_m: b.y - own.y,
+                rel_y_m: b.y_m - own.y_m,
                 speed_mps: speed_p,
-                accel_mps2: b.accel,
-                length_m: b.length,
-                width_m: b.width,
+                accel_mps2: b.accel_mps2,
+                length_m: b.length_m,
+                width_m: b.width_m,
             };
         }
     }
@@ -235,11 +235,11 @@ mod tests {
 
     fn body(x: f64, lane: u32, road: &Road) -> Body {
         Body {
-            x,
-            y: road.lane_center_y(lane),
-            speed_x: 20.0,
-            length: 4.0,
-            width: 1.6,
+            x_m: x,
+            y_m: road.lane_center_y(lane),
+            speed_x_mps: 20.0,
+            length_m: 4.0,
+            width_m: 1.6,
             lane,
             cos_h: 1.0,
             active: true,
@@ -311,7 +311,7 @@ mod tests {
         let road = road(3);
         let me = body(100.0, 2, &road);
         let mut drifting = body(130.0, 3, &road);
-        drifting.y = -5.6;
+        drifting.y_m = -5.6;
         let bodies = vec![me, drifting];
         let attentive = observe(&road, &bodies, 0, 0.0, &EXACT);
         assert_eq!(
@@ -338,7 +338,7 @@ mod tests {
         // The threshold itself: with q = 0.5 the point is 0.5 (corner) + 0.5 (centre) with
         // k = 1.15: y = -5.6 + 0.5 · 0.8 · 1.15 = -5.14, short of the boundary.
         assert!(!seen_in_lane(&road, &drifting, 2, 0.5, true));
-        drifting.y = -5.2; // point = -5.2 + 0.46 = -4.74 > -4.95
+        drifting.y_m = -5.2; // point = -5.2 + 0.46 = -4.74 > -4.95
         assert!(seen_in_lane(&road, &drifting, 2, 0.5, true));
     }
 
@@ -346,7 +346,7 @@ mod tests {
     fn a_straddler_is_a_nearer_leader_than_one_centred_further_ahead() {
         let road = road(3);
         let mut cutting_in = body(120.0, 1, &road);
-        cutting_in.y = -1.2; // front-right corner at -1.2 - 0.8·1.3 = -2.24 < -1.65
+        cutting_in.y_m = -1.2; // front-right corner at -1.2 - 0.8·1.3 = -2.24 < -1.65
         let bodies = vec![body(100.0, 2, &road), body(150.0, 2, &road), cutting_in];
         let obs = observe(&road, &bodies, 0, 0.0, &EXACT);
         assert_eq!(id(&obs, LP_SLOT_OWN_LEADER), Some(2));

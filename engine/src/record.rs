@@ -22,9 +22,9 @@
 //! `NAME.partial` and renamed on success: a failed run never leaves a log that looks complete.
 
 use crate::clock::step_to_ns;
-use crate::road::Road;
 use crate::schema as pb;
 use crate::world::World;
+use crate::world::road::Road;
 use foxglove::Encode;
 use foxglove::messages as fg;
 use laneplay_abi::ffi::{LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision, LpObservation};
@@ -83,8 +83,8 @@ pub struct PairRecord {
     pub a: u32,
     pub b: u32,
     pub icol: f64,
-    pub d_col_v: f64,
-    pub d_col_u: f64,
+    pub d_col_v_m: f64,
+    pub d_col_u_m: f64,
     pub contact: bool,
 }
 
@@ -731,14 +731,14 @@ impl Recorder {
             let v = &world.vehicles[vi as usize];
             m.lane = v.lane;
             m.target_lane = v.target_lane();
-            m.x = v.state.x;
-            m.y = v.state.y;
-            m.heading = v.state.heading;
-            m.speed = v.state.v;
-            m.lateral_speed = v.state.v_lat;
-            m.yaw_rate = v.state.r;
-            m.accel = v.state.accel;
-            m.steer = v.state.steer;
+            m.x = v.state.x_m;
+            m.y = v.state.y_m;
+            m.heading = v.state.heading_rad;
+            m.speed = v.state.speed_mps;
+            m.lateral_speed = v.state.lateral_speed_mps;
+            m.yaw_rate = v.state.yaw_rate_radps;
+            m.accel = v.state.accel_mps2;
+            m.steer = v.state.steer_rad;
             let progress = v.lane_change_progress(t);
             m.lane_change_active = progress.is_some();
             m.lane_change_progress = progress.unwrap_or(0.0);
@@ -762,11 +762,11 @@ impl Recorder {
                 let v = &world.vehicles[vi as usize];
                 tf.timestamp = Some(ts);
                 tf.translation = Some(fg::Vector3 {
-                    x: v.state.x,
-                    y: v.state.y,
+                    x: v.state.x_m,
+                    y: v.state.y_m,
                     z: 0.0,
                 });
-                tf.rotation = Some(quaternion_z(v.state.heading));
+                tf.rotation = Some(quaternion_z(v.state.heading_rad));
             }
             let transforms = std::mem::take(&mut self.transforms);
             let r = self.write(self.channels.tf, ns, &transforms);
@@ -861,8 +861,8 @@ impl Recorder {
             m.b.clear();
             m.b.push_str(&self.ids[p.b as usize]);
             m.icol = p.icol;
-            m.d_col_v = p.d_col_v;
-            m.d_col_u = p.d_col_u;
+            m.d_col_v = p.d_col_v_m;
+            m.d_col_u = p.d_col_u_m;
             m.contact = p.contact;
             n += 1;
         }

@@ -12,17 +12,20 @@
 
 use crate::agents::{AgentLog, ReplayAgentsInfo};
 use crate::clock::Clock;
-use crate::collision::{self, EventCounter, PairEvent, Rect};
-use crate::control::{self, Disposition, LaneChange, LateralGains, LeaderGap, LongitudinalGains};
 use crate::metrics::{self, PluginStats, VehicleRow};
 use crate::perception::{self, LaneIndex, PerceptionModel};
+use crate::physics::collision::{self, EventCounter, PairEvent, Rect};
+use crate::physics::control::{self, LateralGains, LeaderGap, LongitudinalGains};
+use crate::physics::dynamics::integrate;
 use crate::plugin::{self, CreateParams, PluginError, PluginInstance};
 use crate::record::{EventRecord, PairRecord, PluginInfo, RecordError, Recorder, RunInfo};
-use crate::road::Road;
 use crate::scenario::{SafeGap, Scenario, SourceSpan, SpeedDist, TrafficSpec};
 use crate::schema::event::Kind;
-use crate::vehicle::{VehicleState, integrate};
-use crate::world::{Driver, PluginDriver, PropPath, ReplayDriver, Vehicle, World};
+use crate::world::driver::{Disposition, LaneChange};
+use crate::world::driver::{Driver, PluginDriver, PropPath, ReplayDriver};
+use crate::world::road::Road;
+use crate::world::vehicle::VehicleState;
+use crate::world::{Vehicle, World};
 use laneplay_abi::ffi::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -438,9 +441,9 @@ impl Simulation {
                     p.params,
                     &self.world.road,
                     first.lane,
-                    first.state.x,
-                    first.state.v,
-                    first.state.v,
+                    first.state.x_m,
+                    first.state.speed_mps,
+                    first.state.speed_mps,
                     p.q,
                     *slot,
                 );
@@ -456,14 +459,14 @@ impl Simulation {
                 let mut v = Vehicle {
                     id: t.id.clone(),
                     label: t.plugin.clone(),
-                    params: crate::vehicle::VehicleParams {
+                    params: crate::world::vehicle::VehicleParams {
                         length_m: t.length_m,
                         width_m: t.width_m,
                         ..Default::default()
                     },
                     state: first.state,
                     disposition: Disposition { q: t.q },
-                    desired_speed_mps: first.state.v,
+                    desired_speed_mps: first.state.speed_mps,
                     lane: first.lane,
                     lane_change: None,
                     driver: Driver::Replay(ReplayDriver {
@@ -557,7 +560,7 @@ impl Simulation {
                 continue;
             }
             let (vx, _) = v.state.world_velocity();
-            v.stats.step(vx, v.state.accel, dt);
+            v.stats.step(vx, v.state.accel_mps2, dt);
             // A logged lane change starts at the decision step before the first state that
             // shows it, and ends at the first state that no longer does (as `apply_decision`
             // and `update_lanes` time them).
@@ -610,7 +613,7 @@ impl Simulation {
         if agents.exit_at_end {
             for (i, v) in self.world.vehicles.iter_mut().enumerate() {
                 let Driver::Plugin(d) = &v.driver else { continue };
-                if !(v.active && v.state.x > length) {
+                if !(v.active && v.state.x_m > length) {
                     continue;
                 }
                 let vi = i as u32;
@@ -705,9 +708,9 @@ impl Simulation {
                 label: "prop".into(),
                 params: spec.params,
                 state: VehicleState {
-                    x: spec.x_m,
-                    y: road.lane_center_y(spec.lane),
-                    v: spec.speed_mps,
+                    x_m: spec.x_m,
+                    y_m: road.lane_center_y(spec.lane),
+                    speed_mps: spec.speed_mps,
                     ..Default::default()
                 },
                 disposition: Disposition { q: 0.0 },
@@ -902,7 +905,7 @@ impl Simulation {
         let length = self.world.road.length_m;
         let step = self.clock.step;
         for (i, v) in self.world.vehicles.iter_mut().enumerate() {
-            if v.active && v.state.x > length {
+            if v.active && v.state.x_m > length {
                 v.active = false;
                 self.world.bodies[i].active = false;
                 self.world.roster_version += 1;
@@ -1155,7 +1158,7 @@ impl Simulation {
             match &mut v.driver {
                 Driver::Plugin(d) => {
                     let y_ref = match &v.lane_change {
-                        Some(lc) => lc.reference(t),
+                        Some(lc) => control::lane_change_reference(lc, t),
                         None => (road.lane_center_y(v.lane), 0.0, 0.0),
                     };
                     let steer =
@@ -1165,19 +1168,19 @@ impl Simulation {
                     } else {
                         let leader = d.leader.and_then(|l| {
                             let b = bodies[l as usize];
-                            let gap = b.x - v.state.x - (b.length + v.params.length_m) / 2.0;
+                            let gap = b.x_m - v.state.x_m - (b.length_m + v.params.length_m) / 2.0;
                             // A leader that fell behind (we passed it) or left the road is no
                             // longer followed.
-                            (b.active && b.x > v.state.x && l as usize != i).then_some(LeaderGap {
+                            (b.active && b.x_m > v.state.x_m && l as usize != i).then_some(LeaderGap {
                                 gap_m: gap,
-                                speed_mps: b.speed_x,
+                                speed_mps: b.speed_x_mps,
                             })
                         });
                         control::longitudinal_accel(
                             &v.params,
                             v.disposition,
                             &self.longitudinal,
-                            v.state.v,
+                            v.state.speed_mps,
                             d.long_value,
                             leader,
                         )
@@ -1197,7 +1200,7 @@ impl Simulation {
                 Driver::Replay(_) => continue,
             }
             let (vx, _) = v.state.world_velocity();
-            v.stats.step(vx, v.state.accel, dt);
+            v.stats.step(vx, v.state.accel_mps2, dt);
         }
     }
 
@@ -1210,7 +1213,7 @@ impl Simulation {
             if !v.active || v.is_replayed() {
                 continue;
             }
-            v.lane = road.lane_at(v.state.y);
+            v.lane = road.lane_at(v.state.y_m);
             if let Some(lc) = v.lane_change
                 && lc.is_complete(t)
             {
@@ -1234,7 +1237,7 @@ impl Simulation {
     fn collide(&mut self) {
         let step = self.clock.step;
         self.xs.clear();
-        self.xs.extend(self.world.bodies.iter().map(|b| b.x));
+        self.xs.extend(self.world.bodies.iter().map(|b| b.x_m));
         self.candidates.clear();
         let candidates = &mut self.candidates;
         collision::sweep_pairs(&self.xs, &mut self.sweep_order, |a, b| candidates.push((a, b)));
@@ -1260,10 +1263,10 @@ impl Simulation {
                 v.peak_icol = v.peak_icol.max(icol);
             }
             if ba.lane == bb.lane {
-                let (f, l) = if ba.x < bb.x { (a, b) } else { (b, a) };
+                let (f, l) = if ba.x_m < bb.x_m { (a, b) } else { (b, a) };
                 let (bf, bl) = (self.world.bodies[f as usize], self.world.bodies[l as usize]);
-                let gap = bl.x - bf.x - (bl.length + bf.length) / 2.0;
-                if let Some(ttc) = metrics::time_to_collision(gap, bf.speed_x, bl.speed_x) {
+                let gap = bl.x_m - bf.x_m - (bl.length_m + bf.length_m) / 2.0;
+                if let Some(ttc) = metrics::time_to_collision(gap, bf.speed_x_mps, bl.speed_x_mps) {
                     self.world.vehicles[f as usize].stats.ttc(ttc);
                 }
             }
@@ -1319,8 +1322,8 @@ impl Simulation {
                 a,
                 b,
                 icol,
-                d_col_v: idx.d_col_v,
-                d_col_u: idx.d_col_u,
+                d_col_v_m: idx.d_col_v_m,
+                d_col_u_m: idx.d_col_u_m,
                 contact,
             });
         }
@@ -1416,7 +1419,7 @@ impl SlotBuilder<'_> {
 fn plugin_vehicle(
     id: String,
     label: String,
-    params: crate::vehicle::VehicleParams,
+    params: crate::world::vehicle::VehicleParams,
     road: &Road,
     lane: u32,
     x_m: f64,
@@ -1430,9 +1433,9 @@ fn plugin_vehicle(
         label,
         params,
         state: VehicleState {
-            x: x_m,
-            y: road.lane_center_y(lane),
-            v: speed_mps,
+            x_m: x_m,
+            y_m: road.lane_center_y(lane),
+            speed_mps: speed_mps,
             ..Default::default()
         },
         disposition: Disposition { q },
@@ -1509,11 +1512,11 @@ fn free_positions(world: &World, gap: &SafeGap, lane: u32, length: f64, speed: f
         .zip(&world.bodies)
         .filter(|(v, _)| v.active && (v.lane == lane || v.target_lane() == lane))
         .map(|(_, b)| {
-            let half = (b.length + length) / 2.0;
+            let half = (b.length_m + length) / 2.0;
             // Behind b the newcomer follows it; ahead of b it leads it.
-            let behind = half + gap.needed(speed, b.speed_x);
-            let ahead = half + gap.needed(b.speed_x, speed);
-            (b.x - behind, b.x + ahead)
+            let behind = half + gap.needed(speed, b.speed_x_mps);
+            let ahead = half + gap.needed(b.speed_x_mps, speed);
+            (b.x_m - behind, b.x_m + ahead)
         })
         .collect();
     forbidden.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -1542,11 +1545,11 @@ fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, sp
         if !v.active || (v.lane != lane && v.target_lane() != lane) {
             return true;
         }
-        let bumper = (b.x - x).abs() - (b.length + length) / 2.0;
-        if b.x >= x {
-            bumper > gap.needed(speed, b.speed_x)
+        let bumper = (b.x_m - x).abs() - (b.length_m + length) / 2.0;
+        if b.x_m >= x {
+            bumper > gap.needed(speed, b.speed_x_mps)
         } else {
-            bumper > gap.needed(b.speed_x, speed)
+            bumper > gap.needed(b.speed_x_mps, speed)
         }
     })
 }
@@ -1564,13 +1567,13 @@ fn fill_own_state(obs: &mut LpObservation, v: &Vehicle, vi: u32, road: &Road, t:
     obs.target_lane = v.target_lane();
     obs.lane_count = road.lanes;
     obs.t_s = t;
-    obs.x_m = s.x;
-    obs.y_m = s.y;
-    obs.heading_rad = s.heading;
-    obs.speed_mps = s.v;
-    obs.lateral_speed_mps = s.v_lat;
-    obs.yaw_rate_radps = s.r;
-    obs.accel_mps2 = s.accel;
+    obs.x_m = s.x_m;
+    obs.y_m = s.y_m;
+    obs.heading_rad = s.heading_rad;
+    obs.speed_mps = s.speed_mps;
+    obs.lateral_speed_mps = s.lateral_speed_mps;
+    obs.yaw_rate_radps = s.yaw_rate_radps;
+    obs.accel_mps2 = s.accel_mps2;
     obs.length_m = v.params.length_m;
     obs.width_m = v.params.width_m;
     obs.disposition_q = v.disposition.q;
@@ -1617,8 +1620,8 @@ fn apply_decision(
             to_lane: to,
             t_start_s: t,
             duration_s: duration,
-            y_from: v.state.y,
-            y_to: road.lane_center_y(to),
+            y_from_m: v.state.y_m,
+            y_to_m: road.lane_center_y(to),
         });
         events.push(vehicle_event(step, Kind::LaneChangeStart, vi, v.lane, to));
         v.stats.lane_changes += 1;
@@ -1714,25 +1717,25 @@ fn advance_prop(
             to_lane: to,
             t_start_s: t,
             duration_s: duration,
-            y_from: state.y,
-            y_to: road.lane_center_y(to),
+            y_from_m: state.y_m,
+            y_to_m: road.lane_center_y(to),
         });
     }
     let t1 = t + dt;
-    state.x += path.speed_mps * dt;
+    state.x_m += path.speed_mps * dt;
     let (y, y_dot) = match lane_change {
         Some(lc) => {
-            let (y, y_dot, _) = lc.reference(t1);
+            let (y, y_dot, _) = control::lane_change_reference(lc, t1);
             (y, y_dot)
         }
         None => (road.lane_center_y(lane), 0.0),
     };
-    state.y = y;
-    state.heading = y_dot.atan2(path.speed_mps.max(1e-6));
-    state.v = path.speed_mps;
-    state.v_lat = 0.0;
-    state.r = 0.0;
-    state.accel = 0.0;
-    state.steer = 0.0;
+    state.y_m = y;
+    state.heading_rad = y_dot.atan2(path.speed_mps.max(1e-6));
+    state.speed_mps = path.speed_mps;
+    state.lateral_speed_mps = 0.0;
+    state.yaw_rate_radps = 0.0;
+    state.accel_mps2 = 0.0;
+    state.steer_rad = 0.0;
     started
 }

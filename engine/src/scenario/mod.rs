@@ -86,7 +86,7 @@ use serde::Deserialize;
 use serde::de::{self, Visitor};
 use toml::Spanned;
 
-use crate::vehicle::VehicleParams;
+use crate::world::vehicle::VehicleParams;
 
 pub mod generated;
 

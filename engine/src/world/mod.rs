@@ -1,54 +1,13 @@
 //! The simulated world at one instant: the road and every vehicle with its driver state. The
 //! step pipeline (`sim`) advances it; perception, collision and the recorder read it.
 
-use crate::control::{Disposition, LaneChange};
-use crate::road::Road;
-use crate::vehicle::{Body, VehicleParams, VehicleState};
+pub mod driver;
+pub mod road;
+pub mod vehicle;
 
-/// How a vehicle is driven.
-#[derive(Debug, Clone)]
-pub enum Driver {
-    /// Driven by a plugin instance (index into the simulation's instances).
-    Plugin(PluginDriver),
-    /// A prop: a set path at a set speed, no plugin.
-    Prop(PropPath),
-    /// A log-replay agent (`run --replay-agents`): its state at every step is the log's.
-    Replay(ReplayDriver),
-}
-
-/// Where a log-replay agent is in its logged track, and the lane-change status the log gives
-/// for the current step (carried over, not re-derived, so the new log shows what the old one
-/// did).
-#[derive(Debug, Clone)]
-pub struct ReplayDriver {
-    /// Index of its track in the simulation's agent log.
-    pub track: usize,
-    pub target_lane: u32,
-    /// Progress 0..1 of a logged lane change under way.
-    pub lane_change_progress: Option<f64>,
-    /// The lane that lane change started from (for its end event).
-    pub lane_change_from: u32,
-}
-
-/// The standing command of a plugin-driven vehicle between decision ticks.
-#[derive(Debug, Clone)]
-pub struct PluginDriver {
-    pub instance: usize,
-    pub target_lane: u32,
-    pub long_mode: u32,
-    pub long_value: f64,
-    pub lane_change_duration_s: f64,
-    /// The leader the PD headway loop follows in LP_LONG_SPEED mode (vehicle index).
-    pub leader: Option<u32>,
-}
-
-/// A prop's schedule of lane changes; its speed is constant.
-#[derive(Debug, Clone)]
-pub struct PropPath {
-    pub speed_mps: f64,
-    pub lane_changes: Vec<(f64, u32, f64)>,
-    pub next: usize,
-}
+use driver::{Disposition, Driver, LaneChange};
+use road::Road;
+use vehicle::{Body, VehicleParams, VehicleState};
 
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -106,15 +65,15 @@ impl Vehicle {
 
     pub fn body(&self) -> Body {
         let (vx, _) = self.state.world_velocity();
-        let (sin_h, cos_h) = self.state.heading.sin_cos();
+        let (sin_h, cos_h) = self.state.heading_rad.sin_cos();
         Body {
-            x: self.state.x,
-            y: self.state.y,
-            heading: self.state.heading,
-            speed_x: vx,
-            accel: self.state.accel,
-            length: self.params.length_m,
-            width: self.params.width_m,
+            x_m: self.state.x_m,
+            y_m: self.state.y_m,
+            heading_rad: self.state.heading_rad,
+            speed_x_mps: vx,
+            accel_mps2: self.state.accel_mps2,
+            length_m: self.params.length_m,
+            width_m: self.params.width_m,
             lane: self.lane,
             sin_h,
             cos_h,

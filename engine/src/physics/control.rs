@@ -12,74 +12,24 @@
 //!   acceleration itself, so a D term would be an algebraic loop).
 //! - longitudinal headway loop: k_p = 0.1 1/s², k_d = 0.7 1/s (ω_n = 0.32 rad/s, ζ = 1.1).
 
-use crate::vehicle::{VehicleParams, VehicleState};
+use crate::world::driver::{Disposition, LaneChange};
+use crate::world::vehicle::{VehicleParams, VehicleState};
 
 const G: f64 = 9.81;
 
-/// Disposition-dependent limits and times of MODEL.md. q ∈ [0, 1], 0 cautious, 1 aggressive.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Disposition {
-    pub q: f64,
-}
-
-impl Disposition {
-    /// T_lc(q) = 6 - 3q s, the duration of a lane change.
-    pub fn lane_change_time_s(&self) -> f64 {
-        6.0 - 3.0 * self.q
+/// The quintic lateral reference (y, ẏ, ÿ) of lane change `lc` at time `t_s`: zero lateral
+/// speed and acceleration at both ends.
+pub fn lane_change_reference(lc: &LaneChange, t_s: f64) -> (f64, f64, f64) {
+    let tau = lc.progress(t_s);
+    let d = lc.y_to_m - lc.y_from_m;
+    let big_t = lc.duration_s;
+    let s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
+    let ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / big_t;
+    let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / (big_t * big_t);
+    if tau >= 1.0 {
+        return (lc.y_to_m, 0.0, 0.0);
     }
-    /// a_yl(q) = 0.2 + 0.3q, lateral acceleration limit in g (eq. 5).
-    pub fn lateral_accel_limit_g(&self) -> f64 {
-        0.2 + 0.3 * self.q
-    }
-    /// g_l(q) = 1 + 2q m/s², the driver's acceleration limit (eq. 3).
-    pub fn accel_limit_mps2(&self) -> f64 {
-        1.0 + 2.0 * self.q
-    }
-    /// b_l(q) = 3 + 3q m/s², the driver's braking limit (eq. 3).
-    pub fn brake_limit_mps2(&self) -> f64 {
-        3.0 + 3.0 * self.q
-    }
-    /// T_h(q) = 2.2 - 1.6q s, the headway time of d_ref (eq. 3).
-    pub fn headway_time_s(&self) -> f64 {
-        2.2 - 1.6 * self.q
-    }
-}
-
-/// A lane change in progress: a quintic lateral reference (zero lateral speed and acceleration
-/// at both ends).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LaneChange {
-    pub from_lane: u32,
-    pub to_lane: u32,
-    pub t_start_s: f64,
-    pub duration_s: f64,
-    pub y_from: f64,
-    pub y_to: f64,
-}
-
-impl LaneChange {
-    /// Progress in [0, 1].
-    pub fn progress(&self, t_s: f64) -> f64 {
-        ((t_s - self.t_start_s) / self.duration_s).clamp(0.0, 1.0)
-    }
-
-    pub fn is_complete(&self, t_s: f64) -> bool {
-        t_s >= self.t_start_s + self.duration_s - 1e-9
-    }
-
-    /// Reference (y, ẏ, ÿ) at time t.
-    pub fn reference(&self, t_s: f64) -> (f64, f64, f64) {
-        let tau = self.progress(t_s);
-        let d = self.y_to - self.y_from;
-        let big_t = self.duration_s;
-        let s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
-        let ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / big_t;
-        let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / (big_t * big_t);
-        if tau >= 1.0 {
-            return (self.y_to, 0.0, 0.0);
-        }
-        (self.y_from + d * s, d * ds, d * dds)
-    }
+    (lc.y_from_m + d * s, d * ds, d * dds)
 }
 
 /// Lateral controller gains (see the module doc).
@@ -120,13 +70,13 @@ pub fn lateral_steer(
     y_ref: (f64, f64, f64),
 ) -> f64 {
     let (_, y_dot) = s.world_velocity();
-    let v = s.v.max(1.0);
-    let e = y_ref.0 - s.y;
+    let v = s.speed_mps.max(1.0);
+    let e = y_ref.0 - s.y_m;
     let e_dot = y_ref.1 - y_dot;
     let demand = y_ref.2 + gains.omega * gains.omega * e + 2.0 * gains.zeta * gains.omega * e_dot;
     let k = p.understeer_rad_per_mps2();
     let delta = demand * (p.wheelbase_m() + k * v * v) / (v * v);
-    let limit = steering_limit_rad(p, d, s.v);
+    let limit = steering_limit_rad(p, d, s.speed_mps);
     delta.clamp(-limit, limit)
 }
 
@@ -198,7 +148,7 @@ pub fn physical_accel(p: &VehicleParams, a: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vehicle::integrate;
+    use crate::physics::dynamics::integrate;
 
     #[test]
     fn quintic_reference_is_smooth_at_both_ends() {
@@ -207,13 +157,13 @@ mod tests {
             to_lane: 3,
             t_start_s: 1.0,
             duration_s: 4.5,
-            y_from: -3.3,
-            y_to: -6.6,
+            y_from_m: -3.3,
+            y_to_m: -6.6,
         };
-        assert_eq!(lc.reference(1.0), (-3.3, 0.0, 0.0));
-        let (y, dy, ddy) = lc.reference(5.5);
+        assert_eq!(lane_change_reference(&lc, 1.0), (-3.3, 0.0, 0.0));
+        let (y, dy, ddy) = lane_change_reference(&lc, 5.5);
         assert_eq!((y, dy, ddy), (-6.6, 0.0, 0.0));
-        let (ym, _, ddym) = lc.reference(3.25);
+        let (ym, _, ddym) = lane_change_reference(&lc, 3.25);
         assert!((ym + 4.95).abs() < 1e-12);
         assert!(ddym.abs() < 1e-12);
     }
@@ -227,7 +177,7 @@ mod tests {
             let d = Disposition { q };
             let gains = LateralGains::default();
             let mut s = VehicleState {
-                v,
+                speed_mps: v,
                 ..Default::default()
             };
             let target = -3.3;
@@ -235,11 +185,11 @@ mod tests {
             for _ in 0..3000 {
                 let delta = lateral_steer(&p, d, &gains, &s, (target, 0.0, 0.0));
                 integrate(&p, &mut s, 0.0, delta, 0.01);
-                min_y = min_y.min(s.y);
+                min_y = min_y.min(s.y_m);
             }
             let overshoot = (target - min_y) / target.abs();
             assert!(overshoot < 0.02, "v {v}: overshoot {:.2} %", overshoot * 100.0);
-            assert!((s.y - target).abs() < 0.01, "v {v}: settled at {}", s.y);
+            assert!((s.y_m - target).abs() < 0.01, "v {v}: settled at {}", s.y_m);
         }
     }
 
@@ -252,24 +202,24 @@ mod tests {
             to_lane: 3,
             t_start_s: 0.0,
             duration_s: d.lane_change_time_s(),
-            y_from: -3.3,
-            y_to: -6.6,
+            y_from_m: -3.3,
+            y_to_m: -6.6,
         };
         let mut s = VehicleState {
-            y: -3.3,
-            v: 27.78,
+            y_m: -3.3,
+            speed_mps: 27.78,
             ..Default::default()
         };
         let mut worst: f64 = 0.0;
         for k in 0..800 {
             let t = k as f64 * 0.01;
-            let r = lc.reference(t);
-            worst = worst.max((r.0 - s.y).abs());
+            let r = lane_change_reference(&lc, t);
+            worst = worst.max((r.0 - s.y_m).abs());
             let delta = lateral_steer(&p, d, &LateralGains::default(), &s, r);
             integrate(&p, &mut s, 0.0, delta, 0.01);
         }
         assert!(worst < 0.05, "tracking error {worst} m");
-        assert!((s.y + 6.6).abs() < 0.01);
+        assert!((s.y_m + 6.6).abs() < 0.01);
     }
 
     /// Speed step 25 -> 30 m/s on a free road: monotone approach (no overshoot beyond 2 %),

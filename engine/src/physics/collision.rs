@@ -27,47 +27,47 @@ pub const REARM_ICOL: f64 = NEAR_CRASH_ICOL - 0.05;
 /// no trigonometry), full length (along heading) and width.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rect {
-    pub x: f64,
-    pub y: f64,
-    pub heading: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
     sin_h: f64,
     cos_h: f64,
-    pub length: f64,
-    pub width: f64,
+    pub length_m: f64,
+    pub width_m: f64,
 }
 
 impl Rect {
-    pub fn new(x: f64, y: f64, heading: f64, length: f64, width: f64) -> Rect {
-        let (sin_h, cos_h) = heading.sin_cos();
+    pub fn new(x_m: f64, y_m: f64, heading_rad: f64, length_m: f64, width_m: f64) -> Rect {
+        let (sin_h, cos_h) = heading_rad.sin_cos();
         Rect {
-            x,
-            y,
-            heading,
+            x_m,
+            y_m,
+            heading_rad,
             sin_h,
             cos_h,
-            length,
-            width,
+            length_m,
+            width_m,
         }
     }
 
     /// The rectangle of a body, reusing the sine and cosine computed with it.
-    pub fn of(b: &crate::vehicle::Body) -> Rect {
+    pub fn of(b: &crate::world::vehicle::Body) -> Rect {
         Rect {
-            x: b.x,
-            y: b.y,
-            heading: b.heading,
+            x_m: b.x_m,
+            y_m: b.y_m,
+            heading_rad: b.heading_rad,
             sin_h: b.sin_h,
             cos_h: b.cos_h,
-            length: b.length,
-            width: b.width,
+            length_m: b.length_m,
+            width_m: b.width_m,
         }
     }
 
     /// Scale both sides about the centre (the perception model's magnified rectangle, Fig. 4).
     pub fn scaled(&self, k: f64) -> Rect {
         Rect {
-            length: self.length * k,
-            width: self.width * k,
+            length_m: self.length_m * k,
+            width_m: self.width_m * k,
             ..*self
         }
     }
@@ -77,8 +77,9 @@ impl Rect {
         let (s, c) = (self.sin_h, self.cos_h);
         let along = Vector2::new(c, s);
         let across = Vector2::new(-s, c);
-        let origin = Vector2::new(self.x, self.y) - along * (self.length / 2.0) - across * (self.width / 2.0);
-        (origin, along * self.length, across * self.width)
+        let origin =
+            Vector2::new(self.x_m, self.y_m) - along * (self.length_m / 2.0) - across * (self.width_m / 2.0);
+        (origin, along * self.length_m, across * self.width_m)
     }
 
     pub fn corners(&self) -> [Vector2<f64>; 4] {
@@ -91,7 +92,7 @@ impl Rect {
 fn axis_gap_norm(a: &Rect, b_corners: &[Vector2<f64>; 4]) -> f64 {
     let (o, e1, e2) = a.corner_and_edges();
     let mut sum = 0.0;
-    for (edge, len) in [(e1, a.length), (e2, a.width)] {
+    for (edge, len) in [(e1, a.length_m), (e2, a.width_m)] {
         let unit = edge / len;
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for c in b_corners {
@@ -109,8 +110,8 @@ fn axis_gap_norm(a: &Rect, b_corners: &[Vector2<f64>; 4]) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairIndex {
     pub icol: f64,
-    pub d_col_v: f64,
-    pub d_col_u: f64,
+    pub d_col_v_m: f64,
+    pub d_col_u_m: f64,
 }
 
 /// I_col of two rectangles (eq. 8); symmetric in A and B.
@@ -120,17 +121,17 @@ pub fn collision_index(a: &Rect, b: &Rect) -> PairIndex {
     let icol = (-((d_col_v * d_col_v + d_col_u * d_col_u) / 2.0).sqrt()).exp();
     PairIndex {
         icol,
-        d_col_v,
-        d_col_u,
+        d_col_v_m: d_col_v,
+        d_col_u_m: d_col_u,
     }
 }
 
 /// Exact intersection of two rectangles (parry2d), touching counts.
 pub fn intersects(a: &Rect, b: &Rect) -> bool {
-    let shape_a = Cuboid::new(Vector2::new(a.length / 2.0, a.width / 2.0));
-    let shape_b = Cuboid::new(Vector2::new(b.length / 2.0, b.width / 2.0));
-    let iso_a = Isometry2::new(Vector2::new(a.x, a.y), a.heading);
-    let iso_b = Isometry2::new(Vector2::new(b.x, b.y), b.heading);
+    let shape_a = Cuboid::new(Vector2::new(a.length_m / 2.0, a.width_m / 2.0));
+    let shape_b = Cuboid::new(Vector2::new(b.length_m / 2.0, b.width_m / 2.0));
+    let iso_a = Isometry2::new(Vector2::new(a.x_m, a.y_m), a.heading_rad);
+    let iso_b = Isometry2::new(Vector2::new(b.x_m, b.y_m), b.heading_rad);
     query::intersection_test(&iso_a, &shape_a, &iso_b, &shape_b).unwrap_or(false)
 }
 
@@ -240,7 +241,7 @@ mod tests {
             let a = car(0.0, 0.0, 0.0);
             let b = car(4.5 + g, 0.0, 0.0);
             let i = collision_index(&a, &b);
-            assert!((i.d_col_v - g).abs() < 1e-9 && (i.d_col_u - g).abs() < 1e-9);
+            assert!((i.d_col_v_m - g).abs() < 1e-9 && (i.d_col_u_m - g).abs() < 1e-9);
             assert!((i.icol - (-g).exp()).abs() < 1e-12);
             assert!(!intersects(&a, &b));
         }
