@@ -4,7 +4,7 @@
 //! collision counts; a traffic vehicle can be the ego; `replay` of such a log finds its agents;
 //! every bad input gets one clear error.
 
-use laneplay::schema as pb;
+use laneplay::log::schema as pb;
 use laneplay_tests::*;
 use prost::Message as _;
 use std::path::Path;

@@ -12,7 +12,7 @@
 //! lanes (the fast V2 keeps chasing the larger headway between props at 100 km/h); the tests
 //! check the paper's pattern on each vehicle's first change and README reports the rest.
 
-use laneplay::schema as pb;
+use laneplay::log::schema as pb;
 use laneplay_tests::*;
 use prost::Message;
 use serde_json::Value;

@@ -112,7 +112,11 @@ fn write_other_log(path: &Path) {
     let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut w = mcap::WriteOptions::new().create(file).unwrap();
     let schema = w
-        .add_schema("laneplay.Event", "protobuf", laneplay::schema::DESCRIPTOR_SET)
+        .add_schema(
+            "laneplay.Event",
+            "protobuf",
+            laneplay::log::schema::DESCRIPTOR_SET,
+        )
         .unwrap();
     let channel = w
         .add_channel(schema, "/laneplay/events", "protobuf", &Default::default())

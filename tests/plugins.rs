@@ -1,7 +1,7 @@
 //! A plugin written in plain C and a Rust plugin drive on the same road in one run, and
 //! `laneplay plugins` lists them.
 
-use laneplay::schema as pb;
+use laneplay::log::schema as pb;
 use laneplay_tests::*;
 use prost::Message;
 

@@ -288,10 +288,13 @@ fn a_log_from_an_incompatible_engine_version_is_refused_with_both_versions() {
     // A patch release of the same series replays, with a notice.
     let patch = format!("{major}.{minor}.999");
     assert!(
-        laneplay::replay::compatibility(Some(&patch), Some("2"))
+        laneplay::log::format::compatibility(Some(&patch), Some("2"))
             .unwrap()
             .is_some_and(|n| n.contains(&patch)),
         "a patch release is compatible, with a notice"
     );
-    assert_eq!(laneplay::replay::compatibility(Some(OURS), Some("2")), Ok(None));
+    assert_eq!(
+        laneplay::log::format::compatibility(Some(OURS), Some("2")),
+        Ok(None)
+    );
 }

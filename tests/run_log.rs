@@ -2,7 +2,7 @@
 //! channel has a schema, every message decodes with that schema's type, the counts match the
 //! file's statistics, and the metadata and attachment let the run be reproduced.
 
-use laneplay::schema as pb;
+use laneplay::log::schema as pb;
 use laneplay_tests::*;
 use prost::Message;
 use std::collections::BTreeMap;

@@ -1,7 +1,7 @@
 //! Traffic runs (`[traffic]`): the density is held by inflow and outflow, vehicles enter with a
 //! safe gap, a run ends when one group has passed, and the spawner is seeded.
 
-use laneplay::schema as pb;
+use laneplay::log::schema as pb;
 use laneplay_tests::*;
 use prost::Message;
 use serde_json::Value;

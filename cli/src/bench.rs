@@ -4,32 +4,64 @@
 //! per second, log MB per second, replay speed as a ratio to the run) for README, and asserts
 //! nothing.
 
-use laneplay::record::{RecordOptions, Recorder};
-use laneplay::scenario::Scenario;
-use laneplay::sim::{SimError, SimOptions, Simulation};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 use std::time::Instant;
 
+use clap::Args;
+
+use crate::args::Outcome;
+use laneplay::log::write::{self, RecordOptions};
+use laneplay::scenario::{Scenario, generated};
+use laneplay::sim::{SimError, SimOptions, Simulation};
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Vehicle counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [10usize, 100, 1000, 10000])]
+    sizes: Vec<usize>,
+    /// Simulated seconds per run.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Folder for the temporary logs (default: the system temp folder).
+    #[arg(long)]
+    dir: Option<PathBuf>,
+    /// The plugin that drives every vehicle (a bundled name or a path).
+    #[arg(long, default_value = "idm")]
+    plugin: String,
+}
+
+pub fn execute(args: BenchArgs) -> Outcome {
+    let dir = args.dir.unwrap_or_else(std::env::temp_dir);
+    let mut rows = Vec::new();
+    for n in args.sizes {
+        eprintln!("bench: {n} {} vehicles, {} s ...", args.plugin, args.seconds);
+        rows.push(run_size(n, args.seconds, &args.plugin, &dir)?);
+    }
+    print!("{}", render(&rows));
+    Ok(ExitCode::SUCCESS)
+}
+
 #[derive(Debug, Clone)]
-pub struct BenchRow {
-    pub vehicles: usize,
-    pub steps: u64,
-    pub off_vsps: f64,
-    pub on_vsps: f64,
-    pub log_mb: f64,
-    pub log_mb_per_s: f64,
+struct BenchRow {
+    vehicles: usize,
+    steps: u64,
+    off_vsps: f64,
+    on_vsps: f64,
+    log_mb: f64,
+    log_mb_per_s: f64,
     /// Vehicle-steps per second of `laneplay replay` of the logged run (read the log, load the
     /// plugins, re-run, compare).
-    pub replay_vsps: f64,
+    replay_vsps: f64,
     /// Wall time of the logged run (plugin loading included) over that of its replay: above 1,
     /// replay is the faster.
-    pub replay_speedup: f64,
+    replay_speedup: f64,
 }
 
 /// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
-pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow, String> {
-    let text = laneplay::scenario::generated::highway_with(n, seconds, plugin);
+fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow, String> {
+    let text = generated::highway_with(n, seconds, plugin);
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
     let opts = SimOptions::default();
     let e = |e: SimError| e.to_string();
@@ -41,17 +73,7 @@ pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<Benc
     let loading = Instant::now();
     let sim = Simulation::new(&scenario, &opts).map_err(e)?;
     let started = Instant::now();
-    let rec = Recorder::create(
-        &path,
-        &sim.run_info,
-        RecordOptions {
-            viewer_every: scenario.record.viewer_every,
-            icol_threshold: scenario.record.icol_log_threshold,
-        },
-        sim.world(),
-    )
-    .map_err(|e| e.to_string())?;
-    let on = sim.run(Some(rec)).map_err(e)?;
+    let on = write::run(sim, RecordOptions::of(&scenario), Some(&path)).map_err(e)?;
     let wall = started.elapsed().as_secs_f64();
     // What `laneplay run` costs, loading the plugins included, as replay's time includes them.
     let run_wall = loading.elapsed().as_secs_f64();
@@ -80,7 +102,7 @@ pub fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<Benc
     })
 }
 
-pub fn render(rows: &[BenchRow]) -> String {
+fn render(rows: &[BenchRow]) -> String {
     let mut s = String::from(
         "vehicles  steps  logging off (veh-steps/s)  logging on (veh-steps/s)  on/off  log MB  log MB/s  replay (veh-steps/s)  run/replay time\n",
     );

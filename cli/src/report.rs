@@ -6,14 +6,49 @@
 //!
 //! A claim "holds" here when our estimate goes the paper's way; where the 95 % bootstrap
 //! intervals of the two sides overlap the difference is marked "not significant", because
-//! MODEL.md warns that at small run counts the ordering of populations is noise.
+//! at small run counts the ordering of populations is noise (docs/model.md, "Props and traffic
+//! runs").
 
-use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Args;
+use serde_json::Value;
+
+use crate::args::Outcome;
+
+#[derive(Args)]
+pub struct ReportArgs {
+    /// Output folder of `sweep scenarios/paper/montecarlo.toml`.
+    #[arg(long)]
+    montecarlo: PathBuf,
+    /// Output folder of `sweep scenarios/paper/traffic-density6.toml`.
+    #[arg(long)]
+    traffic6: PathBuf,
+    /// Output folder of `sweep scenarios/paper/traffic-density8.toml`.
+    #[arg(long)]
+    traffic8: PathBuf,
+    /// The document to write.
+    #[arg(short, long, default_value = "docs/reproduction.md")]
+    out: PathBuf,
+}
+
+pub fn execute(args: ReportArgs) -> Outcome {
+    write(
+        &args.montecarlo,
+        &args.traffic6,
+        &args.traffic8,
+        &args.out,
+        "bash scripts/reproduce.sh",
+    )
+    .map_err(|e| e.to_string())?;
+    println!("wrote {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}
 
 /// NHTSA 100-Car study (DOT HS 810 593): 82 crashes and 761 near crashes over about 2 million
-/// vehicle miles (reference/model-parameters.md §2).
+/// vehicle miles (docs/model.md, "Metrics").
 pub const NHTSA_CRASHES_PER_MVMT: f64 = 41.0;
 pub const NHTSA_NEAR_CRASHES_PER_MVMT: f64 = 380.5;
 

@@ -1,35 +1,41 @@
 //! laneplay: a co-simulation engine for driver-decision models on multi-lane highways.
 //!
-//! The engine owns time (`clock`), the road (`road`), vehicle physics (`vehicle`), the driver's
-//! manipulation (`control`), what each driver sees (`perception`) and the collision core
-//! (`collision`). Decision models are plugins behind a stable C ABI (`plugin`, and the
-//! `laneplay-abi` crate); every step is logged to MCAP (`record`). `sim` is the step pipeline
-//! that ties them together, reading a `scenario`; `replay` re-runs and compares logs, and
-//! `agents` turns a log into log-replay agents.
+//! The engine owns time (`clock`), the world (`world`: road, vehicles, drivers), the physics a
+//! decision goes through (`physics`: control, dynamics, collision), what each driver sees
+//! (`perception`) and the run's figures (`metrics`). Decision models are plugins behind a stable
+//! C ABI (`plugin`, and the `laneplay-abi` crate). `sim` is the step pipeline that ties them
+//! together, built from a `scenario`; it shows each step to an observer and knows nothing of
+//! logs. `log` is the MCAP log as a layer above it (format, writer, the one reader, diff,
+//! tracks for log-replay agents), and `replay` re-runs a log and compares. ARCHITECTURE.md has
+//! the layers and the rule that a module uses only the layers below it.
 //!
-//! Use it through the `laneplay` binary (`laneplay run scenarios/demo.toml -o run.mcap`) or as a
-//! library:
+//! The `laneplay` command line (the `laneplay-cli` crate) is one user of this library; a run
+//! from code:
 //!
 //! ```no_run
-//! let scenario = laneplay::scenario::Scenario::from_file("scenarios/demo.toml".as_ref()).unwrap();
-//! let sim = laneplay::sim::Simulation::new(&scenario, &Default::default()).unwrap();
-//! let summary = sim.run(None).unwrap();
+//! use laneplay::log::write::{self, RecordOptions};
+//! use laneplay::scenario::Scenario;
+//! use laneplay::sim::Simulation;
+//!
+//! let scenario = Scenario::from_file("scenarios/demo.toml".as_ref()).unwrap();
+//! let sim = Simulation::new(&scenario, &Default::default()).unwrap();
+//! let summary = write::run(sim, RecordOptions::of(&scenario), Some("demo.mcap".as_ref())).unwrap();
 //! println!("{} crashes", summary.crashes);
 //! ```
 
-pub mod agents;
 pub mod clock;
-pub mod inspect;
+pub mod log;
 pub mod metrics;
 pub mod perception;
 pub mod physics;
 pub mod plugin;
-pub mod record;
 pub mod replay;
 pub mod scenario;
-pub mod schema;
 pub mod sim;
 pub mod world;
 
-/// The bundled default scenario: the paper's unit-test layout with IDM drivers.
+/// The bundled default scenario: the paper's unit-test layout with mixed drivers.
 pub const DEMO_SCENARIO: &str = include_str!("../../scenarios/demo.toml");
+
+/// This engine's version (what a log records as `engine_version`).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

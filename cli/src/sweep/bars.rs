@@ -11,7 +11,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::aggregate::Population;
-use crate::plot::{FONT, GlyphText, colour, encode_png, register_font};
+use crate::plot::canvas::{FONT, GlyphText, colour, encode_png, font, register_font};
 use crate::report::{NHTSA_CRASHES_PER_MVMT, NHTSA_NEAR_CRASHES_PER_MVMT};
 
 const WIDTH: u32 = 1500;
@@ -22,9 +22,8 @@ const LINE_H: i32 = 17;
 
 /// PNG and SVG bytes of the figure.
 pub(crate) fn render(title: &str, pops: &[Population]) -> Result<(Vec<u8>, Vec<u8>), String> {
-    register_font().map_err(|e| e.to_string())?;
-    let font = ab_glyph::FontRef::try_from_slice(ttf_noto_sans::REGULAR)
-        .map_err(|_| "the embedded Noto Sans font did not load".to_string())?;
+    register_font()?;
+    let font = font()?;
     let err = |e: String| format!("cannot draw populations.png: {e}");
     let mut rgb = vec![0u8; WIDTH as usize * HEIGHT as usize * 3];
     {

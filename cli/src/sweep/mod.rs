@@ -27,12 +27,68 @@ mod spec;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
+use clap::Args;
 use serde::{Deserialize, Serialize};
 
+use crate::args::Outcome;
 use laneplay::scenario::ScenarioError;
 pub use run::Shard;
 use spec::{SweepMeta, SweepSpec};
+
+#[derive(Args)]
+pub struct SweepArgs {
+    /// Sweep file (TOML; see README, "Bulk runs").
+    sweep: PathBuf,
+    /// Runs per case (overrides the file's `runs`).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    runs: Option<u64>,
+    /// Worker threads. Default: the machine's cores.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    jobs: Option<u64>,
+    /// Output folder. Default: sweep-<name> (sweep-<name>-<K>of<N> with --shard).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also write every run's log to <out>/logs/<case>-<run>.mcap.
+    #[arg(long)]
+    keep_logs: bool,
+    /// Run only shard K of N (runs whose index i over (case, run) has i % N == K - 1);
+    /// join the shards with `laneplay merge`.
+    #[arg(long, value_name = "K/N", value_parser = |s: &str| s.parse::<Shard>())]
+    shard: Option<Shard>,
+}
+
+#[derive(Args)]
+pub struct MergeArgs {
+    /// Shard output folders (each has a shard.json).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// `laneplay sweep`: run it, print the tables and where the files went.
+pub fn execute_sweep(args: SweepArgs) -> Outcome {
+    let options = SweepOptions {
+        runs: args.runs,
+        jobs: args.jobs.map(|j| j as usize),
+        out: args.out,
+        keep_logs: args.keep_logs,
+        shard: args.shard,
+    };
+    let report = sweep(&args.sweep, &options).map_err(|e| e.to_string())?;
+    print!("{report}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `laneplay merge`: join the shards, print the tables.
+pub fn execute_merge(args: MergeArgs) -> Outcome {
+    let report = merge(&args.dirs, &args.out).map_err(|e| e.to_string())?;
+    print!("{report}");
+    Ok(ExitCode::SUCCESS)
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
@@ -148,7 +204,7 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<SweepReport, SweepEr
                 sweep: spec.meta.name.clone(),
                 sweep_sha256: spec.sha256.clone(),
                 inputs_sha256: spec.inputs_sha256.clone(),
-                engine_version: env!("CARGO_PKG_VERSION").into(),
+                engine_version: laneplay::VERSION.into(),
                 shard: s.k,
                 shards: s.n,
                 total_runs: spec.cases.len() as u64 * spec.meta.runs_per_case,

@@ -1,7 +1,7 @@
 //! The sweep's `[plot]`: one scatter of a summary value against a run column, a colour per
 //! case with its fitted trend line, and a legend naming each case with its fit, as the paper's
 //! Figure 11 draws peak I_col against initial separation. Drawn with the same fonts and PNG
-//! path as `laneplay plot` (crate::plot), so text renders identically on a machine without
+//! path as `laneplay plot` (crate::plot::canvas), so text renders identically on a machine without
 //! system fonts and the bytes depend only on the points.
 
 use plotters::coord::Shift;
@@ -9,16 +9,15 @@ use plotters::prelude::*;
 
 use super::aggregate::{CasePoints, Fit};
 use super::spec::{PlotSpec, Trend};
-use crate::plot::{FONT, GlyphText, colour, encode_png, register_font};
+use crate::plot::canvas::{FONT, GlyphText, colour, encode_png, font, register_font};
 
 const WIDTH: u32 = 1100;
 const HEIGHT: u32 = 900;
 
 /// PNG and SVG bytes of the figure.
 pub(crate) fn render(spec: &PlotSpec, cases: &[CasePoints]) -> Result<(Vec<u8>, Vec<u8>), String> {
-    register_font().map_err(|e| e.to_string())?;
-    let font = ab_glyph::FontRef::try_from_slice(ttf_noto_sans::REGULAR)
-        .map_err(|_| "the embedded Noto Sans font did not load".to_string())?;
+    register_font()?;
+    let font = font()?;
     let mut rgb = vec![0u8; WIDTH as usize * HEIGHT as usize * 3];
     {
         let bitmap = BitMapBackend::with_buffer(&mut rgb, (WIDTH, HEIGHT));

@@ -19,7 +19,7 @@ use serde_json::Value as Json;
 
 use super::SweepError;
 use super::spec::{Override, SweepSpec};
-use laneplay::record::{RecordOptions, Recorder};
+use laneplay::log::write::{self, RecordOptions};
 use laneplay::sim::{SimOptions, Simulation, Summary, derive_seed};
 
 /// `--shard K/N`: run the runs whose global index i has i % N == K - 1.
@@ -183,22 +183,9 @@ fn one(spec: &SweepSpec, p: Planned, logs: Option<&Path>) -> Result<String, Swee
         ..Default::default()
     };
     let sim = Simulation::new(&scenario, &options).map_err(|e| failed(e.to_string()))?;
-    let recorder = match logs {
-        None => None,
-        Some(dir) => Some(
-            Recorder::create(
-                &dir.join(format!("{}-{}.mcap", case.name, p.run)),
-                &sim.run_info,
-                RecordOptions {
-                    viewer_every: scenario.record.viewer_every,
-                    icol_threshold: scenario.record.icol_log_threshold,
-                },
-                sim.world(),
-            )
-            .map_err(|e| failed(e.to_string()))?,
-        ),
-    };
-    let summary = sim.run(recorder).map_err(|e| failed(e.to_string()))?;
+    let log = logs.map(|dir| dir.join(format!("{}-{}.mcap", case.name, p.run)));
+    let summary =
+        write::run(sim, RecordOptions::of(&scenario), log.as_deref()).map_err(|e| failed(e.to_string()))?;
     let vary = spec
         .vary
         .iter()

@@ -1,5 +1,7 @@
 //! The simulated world at one instant: the road and every vehicle with its driver state. The
-//! step pipeline (`sim`) advances it; perception, collision and the recorder read it.
+//! step pipeline (`sim`) advances it; perception, collision and the log read it. The world is
+//! plain data: `road` (lanes and geometry), `vehicle` (parameters, state, the body others see),
+//! `driver` (disposition, the driver kinds, the lane change under way).
 
 pub mod driver;
 pub mod road;
@@ -8,6 +10,10 @@ pub mod vehicle;
 use driver::{Disposition, Driver, LaneChange};
 use road::Road;
 use vehicle::{Body, VehicleParams, VehicleState};
+
+/// The label of a prop (a vehicle on a set path, no plugin): the viewer colours by it and the
+/// log names it as the vehicle's plugin.
+pub const PROP_LABEL: &str = "prop";
 
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -50,7 +56,7 @@ impl Vehicle {
 
     /// A prop of this run, or a replayed agent that was a prop in its log.
     pub fn is_prop(&self) -> bool {
-        matches!(self.driver, Driver::Prop(_)) || self.label == "prop"
+        matches!(self.driver, Driver::Prop(_)) || self.label == PROP_LABEL
     }
 
     /// Driven by a plugin in this run: what the league, vehicle miles and the cumulative

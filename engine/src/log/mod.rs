@@ -1,0 +1,17 @@
+//! The log as a layer: everything that knows the log is MCAP lives here, and the simulation
+//! knows nothing of it. `format` names every topic, schema and metadata key once; `schema` is
+//! the generated protobuf; `viewer` and `write` turn what a run shows into messages and a file;
+//! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on.
+//! docs/log-format.md describes the same for people.
+
+pub mod diff;
+mod flat;
+pub mod format;
+pub mod inspect;
+pub mod read;
+pub mod schema;
+pub mod tracks;
+mod viewer;
+pub mod write;
+
+pub use read::LogError;

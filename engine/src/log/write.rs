@@ -1,0 +1,807 @@
+//! Writing a run's log: [`Recorder`] encodes what the simulation shows it (it is an
+//! [`Observer`]) as the messages of every topic (`log::format`), and hands them to a
+//! [`MessageSink`]: an MCAP file ([`McapFile`]: zstd chunks, chunk and message indexes, summary,
+//! statistics, so viewers seek instantly and `laneplay replay` needs nothing else), or replay's
+//! comparison with a recorded log, which keeps nothing.
+//!
+//! Log time is simulation time (ns); nothing from the wall clock enters the file, and zstd runs
+//! with a fixed worker count, so the same run gives the same bytes. The file is written as
+//! `NAME.partial` and renamed on success: a failed run never leaves a log that looks complete.
+//! Messages are built once and updated in place every step, so recording a step allocates
+//! nothing per vehicle.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use foxglove::Encode;
+use foxglove::messages as fg;
+use laneplay_abi::ffi::{LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision, LpObservation};
+use mcap::records::{MessageHeader, Metadata};
+
+use super::format::{self, metadata, schema_name, topic, vehicle_frame};
+use super::schema as pb;
+use super::viewer;
+use crate::clock::step_to_ns;
+use crate::scenario::Scenario;
+use crate::sim::{
+    DecisionBatch, EventKind, EventRecord, Frame, Observer, ObserverError, PairRecord, RunInfo, SimError,
+    Simulation, Summary,
+};
+use crate::world::{Vehicle, World};
+
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write log {path}: {cause}")]
+pub struct RecordError {
+    pub path: PathBuf,
+    pub cause: String,
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
+    RecordError {
+        path: path.to_path_buf(),
+        cause: e.to_string(),
+    }
+}
+
+/// What the scenario's `[record]` table asks of a run's log.
+#[derive(Debug, Clone, Copy)]
+pub struct RecordOptions {
+    /// Physics steps between `/tf` messages.
+    pub viewer_every: u32,
+    /// Pairs with I_col above this go to `/laneplay/collision`.
+    pub icol_threshold: f64,
+}
+
+impl RecordOptions {
+    /// The recorder options of a run of `scenario`: the one place they are read from it.
+    pub fn of(scenario: &Scenario) -> RecordOptions {
+        RecordOptions {
+            viewer_every: scenario.record.viewer_every,
+            icol_threshold: scenario.record.icol_log_threshold,
+        }
+    }
+}
+
+/// Run `sim` to the end, with its log written to `log` when given: how a run and its log are put
+/// together (`laneplay run`, `sweep`, `bench`).
+pub fn run(sim: Simulation, options: RecordOptions, log: Option<&Path>) -> Result<Summary, SimError> {
+    let Some(path) = log else {
+        return sim.run(None);
+    };
+    let observer = |e: RecordError| SimError::Observer(Box::new(e));
+    let file = McapFile::create(path, sim.run_info(), sim.world().vehicles.len()).map_err(observer)?;
+    let mut recorder = Recorder::new(file, sim.run_info(), options, sim.world()).map_err(observer)?;
+    sim.run(Some(&mut recorder))
+}
+
+/// A channel to open: its topic, its messages' schema and encodings.
+#[derive(Debug, Clone, Copy)]
+pub struct ChannelSpec<'a> {
+    pub topic: &'a str,
+    pub schema_name: &'a str,
+    pub schema_encoding: &'a str,
+    pub schema: &'a [u8],
+    pub message_encoding: &'a str,
+}
+
+/// Where a recorder's encoded messages go.
+pub trait MessageSink {
+    /// What the messages go to, for error messages.
+    fn path(&self) -> &Path;
+    /// Open a channel; its id, by which `write` names it.
+    fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError>;
+    /// One message: its channel, its log time and its bytes.
+    fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError>;
+    /// Every message is written: the file they are kept in, if any.
+    fn finish(&mut self) -> Result<Option<PathBuf>, RecordError>;
+    /// The run failed: drop what was written.
+    fn abandon(&mut self);
+}
+
+/// An MCAP log file: header, metadata and the scenario attachment on creation, then the
+/// channels and messages, and the summary and indexes at the end.
+pub struct McapFile {
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    final_path: PathBuf,
+    partial_path: PathBuf,
+    /// Per channel id, the last message sequence number.
+    sequence: BTreeMap<u16, u32>,
+}
+
+impl McapFile {
+    /// Open `path` (as `path.partial`) and write the header, the run's metadata and the
+    /// scenario attachment. `vehicles` is the number of vehicles the run starts with.
+    pub fn create(path: &Path, info: &RunInfo, vehicles: usize) -> Result<McapFile, RecordError> {
+        let partial_path = {
+            let mut p = path.as_os_str().to_owned();
+            p.push(".partial");
+            PathBuf::from(p)
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| err(path, e))?;
+        }
+        let file = File::create(&partial_path).map_err(|e| err(path, e))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            // A fixed worker count keeps the compressed bytes identical on every machine.
+            .compression_threads(1)
+            .chunk_size(Some(4 * 1024 * 1024))
+            .library(format::library())
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|e| err(path, e))?;
+        // Metadata and attachments live outside chunks; writing them first keeps the first chunk
+        // from holding only schema and channel records, which has no message index (Foxglove
+        // refuses such a chunk).
+        use metadata::{plugin as pk, replay_agents as ak, run as rk};
+        let run = BTreeMap::from([
+            (rk::ENGINE, format::ENGINE.to_string()),
+            (rk::ENGINE_VERSION, format::ENGINE_VERSION.to_string()),
+            (rk::LOG_FORMAT, format::LOG_FORMAT.to_string()),
+            (rk::SCENARIO, info.scenario_name.clone()),
+            (rk::SCENARIO_FILE, info.scenario_file_name.clone()),
+            (rk::SEED, info.seed.to_string()),
+            (rk::DURATION_S, info.duration_s.to_string()),
+            (rk::PHYSICS_DT_S, info.physics_dt_s.to_string()),
+            (rk::DECISION_PERIOD_S, info.decision_period_s.to_string()),
+            (rk::VEHICLES, vehicles.to_string()),
+            (rk::PLUGINS, info.plugins.len().to_string()),
+        ]);
+        let mut records = vec![(metadata::RUN.to_string(), run)];
+        for (i, p) in info.plugins.iter().enumerate() {
+            let m = BTreeMap::from([
+                (pk::REFERENCE, p.reference.clone()),
+                (pk::ID, p.id.clone()),
+                (pk::VERSION, p.version.clone()),
+                (pk::SHA256, p.sha256.clone()),
+                (pk::FILE, p.file_name.clone()),
+                (pk::ABI, p.abi.clone()),
+            ]);
+            records.push((metadata::plugin_record(i), m));
+        }
+        if let Some(a) = &info.replay_agents {
+            let m = BTreeMap::from([
+                (ak::LOG, a.log.clone()),
+                (ak::SHA256, a.sha256.clone()),
+                (ak::EGOS, a.egos.join(",")),
+            ]);
+            records.push((metadata::REPLAY_AGENTS.to_string(), m));
+        }
+        for (name, m) in records {
+            let metadata = m.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+            writer
+                .write_metadata(&Metadata { name, metadata })
+                .map_err(|e| err(path, e))?;
+        }
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: info.scenario_file_name.clone(),
+                media_type: format::SCENARIO_MEDIA_TYPE.into(),
+                data: Cow::Borrowed(info.scenario_text.as_bytes()),
+            })
+            .map_err(|e| err(path, e))?;
+        Ok(McapFile {
+            writer: Some(writer),
+            final_path: path.to_path_buf(),
+            partial_path,
+            sequence: BTreeMap::new(),
+        })
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, RecordError> {
+        let path = &self.final_path;
+        self.writer
+            .as_mut()
+            .ok_or_else(|| err(path, "the log is already finished"))
+    }
+}
+
+impl MessageSink for McapFile {
+    fn path(&self) -> &Path {
+        &self.final_path
+    }
+
+    fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError> {
+        let path = self.final_path.clone();
+        let writer = self.writer()?;
+        let schema = writer
+            .add_schema(spec.schema_name, spec.schema_encoding, spec.schema)
+            .map_err(|e| err(&path, e))?;
+        writer
+            .add_channel(schema, spec.topic, spec.message_encoding, &BTreeMap::new())
+            .map_err(|e| err(&path, e))
+    }
+
+    fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        let seq = self.sequence.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        let path = self.final_path.clone();
+        self.writer()?
+            .write_to_known_channel(&header, data)
+            .map_err(|e| err(&path, e))
+    }
+
+    /// Write the summary and indexes, then move the file into place.
+    fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
+        let path = self.final_path.clone();
+        let Some(mut writer) = self.writer.take() else {
+            return Ok(Some(path));
+        };
+        writer.finish().map_err(|e| err(&path, e))?;
+        let file = writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| err(&path, e.error()))?;
+        file.sync_all().map_err(|e| err(&path, e))?;
+        std::fs::rename(&self.partial_path, &path).map_err(|e| err(&path, e))?;
+        Ok(Some(path))
+    }
+
+    /// Remove the partial file of a run that failed.
+    fn abandon(&mut self) {
+        drop(self.writer.take());
+        let _ = std::fs::remove_file(&self.partial_path);
+    }
+}
+
+struct Channels {
+    tf: u16,
+    scene: u16,
+    road: u16,
+    log: u16,
+    vehicles: u16,
+    decisions: u16,
+    collision: u16,
+    events: u16,
+}
+
+/// Encodes a run as the messages of its log and hands them to a [`MessageSink`].
+pub struct Recorder<S: MessageSink> {
+    sink: S,
+    channels: Channels,
+    /// plugin id -> channel of its trace topic
+    trace_channels: BTreeMap<String, u16>,
+    options: RecordOptions,
+    dt_s: f64,
+    buf: Vec<u8>,
+    // Messages built once and updated in place every step, so recording a step allocates
+    // nothing per vehicle.
+    states: pb::VehicleStates,
+    transforms: fg::FrameTransforms,
+    collision: pb::CollisionPairs,
+    pending_decisions: Vec<pb::Decision>,
+    spare_pairs: Vec<pb::CollisionPair>,
+    scene: fg::SceneUpdate,
+    road_msg: fg::SceneUpdate,
+    ids: Vec<String>,
+    /// The vehicles (indices) the per-vehicle lists above hold, in order: those on the road.
+    roster: Vec<u32>,
+    roster_version: u64,
+    /// Per vehicle index, its entry while it is not in the lists (left, or not yet synced), so
+    /// a vehicle's strings are built once and a steady run allocates nothing.
+    state_pool: Vec<pb::VehicleState>,
+    tf_pool: Vec<fg::FrameTransform>,
+    entity_pool: Vec<fg::SceneEntity>,
+}
+
+fn state_entry(v: &Vehicle) -> pb::VehicleState {
+    pb::VehicleState {
+        id: v.id.clone(),
+        q: v.disposition.q,
+        plugin: v.label.clone(),
+        length: v.params.length_m,
+        width: v.params.width_m,
+        ..Default::default()
+    }
+}
+
+/// Move the entries of `list` (for `old` roster) back to `pool` and fill it for `new`.
+fn reroster<T: Default>(list: &mut Vec<T>, pool: &mut [T], old: &[u32], new: &[u32]) {
+    for (entry, &i) in list.drain(..).zip(old) {
+        pool[i as usize] = entry;
+    }
+    list.extend(new.iter().map(|&i| std::mem::take(&mut pool[i as usize])));
+}
+
+fn event_kind(kind: EventKind) -> pb::event::Kind {
+    match kind {
+        EventKind::LaneChangeStart => pb::event::Kind::LaneChangeStart,
+        EventKind::LaneChangeEnd => pb::event::Kind::LaneChangeEnd,
+        EventKind::NearCrash => pb::event::Kind::NearCrash,
+        EventKind::Crash => pb::event::Kind::Crash,
+        EventKind::VehicleEnter => pb::event::Kind::VehicleEnter,
+        EventKind::VehicleExit => pb::event::Kind::VehicleExit,
+    }
+}
+
+impl<S: MessageSink> Recorder<S> {
+    /// Open every channel on `sink` (the viewer topics, ours, then each plugin's trace topic)
+    /// and build the per-vehicle messages for `world`'s vehicles.
+    pub fn new(
+        mut sink: S,
+        info: &RunInfo,
+        options: RecordOptions,
+        world: &World,
+    ) -> Result<Self, RecordError> {
+        let foxglove_channel = |sink: &mut S, topic: &str, schema: Option<foxglove::Schema>| {
+            let path = sink.path().to_path_buf();
+            let schema = schema.ok_or_else(|| err(&path, format!("foxglove has no schema for {topic}")))?;
+            sink.add_channel(&ChannelSpec {
+                topic,
+                schema_name: &schema.name,
+                schema_encoding: &schema.encoding,
+                schema: &schema.data,
+                message_encoding: format::PROTOBUF,
+            })
+        };
+        let tf = foxglove_channel(&mut sink, topic::TF, fg::FrameTransforms::get_schema())?;
+        let scene = foxglove_channel(&mut sink, topic::SCENE, fg::SceneUpdate::get_schema())?;
+        let road = foxglove_channel(&mut sink, topic::ROAD, fg::SceneUpdate::get_schema())?;
+        let log = foxglove_channel(&mut sink, topic::LOG, fg::Log::get_schema())?;
+        let own = |sink: &mut S, topic: &str, schema_name: &str| {
+            sink.add_channel(&ChannelSpec {
+                topic,
+                schema_name,
+                schema_encoding: format::PROTOBUF,
+                schema: pb::DESCRIPTOR_SET,
+                message_encoding: format::PROTOBUF,
+            })
+        };
+        let vehicles = own(&mut sink, topic::VEHICLES, schema_name::VEHICLE_STATES)?;
+        let decisions = own(&mut sink, topic::DECISIONS, schema_name::DECISION_TICK)?;
+        let collision = own(&mut sink, topic::COLLISION, schema_name::COLLISION_PAIRS)?;
+        let events = own(&mut sink, topic::EVENTS, schema_name::EVENT)?;
+
+        let mut trace_channels = BTreeMap::new();
+        let mut trace_topics: BTreeMap<String, String> = BTreeMap::new();
+        for p in &info.plugins {
+            let Some(t) = &p.trace else { continue };
+            if trace_channels.contains_key(&p.id) {
+                continue;
+            }
+            if let Some(other) = trace_topics.get(&t.topic) {
+                return Err(err(
+                    sink.path(),
+                    format!(
+                        "plugins {other} and {} both declare the trace topic {}; give one of them another topic",
+                        p.id, t.topic
+                    ),
+                ));
+            }
+            let channel = sink.add_channel(&ChannelSpec {
+                topic: &t.topic,
+                schema_name: &t.schema_name,
+                schema_encoding: &t.schema_encoding,
+                schema: &t.schema,
+                message_encoding: &t.message_encoding,
+            })?;
+            trace_topics.insert(t.topic.clone(), p.id.clone());
+            trace_channels.insert(p.id.clone(), channel);
+        }
+
+        let ids: Vec<String> = world.vehicles.iter().map(|v| v.id.clone()).collect();
+        let roster: Vec<u32> = world.active_indices().collect();
+        // Every vehicle's entries are built now, also for those not on the road yet (log-replay
+        // agents that enter later); the lists take those on the road.
+        let mut state_pool: Vec<_> = world.vehicles.iter().map(state_entry).collect();
+        let mut tf_pool: Vec<_> = world.vehicles.iter().map(viewer::frame_transform).collect();
+        let mut entity_pool: Vec<_> = world.vehicles.iter().map(viewer::scene_entity).collect();
+        let mut states = pb::VehicleStates::default();
+        let mut scene_msg = fg::SceneUpdate::default();
+        let mut transforms = fg::FrameTransforms::default();
+        reroster(&mut states.vehicles, &mut state_pool, &[], &roster);
+        reroster(&mut transforms.transforms, &mut tf_pool, &[], &roster);
+        reroster(&mut scene_msg.entities, &mut entity_pool, &[], &roster);
+        Ok(Recorder {
+            sink,
+            channels: Channels {
+                tf,
+                scene,
+                road,
+                log,
+                vehicles,
+                decisions,
+                collision,
+                events,
+            },
+            trace_channels,
+            options,
+            dt_s: info.physics_dt_s,
+            buf: Vec::with_capacity(1 << 16),
+            states,
+            transforms,
+            roster,
+            roster_version: world.roster_version,
+            state_pool,
+            tf_pool,
+            entity_pool,
+            collision: pb::CollisionPairs::default(),
+            pending_decisions: Vec::new(),
+            spare_pairs: Vec::new(),
+            scene: scene_msg,
+            road_msg: viewer::road_scene(&world.road),
+            ids,
+        })
+    }
+
+    /// The sink, once the run is over.
+    pub fn into_sink(self) -> S {
+        self.sink
+    }
+
+    fn write(&mut self, channel: u16, log_time: u64, msg: &impl prost::Message) -> Result<(), RecordError> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        let r = match msg.encode(&mut buf) {
+            Ok(()) => self.sink.write(channel, log_time, &buf),
+            Err(e) => Err(err(self.sink.path(), e)),
+        };
+        self.buf = buf;
+        r
+    }
+
+    /// Record the world's state at `step`, with the pairs above the threshold.
+    fn record_step(
+        &mut self,
+        step: u64,
+        world: &World,
+        pairs: &[PairRecord],
+        max_icol: f64,
+    ) -> Result<(), RecordError> {
+        let ns = step_to_ns(step, self.dt_s);
+        let t = ns as f64 * 1e-9;
+        let roster_changed = self.sync_roster(world);
+        self.states.t = t;
+        self.states.step = step;
+        for (m, &vi) in self.states.vehicles.iter_mut().zip(&self.roster) {
+            let v = &world.vehicles[vi as usize];
+            m.lane = v.lane;
+            m.target_lane = v.target_lane();
+            m.x = v.state.x_m;
+            m.y = v.state.y_m;
+            m.heading = v.state.heading_rad;
+            m.speed = v.state.speed_mps;
+            m.lateral_speed = v.state.lateral_speed_mps;
+            m.yaw_rate = v.state.yaw_rate_radps;
+            m.accel = v.state.accel_mps2;
+            m.steer = v.state.steer_rad;
+            let progress = v.lane_change_progress(t);
+            m.lane_change_active = progress.is_some();
+            m.lane_change_progress = progress.unwrap_or(0.0);
+            m.icol = v.icol;
+            m.peak_icol = v.peak_icol;
+        }
+        let states = std::mem::take(&mut self.states);
+        let r = self.write(self.channels.vehicles, ns, &states);
+        self.states = states;
+        r?;
+
+        self.fill_collision(t, step, max_icol, pairs);
+        let collision = std::mem::take(&mut self.collision);
+        let r = self.write(self.channels.collision, ns, &collision);
+        self.collision = collision;
+        r?;
+
+        if step.is_multiple_of(self.options.viewer_every as u64) {
+            let ts = viewer::stamp(ns);
+            for (tf, &vi) in self.transforms.transforms.iter_mut().zip(&self.roster) {
+                let v = &world.vehicles[vi as usize];
+                tf.timestamp = Some(ts);
+                tf.translation = Some(fg::Vector3 {
+                    x: v.state.x_m,
+                    y: v.state.y_m,
+                    z: 0.0,
+                });
+                tf.rotation = Some(viewer::quaternion_z(v.state.heading_rad));
+            }
+            let transforms = std::mem::take(&mut self.transforms);
+            let r = self.write(self.channels.tf, ns, &transforms);
+            self.transforms = transforms;
+            r?;
+        }
+        // Once a simulated second (and at t = 0), so every seek position has a road.
+        let per_second = (1.0 / self.dt_s).round().max(1.0) as u64;
+        if step.is_multiple_of(per_second) || roster_changed {
+            for e in &mut self.road_msg.entities {
+                e.timestamp = Some(viewer::stamp(ns));
+            }
+            let road = std::mem::take(&mut self.road_msg);
+            let r = self.write(self.channels.road, ns, &road);
+            self.road_msg = road;
+            r?;
+            for e in &mut self.scene.entities {
+                e.timestamp = Some(viewer::stamp(ns));
+            }
+            for d in &mut self.scene.deletions {
+                d.timestamp = Some(viewer::stamp(ns));
+            }
+            let scene = std::mem::take(&mut self.scene);
+            let r = self.write(self.channels.scene, ns, &scene);
+            self.scene = scene;
+            self.scene.deletions.clear();
+            r?;
+        }
+        Ok(())
+    }
+
+    /// Follow vehicles entering and leaving (traffic runs): grow the per-vehicle tables, rebuild
+    /// the lists for the vehicles on the road, and queue scene deletions for those that left.
+    /// True when something changed.
+    fn sync_roster(&mut self, world: &World) -> bool {
+        if world.roster_version == self.roster_version && world.vehicles.len() == self.ids.len() {
+            return false;
+        }
+        for v in &world.vehicles[self.ids.len()..] {
+            self.ids.push(v.id.clone());
+            self.state_pool.push(state_entry(v));
+            self.tf_pool.push(viewer::frame_transform(v));
+            self.entity_pool.push(viewer::scene_entity(v));
+        }
+        let new: Vec<u32> = world.active_indices().collect();
+        for &gone in self.roster.iter().filter(|i| !new.contains(i)) {
+            self.scene.deletions.push(fg::SceneEntityDeletion {
+                timestamp: None,
+                r#type: fg::scene_entity_deletion::Type::MatchingId as i32,
+                id: vehicle_frame(&self.ids[gone as usize]),
+            });
+        }
+        reroster(
+            &mut self.states.vehicles,
+            &mut self.state_pool,
+            &self.roster,
+            &new,
+        );
+        reroster(
+            &mut self.transforms.transforms,
+            &mut self.tf_pool,
+            &self.roster,
+            &new,
+        );
+        reroster(
+            &mut self.scene.entities,
+            &mut self.entity_pool,
+            &self.roster,
+            &new,
+        );
+        self.roster = new;
+        self.roster_version = world.roster_version;
+        true
+    }
+
+    /// Update the reused CollisionPairs message in place. Pair entries beyond this step's count
+    /// move to a spare pool instead of being dropped, so their id strings keep their buffers and
+    /// a steady run allocates nothing here.
+    fn fill_collision(&mut self, t: f64, step: u64, max_icol: f64, pairs: &[PairRecord]) {
+        let c = &mut self.collision;
+        c.t = t;
+        c.step = step;
+        c.max_icol = max_icol;
+        let mut n = 0;
+        for p in pairs.iter().filter(|p| p.icol > self.options.icol_threshold) {
+            if n == c.pairs.len() {
+                c.pairs.push(self.spare_pairs.pop().unwrap_or_default());
+            }
+            let m = &mut c.pairs[n];
+            m.a.clear();
+            m.a.push_str(&self.ids[p.a as usize]);
+            m.b.clear();
+            m.b.push_str(&self.ids[p.b as usize]);
+            m.icol = p.icol;
+            m.d_col_v = p.d_col_v_m;
+            m.d_col_u = p.d_col_u_m;
+            m.contact = p.contact;
+            n += 1;
+        }
+        while c.pairs.len() > n {
+            if let Some(extra) = c.pairs.pop() {
+                self.spare_pairs.push(extra);
+            }
+        }
+    }
+
+    /// Add one plugin instance's decisions of this tick, each with the observation it answered,
+    /// to the tick's message (written by `finish_decisions`, one message per tick).
+    fn add_decisions(
+        &mut self,
+        world: &World,
+        vehicle_of: &[u32],
+        observations: &[LpObservation],
+        decisions: &[LpDecision],
+    ) {
+        let ids = &self.ids;
+        self.pending_decisions
+            .extend(
+                vehicle_of
+                    .iter()
+                    .zip(observations.iter().zip(decisions))
+                    .map(|(&vi, (o, d))| {
+                        let v = &world.vehicles[vi as usize];
+                        pb::Decision {
+                            vehicle: v.id.clone(),
+                            plugin: v.label.clone(),
+                            target_lane: d.target_lane,
+                            long_mode: if d.long_mode == LP_LONG_SPEED {
+                                pb::decision::LongMode::Speed as i32
+                            } else {
+                                pb::decision::LongMode::Accel as i32
+                            },
+                            long_value: d.long_value,
+                            lane_change_duration: d.lane_change_duration_s,
+                            observation: Some(pb::Observation {
+                                lane: o.lane,
+                                target_lane: o.target_lane,
+                                lane_change_active: o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0,
+                                x: o.x_m,
+                                y: o.y_m,
+                                heading: o.heading_rad,
+                                speed: o.speed_mps,
+                                accel: o.accel_mps2,
+                                q: o.disposition_q,
+                                desired_speed: o.desired_speed_mps,
+                                visibility: o.visibility_m,
+                                neighbors: o
+                                    .neighbors
+                                    .iter()
+                                    .enumerate()
+                                    .filter(|(_, n)| n.is_present())
+                                    .map(|(slot, n)| pb::Neighbor {
+                                        slot: slot as i32,
+                                        vehicle: ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
+                                        lane: n.lane,
+                                        gap: n.gap_m,
+                                        rel_x: n.rel_x_m,
+                                        rel_y: n.rel_y_m,
+                                        speed: n.speed_mps,
+                                        accel: n.accel_mps2,
+                                    })
+                                    .collect(),
+                            }),
+                        }
+                    }),
+            );
+    }
+
+    /// Write the decision tick gathered by `add_decisions`.
+    fn finish_decisions(&mut self, step: u64) -> Result<(), RecordError> {
+        let ns = step_to_ns(step, self.dt_s);
+        let msg = pb::DecisionTick {
+            t: ns as f64 * 1e-9,
+            step,
+            decisions: std::mem::take(&mut self.pending_decisions),
+        };
+        let r = self.write(self.channels.decisions, ns, &msg);
+        self.pending_decisions = msg.decisions;
+        self.pending_decisions.clear();
+        r
+    }
+
+    /// Record the trace messages a plugin emitted at decision tick `step`, on its trace topic.
+    fn record_traces<'m>(
+        &mut self,
+        step: u64,
+        plugin_id: &str,
+        messages: impl Iterator<Item = &'m [u8]>,
+    ) -> Result<(), RecordError> {
+        let Some(&channel) = self.trace_channels.get(plugin_id) else {
+            return Ok(());
+        };
+        let ns = step_to_ns(step, self.dt_s);
+        for m in messages {
+            self.sink.write(channel, ns, m)?;
+        }
+        Ok(())
+    }
+
+    /// Record a vehicle event on both the machine-readable and the human topic.
+    fn record_event(&mut self, e: &EventRecord) -> Result<(), RecordError> {
+        let id = self.ids[e.vehicle as usize].clone();
+        let other = e.other.map(|o| self.ids[o as usize].clone()).unwrap_or_default();
+        let (level, text) = match e.kind {
+            EventKind::LaneChangeStart => (
+                fg::log::Level::Info,
+                format!("{id}: lane change {} -> {} started", e.from_lane, e.to_lane),
+            ),
+            EventKind::LaneChangeEnd => (
+                fg::log::Level::Info,
+                format!("{id}: lane change {} -> {} completed", e.from_lane, e.to_lane),
+            ),
+            EventKind::NearCrash => (
+                fg::log::Level::Warning,
+                format!("near crash: {id} and {other}, I_col {:.3}", e.icol),
+            ),
+            EventKind::Crash => (
+                fg::log::Level::Error,
+                format!("crash: {id} and {other} in contact"),
+            ),
+            EventKind::VehicleEnter => (
+                fg::log::Level::Info,
+                format!("{id} entered in lane {}", e.to_lane),
+            ),
+            EventKind::VehicleExit => (fg::log::Level::Info, format!("{id} left the road")),
+        };
+        let msg = pb::Event {
+            t: step_to_ns(e.step, self.dt_s) as f64 * 1e-9,
+            step: e.step,
+            kind: event_kind(e.kind) as i32,
+            vehicle: id,
+            other,
+            from_lane: e.from_lane,
+            to_lane: e.to_lane,
+            icol: e.icol,
+            text,
+        };
+        self.write_event(msg, level)
+    }
+
+    /// Record the start or end of the run with a sentence for the viewer's log panel.
+    fn record_run_note(&mut self, step: u64, kind: pb::event::Kind, text: String) -> Result<(), RecordError> {
+        let msg = pb::Event {
+            t: step_to_ns(step, self.dt_s) as f64 * 1e-9,
+            step,
+            kind: kind as i32,
+            text,
+            ..Default::default()
+        };
+        self.write_event(msg, fg::log::Level::Info)
+    }
+
+    fn write_event(&mut self, msg: pb::Event, level: fg::log::Level) -> Result<(), RecordError> {
+        let ns = step_to_ns(msg.step, self.dt_s);
+        self.write(self.channels.events, ns, &msg)?;
+        let log = fg::Log {
+            timestamp: Some(viewer::stamp(ns)),
+            level: level as i32,
+            message: msg.text,
+            name: format::ENGINE.into(),
+            file: String::new(),
+            line: 0,
+        };
+        self.write(self.channels.log, ns, &log)
+    }
+}
+
+impl<S: MessageSink> Observer for Recorder<S> {
+    fn run_started(&mut self, text: &str) -> Result<(), ObserverError> {
+        Ok(self.record_run_note(0, pb::event::Kind::RunStart, text.to_string())?)
+    }
+
+    fn decided(&mut self, world: &World, batch: &DecisionBatch<'_>) -> Result<(), ObserverError> {
+        self.add_decisions(world, batch.vehicles, batch.observations, batch.decisions);
+        Ok(self.record_traces(batch.step, batch.plugin_id, batch.traces.messages())?)
+    }
+
+    fn tick_decided(&mut self, step: u64) -> Result<(), ObserverError> {
+        Ok(self.finish_decisions(step)?)
+    }
+
+    fn stepped(&mut self, frame: &Frame<'_>) -> Result<(), ObserverError> {
+        self.record_step(frame.step, frame.world, frame.pairs, frame.max_icol)?;
+        for e in frame.events {
+            self.record_event(e)?;
+        }
+        Ok(())
+    }
+
+    fn run_ended(&mut self, step: u64, text: &str) -> Result<(), ObserverError> {
+        Ok(self.record_run_note(step, pb::event::Kind::RunEnd, text.to_string())?)
+    }
+
+    fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError> {
+        Ok(self.sink.finish()?)
+    }
+
+    fn abandon(&mut self) {
+        self.sink.abandon();
+    }
+}

@@ -1,0 +1,565 @@
+//! Log-replay agents (`laneplay run --replay-agents LOG --ego IDS`): the egos are driven by their
+//! plugins while every other vehicle follows its logged track exactly, state for state, as
+//! nuPlan's and Waymax's log-replay agents do. The tracks come in as plain data
+//! ([`AgentTracks`], read from a log by `log::tracks`); this module swaps the non-ego vehicles'
+//! drivers for their tracks and moves them every step. Replayed agents do not react to the egos:
+//! that is what makes a run comparable with its log, and its limit.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use super::build::plugin_vehicle;
+use super::seeds::perception_rng;
+use super::{EventKind, EventRecord, ReplayAgentsInfo, SimError, SimOptions, Simulation};
+use crate::scenario::{Scenario, TrafficSpec};
+use crate::world::Vehicle;
+use crate::world::driver::{Disposition, Driver, ReplayDriver};
+use crate::world::vehicle::{VehicleParams, VehicleState};
+
+/// One vehicle at one logged step.
+#[derive(Debug, Clone, Copy)]
+pub struct Pose {
+    pub state: VehicleState,
+    pub lane: u32,
+    pub target_lane: u32,
+    /// Progress 0..1 of the lane change under way, None when there is none.
+    pub lane_change_progress: Option<f64>,
+}
+
+/// One vehicle's unbroken stretch of the log: from the step it first appears to the step it
+/// last appears.
+#[derive(Debug, Clone)]
+pub struct Track {
+    pub id: String,
+    /// The plugin id that drove it in the logged run, or "prop".
+    pub plugin: String,
+    pub q: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+    pub first_step: u64,
+    pub poses: Vec<Pose>,
+}
+
+impl Track {
+    /// Its pose at `step`; None before it entered and after it left.
+    pub fn pose(&self, step: u64) -> Option<&Pose> {
+        let k = step.checked_sub(self.first_step)?;
+        self.poses.get(usize::try_from(k).ok()?)
+    }
+}
+
+/// Every vehicle track of a log, in the order the vehicles first appear (which is the logged
+/// run's vehicle order, so perception-noise streams keep their vehicles).
+#[derive(Debug, Clone)]
+pub struct AgentTracks {
+    /// Where the tracks were read from (for messages).
+    pub path: PathBuf,
+    /// How the run's log names the agent log (the path as the run was given it).
+    pub name: String,
+    pub sha256: String,
+    pub seed: u64,
+    pub physics_dt_s: f64,
+    /// The last step the log has states for.
+    pub last_step: u64,
+    pub tracks: Vec<Track>,
+    /// The scenario the log was recorded from (its attachment): (file name, text).
+    pub scenario: Option<(String, String)>,
+}
+
+impl AgentTracks {
+    pub fn track(&self, id: &str) -> Option<usize> {
+        self.tracks.iter().position(|t| t.id == id)
+    }
+
+    /// Simulated seconds the log covers.
+    pub fn duration_s(&self) -> f64 {
+        self.last_step as f64 * self.physics_dt_s
+    }
+}
+
+/// A `--replay-agents` run's log and the egos still to come.
+pub(super) struct Agents {
+    pub(super) log: AgentTracks,
+    /// Egos that were traffic vehicles of the log enter when they entered there:
+    /// (step, vehicle index, slot), by step.
+    pub(super) arriving: Vec<(u64, u32, usize)>,
+    /// In a traffic scenario an ego leaves at the road's end, as traffic vehicles do.
+    pub(super) exit_at_end: bool,
+    /// This step's events held back until a plain run would make them (see `agents_step`).
+    pub(super) ends: Vec<EventRecord>,
+    pub(super) exits: Vec<EventRecord>,
+    pub(super) enters: Vec<EventRecord>,
+}
+
+impl Simulation {
+    /// A run whose `egos` are driven by their plugins while every other vehicle follows its
+    /// track in `log` (log-replay agents). Every plugin the scenario names is loaded as in a
+    /// plain run, so each ego's plugin instance gets the same seed as there; the seed defaults
+    /// to the log's, and the run ends where the log ends. `notice` gets what the user should
+    /// know but that does not stop the run.
+    pub fn with_replay_agents(
+        scenario: &Scenario,
+        options: &SimOptions,
+        log: AgentTracks,
+        egos: &[String],
+        mut notice: impl FnMut(String),
+    ) -> Result<Simulation, SimError> {
+        let lp = log.path.display().to_string();
+        let refuse = |m: String| Err(SimError::ReplayAgents(m));
+        if log.physics_dt_s != scenario.physics_dt_s {
+            return refuse(format!(
+                "{lp} was recorded with physics_dt {} s, the scenario steps {} s: log-replay agents need the same physics step\n  help: set `physics_dt = {}` in the scenario's [sim] table",
+                log.physics_dt_s, scenario.physics_dt_s, log.physics_dt_s
+            ));
+        }
+        let Some((name, text)) = &log.scenario else {
+            return refuse(format!(
+                "{lp} has no scenario attachment, so it cannot be checked that its agents drove this scenario's road\n  help: use a log written by `laneplay run`"
+            ));
+        };
+        // The log's own scenario (the usual case, and what runs without SCENARIO) is this one.
+        let logged_road = if *text == scenario.source.text {
+            scenario.road
+        } else {
+            match Scenario::from_str(text, None) {
+                Ok(s) => s.road,
+                Err(e) => return refuse(e.with_file(format!("{lp} (attachment {name})")).to_string()),
+            }
+        };
+        if logged_road != scenario.road {
+            let (a, b) = (logged_road, scenario.road);
+            return refuse(format!(
+                "{lp} was recorded on another road ({} lanes of {} m, {} m long, in {name}) than the scenario's ({} lanes of {} m, {} m long)\n  help: replay agents on the road they drove",
+                a.lanes, a.lane_width_m, a.length_m, b.lanes, b.lane_width_m, b.length_m
+            ));
+        }
+        let mut seen = BTreeSet::new();
+        for ego in egos {
+            if !seen.insert(ego) {
+                return refuse(format!("--ego names `{ego}` twice"));
+            }
+        }
+        let options = SimOptions {
+            seed: options.seed.or(Some(log.seed)),
+            ..options.clone()
+        };
+        let mut sim = Self::build(scenario, &options)?;
+        if sim.clock.total_steps > log.last_step {
+            notice(format!(
+                "the run ends at {:.2} s, where {lp} ends (the scenario asked for {:.2} s)",
+                log.duration_s(),
+                sim.run_info.duration_s
+            ));
+            sim.clock.total_steps = log.last_step;
+            sim.run_info.duration_s = log.duration_s();
+        }
+        sim.run_info.replay_agents = Some(ReplayAgentsInfo {
+            log: log.name.clone(),
+            sha256: log.sha256.clone(),
+            egos: egos.to_vec(),
+        });
+        // The log's traffic is the traffic: nothing spawns.
+        let populations = sim.traffic.take().map(|t| (t.spec, t.entries));
+        sim.attach_agents(log, egos, populations)?;
+        Ok(sim)
+    }
+
+    /// Turn every vehicle but the egos into a log-replay agent, and add the log's vehicles the
+    /// scenario does not list (its traffic).
+    pub(super) fn attach_agents(
+        &mut self,
+        log: AgentTracks,
+        egos: &[String],
+        populations: Option<(TrafficSpec, Vec<(usize, String)>)>,
+    ) -> Result<(), SimError> {
+        let lp = log.path.display().to_string();
+        let is_ego = |id: &str| egos.iter().any(|e| e == id);
+        // A lane off the road would index past the lane tables; refuse it here, with where.
+        let lanes = self.world.road.lanes;
+        for t in &log.tracks {
+            for (k, p) in t.poses.iter().enumerate() {
+                for lane in [p.lane, p.target_lane] {
+                    if !(1..=lanes).contains(&lane) {
+                        return Err(SimError::ReplayAgents(format!(
+                            "{lp}: vehicle `{}` is in lane {lane} at step {}, and the road has lanes 1..={lanes}: the log is damaged or not of this road",
+                            t.id,
+                            t.first_step + k as u64
+                        )));
+                    }
+                }
+            }
+        }
+        let mut used = vec![false; log.tracks.len()];
+        for i in 0..self.world.vehicles.len() {
+            let id = self.world.vehicles[i].id.clone();
+            let track = log.track(&id);
+            if is_ego(&id) {
+                if !self.world.vehicles[i].is_driven() {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {id}: `{id}` is a prop of the scenario; an ego is a [[vehicle]] a plugin drives"
+                    )));
+                }
+                // Re-simulated: its logged track is what it is tested against, not what it does.
+                if let Some(k) = track {
+                    used[k] = true;
+                }
+                continue;
+            }
+            let Some(k) = track else {
+                return Err(SimError::ReplayAgents(format!(
+                    "vehicle `{id}` of the scenario is not in {lp}, and is not an ego: it has neither a track to follow nor a plugin to drive it here\n  help: add it to --ego, or run the scenario the log was recorded from"
+                )));
+            };
+            used[k] = true;
+            if let Driver::Plugin(d) = &self.world.vehicles[i].driver {
+                self.slots[d.instance].remove(i as u32);
+            }
+            let t = &log.tracks[k];
+            let v = &mut self.world.vehicles[i];
+            v.driver = Driver::Replay(ReplayDriver {
+                track: k,
+                target_lane: v.lane,
+                lane_change_progress: None,
+                lane_change_from: v.lane,
+            });
+            v.label = t.plugin.clone();
+            v.disposition = Disposition { q: t.q };
+            v.params.length_m = t.length_m;
+            v.params.width_m = t.width_m;
+            v.lane_change = None;
+            v.active = set_replay_pose(v, t, 0);
+        }
+        let mut arriving = Vec::new();
+        for (k, t) in log.tracks.iter().enumerate() {
+            if used[k] {
+                continue;
+            }
+            let Some(first) = t.poses.first() else { continue };
+            let index = self.world.vehicles.len() as u32;
+            let vehicle = if is_ego(&t.id) {
+                if t.plugin == "prop" {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {}: `{}` is a prop in {lp}; an ego is a vehicle a plugin drives",
+                        t.id, t.id
+                    )));
+                }
+                // A traffic vehicle of the log: its population entry is the one with its plugin,
+                // disposition and footprint (the log records no more of it), so two entries
+                // that agree on all of those cannot be told apart.
+                let matches: Vec<_> = populations
+                    .iter()
+                    .flat_map(|(spec, entries)| spec.population.iter().zip(entries).enumerate())
+                    .filter(|(_, (p, (_, label)))| {
+                        *label == t.plugin
+                            && p.q == t.q
+                            && p.params.length_m == t.length_m
+                            && p.params.width_m == t.width_m
+                    })
+                    .collect();
+                // Entries that drive alike (one instance, one vehicle type) are one choice.
+                let ambiguous = matches
+                    .windows(2)
+                    .any(|w| (w[0].1.1.0, w[0].1.0.params) != (w[1].1.1.0, w[1].1.0.params));
+                if ambiguous {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {}: [[traffic.population]] entries {} all have plugin {}, q = {} and a {} x {} m vehicle, so which one drove `{}` cannot be told from the log\n  help: pick an ego that is a [[vehicle]], or make the entries differ in q or vehicle size",
+                        t.id,
+                        matches
+                            .iter()
+                            .map(|(k, _)| (k + 1).to_string())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        t.plugin,
+                        t.q,
+                        t.length_m,
+                        t.width_m,
+                        t.id
+                    )));
+                }
+                let entry = matches.first().map(|(_, e)| *e);
+                let Some((p, (slot, label))) = entry else {
+                    return Err(SimError::ReplayAgents(format!(
+                        "--ego {}: in {lp} `{}` was driven by {} with q = {}, and the scenario has no [[vehicle]] `{}` and no [[traffic.population]] entry with that plugin, q and vehicle size to drive it",
+                        t.id, t.id, t.plugin, t.q, t.id
+                    )));
+                };
+                let mut v = plugin_vehicle(
+                    t.id.clone(),
+                    label.clone(),
+                    p.params,
+                    &self.world.road,
+                    first.lane,
+                    first.state.x_m,
+                    first.state.speed_mps,
+                    first.state.speed_mps,
+                    p.q,
+                    *slot,
+                );
+                v.state = first.state;
+                v.active = t.first_step == 0;
+                if v.active {
+                    self.slots[*slot].add(index);
+                } else {
+                    arriving.push((t.first_step, index, *slot));
+                }
+                v
+            } else {
+                let mut v = Vehicle {
+                    id: t.id.clone(),
+                    label: t.plugin.clone(),
+                    params: VehicleParams {
+                        length_m: t.length_m,
+                        width_m: t.width_m,
+                        ..Default::default()
+                    },
+                    state: first.state,
+                    disposition: Disposition { q: t.q },
+                    desired_speed_mps: first.state.speed_mps,
+                    lane: first.lane,
+                    lane_change: None,
+                    driver: Driver::Replay(ReplayDriver {
+                        track: k,
+                        target_lane: first.lane,
+                        lane_change_progress: None,
+                        lane_change_from: first.lane,
+                    }),
+                    icol: 0.0,
+                    peak_icol: 0.0,
+                    stats: Default::default(),
+                    active: true,
+                };
+                v.active = set_replay_pose(&mut v, t, 0);
+                v
+            };
+            self.world.vehicles.push(vehicle);
+            self.perception_rngs
+                .push(perception_rng(self.run_info.seed, index as usize));
+        }
+        for ego in egos {
+            if !self.world.vehicles.iter().any(|v| v.id == *ego) {
+                return Err(SimError::ReplayAgents(format!(
+                    "--ego {ego}: there is no vehicle `{ego}` in the scenario or in {lp}\n  help: vehicles a plugin can drive here: {}",
+                    id_list(
+                        self.world
+                            .vehicles
+                            .iter()
+                            .filter(|v| !v.is_prop())
+                            .map(|v| v.id.as_str())
+                    )
+                )));
+            }
+        }
+        for slot in &mut self.slots {
+            slot.instance
+                .set_vehicle_names(self.world.vehicles.iter().map(|v| v.id.as_str()));
+        }
+        arriving.sort_by_key(|a| a.0);
+        self.world.on_road = self.world.vehicles.iter().filter(|v| v.active).count();
+        self.world.roster_version += 1;
+        self.world.refresh_bodies();
+        self.agents = Some(Agents {
+            log,
+            arriving,
+            exit_at_end: populations.is_some(),
+            ends: Vec::new(),
+            exits: Vec::new(),
+            enters: Vec::new(),
+        });
+        Ok(())
+    }
+
+    /// Move the log-replay agents to their logged poses at the current step, and let them (and
+    /// the egos that were traffic in the log) enter and leave. Its events are held back and
+    /// given out where a plain run makes them (lane-change ends after `update_lanes`, exits and
+    /// entries where `traffic_step` would), so an agent run's event log is in the order of the
+    /// run it replays.
+    pub(super) fn agents_step(&mut self) {
+        let Some(agents) = self.agents.as_mut() else {
+            return;
+        };
+        let step = self.clock.step;
+        let dt = self.clock.dt_s;
+        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            let vi = i as u32;
+            let Driver::Replay(r) = &v.driver else { continue };
+            let track = &agents.log.tracks[r.track];
+            let was_changing = r.lane_change_progress.is_some();
+            let (lane_before, from_lane, to_lane) = (v.lane, r.lane_change_from, r.target_lane);
+            let was_active = v.active;
+            if !set_replay_pose(v, track, step) {
+                if was_active {
+                    v.active = false;
+                    self.world.roster_version += 1;
+                    self.world.on_road -= 1;
+                    agents.exits.push(EventRecord::vehicle(
+                        step,
+                        EventKind::VehicleExit,
+                        vi,
+                        v.lane,
+                        v.lane,
+                    ));
+                }
+                continue;
+            }
+            if !was_active {
+                self.world.roster_version += 1;
+                self.world.on_road += 1;
+                agents.enters.push(EventRecord::vehicle(
+                    step,
+                    EventKind::VehicleEnter,
+                    vi,
+                    v.lane,
+                    v.lane,
+                ));
+                continue;
+            }
+            let (vx, _) = v.state.world_velocity();
+            v.stats.step(vx, v.state.accel_mps2, dt);
+            // A logged lane change starts at the decision step before the first state that
+            // shows it, and ends at the first state that no longer does (as `apply_decision`
+            // and `update_lanes` time them).
+            let changing = v.lane_change_progress(0.0).is_some();
+            if changing && !was_changing {
+                if let Driver::Replay(r) = &mut v.driver {
+                    r.lane_change_from = lane_before;
+                }
+                let start = step.saturating_sub(1);
+                let to = v.target_lane();
+                self.events.push(EventRecord::vehicle(
+                    start,
+                    EventKind::LaneChangeStart,
+                    vi,
+                    lane_before,
+                    to,
+                ));
+            } else if was_changing && !changing {
+                agents.ends.push(EventRecord::vehicle(
+                    step,
+                    EventKind::LaneChangeEnd,
+                    vi,
+                    from_lane,
+                    to_lane,
+                ));
+            }
+        }
+        while let Some(&(at, _, _)) = agents.arriving.first()
+            && at <= step
+        {
+            let (_, vi, slot) = agents.arriving.remove(0);
+            let v = &mut self.world.vehicles[vi as usize];
+            v.active = true;
+            self.world.roster_version += 1;
+            self.world.on_road += 1;
+            self.slots[slot].add(vi);
+            agents.enters.push(EventRecord::vehicle(
+                step,
+                EventKind::VehicleEnter,
+                vi,
+                v.lane,
+                v.lane,
+            ));
+        }
+    }
+
+    /// The replayed agents' lane-change ends, after the egos' (`update_lanes`).
+    pub(super) fn agents_lane_change_ends(&mut self) {
+        if let Some(agents) = self.agents.as_mut() {
+            self.events.append(&mut agents.ends);
+        }
+    }
+
+    /// Where a traffic run's vehicles leave and enter: egos that passed the road's end leave
+    /// (in a traffic scenario, as in the logged run), then the exits and entries of this step.
+    pub(super) fn agents_leave_and_enter(&mut self) {
+        let Some(agents) = self.agents.as_mut() else {
+            return;
+        };
+        let step = self.clock.step;
+        let length = self.world.road.length_m;
+        let mut exits = std::mem::take(&mut agents.exits);
+        if agents.exit_at_end {
+            for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+                let Driver::Plugin(d) = &v.driver else { continue };
+                if !(v.active && v.state.x_m > length) {
+                    continue;
+                }
+                let vi = i as u32;
+                v.active = false;
+                self.world.bodies[i].active = false;
+                self.world.roster_version += 1;
+                self.world.on_road -= 1;
+                self.slots[d.instance].remove(vi);
+                exits.push(EventRecord::vehicle(
+                    step,
+                    EventKind::VehicleExit,
+                    vi,
+                    v.lane,
+                    v.lane,
+                ));
+            }
+        }
+        // Vehicle order within the step, as `traffic_step` makes them.
+        exits.sort_by_key(|e| e.vehicle);
+        self.events.append(&mut exits);
+        self.events.append(&mut agents.enters);
+    }
+}
+
+/// Put a log-replay agent at its logged pose at `step` and mark it on the road; false (and
+/// nothing changed) when the log has none: it has not entered yet, or has left.
+fn set_replay_pose(v: &mut Vehicle, track: &Track, step: u64) -> bool {
+    let Some(p) = track.pose(step) else {
+        return false;
+    };
+    v.active = true;
+    v.state = p.state;
+    v.lane = p.lane;
+    if let Driver::Replay(r) = &mut v.driver {
+        r.target_lane = p.target_lane;
+        r.lane_change_progress = p.lane_change_progress;
+    }
+    true
+}
+
+/// Up to a dozen ids, comma-separated, for a help line.
+fn id_list<'a>(ids: impl Iterator<Item = &'a str>) -> String {
+    let ids: Vec<&str> = ids.collect();
+    let mut s = ids.iter().take(12).copied().collect::<Vec<_>>().join(", ");
+    if ids.len() > 12 {
+        s.push_str(&format!(" and {} more", ids.len() - 12));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(first_step: u64, n: usize) -> Track {
+        let pose = Pose {
+            state: VehicleState::default(),
+            lane: 1,
+            target_lane: 1,
+            lane_change_progress: None,
+        };
+        Track {
+            id: "a".into(),
+            plugin: "prop".into(),
+            q: 0.0,
+            length_m: 4.5,
+            width_m: 1.8,
+            first_step,
+            poses: vec![pose; n],
+        }
+    }
+
+    #[test]
+    fn a_track_has_a_pose_only_while_the_vehicle_was_on_the_road() {
+        let t = track(5, 3);
+        assert!(t.pose(4).is_none());
+        assert!(t.pose(5).is_some());
+        assert!(t.pose(7).is_some());
+        assert!(t.pose(8).is_none());
+        assert!(track(0, 1).pose(0).is_some());
+    }
+}

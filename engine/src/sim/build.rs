@@ -1,0 +1,356 @@
+//! Building a run from a scenario: every plugin resolved, loaded and instantiated (one instance
+//! per plugin file and config), the vehicles and props placed, the run's identity (`RunInfo`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use laneplay_abi::ffi::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::seeds::{self, TRAFFIC_STREAM, derive_seed};
+use super::traffic::Traffic;
+use super::{PluginInfo, RunInfo, SimError, SimOptions, Simulation};
+use crate::clock::Clock;
+use crate::perception::{LaneIndex, PerceptionModel};
+use crate::physics::collision::EventCounter;
+use crate::physics::control::{LateralGains, LongitudinalGains};
+use crate::plugin::{self, CreateParams, PluginInstance};
+use crate::scenario::{Scenario, SourceSpan};
+use crate::world::driver::{Disposition, Driver, PluginDriver, PropPath};
+use crate::world::road::Road;
+use crate::world::vehicle::{VehicleParams, VehicleState};
+use crate::world::{Vehicle, World};
+
+pub(super) struct InstanceSlot {
+    pub(super) instance: PluginInstance,
+    pub(super) vehicles: Vec<u32>,
+    pub(super) observations: Vec<LpObservation>,
+    pub(super) decisions: Vec<LpDecision>,
+}
+
+impl InstanceSlot {
+    /// Decide for vehicle `vi` too (it entered the road).
+    pub(super) fn add(&mut self, vi: u32) {
+        self.vehicles.push(vi);
+        self.observations.push(LpObservation::default());
+        self.decisions.push(LpDecision::default());
+    }
+
+    /// Stop deciding for vehicle `vi` (it left the road, or a log drives it now).
+    pub(super) fn remove(&mut self, vi: u32) {
+        self.vehicles.retain(|&k| k != vi);
+        self.observations.truncate(self.vehicles.len());
+        self.decisions.truncate(self.vehicles.len());
+    }
+}
+
+pub(super) fn spanned_file(s: &Scenario) -> String {
+    s.source
+        .path
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| format!("<{}>", s.name))
+}
+
+impl Simulation {
+    /// Everything but the initial traffic.
+    pub(super) fn build(scenario: &Scenario, options: &SimOptions) -> Result<Simulation, SimError> {
+        let seed = options.seed.unwrap_or(scenario.seed);
+        let duration_s = options.duration_s.unwrap_or(scenario.duration_s);
+        let road = Road {
+            lanes: scenario.road.lanes,
+            lane_width_m: scenario.road.lane_width_m,
+            length_m: scenario.road.length_m,
+        };
+        let file = spanned_file(scenario);
+        let base_dir = scenario
+            .source
+            .path
+            .as_ref()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."));
+
+        let mut vehicles = Vec::with_capacity(scenario.vehicles.len() + scenario.props.len());
+        let mut builder = SlotBuilder {
+            slots: Vec::new(),
+            keys: Vec::new(),
+            plugins: Vec::new(),
+            file: file.clone(),
+            base_dir,
+            overrides: &options.plugin_overrides,
+            create: CreateParams {
+                seed: 0,
+                lane_count: road.lanes,
+                lane_width_m: road.lane_width_m,
+                decision_period_s: scenario.decision_period_s,
+                physics_dt_s: scenario.physics_dt_s,
+            },
+            run_seed: seed,
+        };
+        for spec in &scenario.vehicles {
+            let (instance, label) =
+                builder.slot_for(&spec.plugin, &spec.config_json, &spec.id, &spec.span)?;
+            builder.slots[instance].vehicles.push(vehicles.len() as u32);
+            vehicles.push(plugin_vehicle(
+                spec.id.clone(),
+                label,
+                spec.params,
+                &road,
+                spec.lane,
+                spec.x_m,
+                spec.speed_mps,
+                spec.desired_speed_mps,
+                spec.q,
+                instance,
+            ));
+        }
+        let traffic = match &scenario.traffic {
+            None => None,
+            Some(t) => {
+                let mut entries = Vec::with_capacity(t.population.len());
+                for (i, p) in t.population.iter().enumerate() {
+                    let who = format!("traffic population {}", i + 1);
+                    entries.push(builder.slot_for(&p.plugin, &p.config_json, &who, &p.span)?);
+                }
+                Some(Traffic {
+                    spec: t.clone(),
+                    rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, TRAFFIC_STREAM)),
+                    entries,
+                    exits: 0,
+                    spawned: 0,
+                })
+            }
+        };
+        let SlotBuilder {
+            mut slots, plugins, ..
+        } = builder;
+        for spec in &scenario.props {
+            vehicles.push(Vehicle {
+                id: spec.id.clone(),
+                label: "prop".into(),
+                params: spec.params,
+                state: VehicleState {
+                    x_m: spec.x_m,
+                    y_m: road.lane_center_y(spec.lane),
+                    speed_mps: spec.speed_mps,
+                    ..Default::default()
+                },
+                disposition: Disposition { q: 0.0 },
+                desired_speed_mps: spec.speed_mps,
+                lane: spec.lane,
+                lane_change: None,
+                driver: Driver::Prop(PropPath {
+                    speed_mps: spec.speed_mps,
+                    lane_changes: spec
+                        .lane_changes
+                        .iter()
+                        .map(|c| (c.t_s, c.to_lane, c.duration_s))
+                        .collect(),
+                    next: 0,
+                }),
+                icol: 0.0,
+                peak_icol: 0.0,
+                stats: Default::default(),
+                active: true,
+            });
+        }
+        for slot in &mut slots {
+            slot.instance
+                .set_vehicle_names(vehicles.iter().map(|v| v.id.as_str()));
+            let n = slot.vehicles.len();
+            slot.observations = vec![LpObservation::default(); n];
+            slot.decisions = vec![LpDecision::default(); n];
+        }
+        let n = vehicles.len();
+        let index_of = |id: &str| vehicles.iter().position(|v| v.id == id).map(|i| i as u32);
+        let mut tracked_pairs = Vec::new();
+        let mut tracked_names = Vec::new();
+        for (a, b) in &scenario.record.track_pairs {
+            if let (Some(ia), Some(ib)) = (index_of(a), index_of(b)) {
+                tracked_pairs.push((ia.min(ib), ia.max(ib)));
+                tracked_names.push(format!("{a}-{b}"));
+            }
+        }
+        let tracked_peaks = vec![0.0; tracked_pairs.len()];
+        let mut world = World {
+            road,
+            vehicles,
+            bodies: Vec::with_capacity(n),
+            roster_version: 0,
+            on_road: n,
+        };
+        world.refresh_bodies();
+        let run_info = RunInfo {
+            scenario_name: scenario.name.clone(),
+            scenario_file_name: scenario
+                .source
+                .path
+                .as_ref()
+                .and_then(|p| p.file_name())
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_else(|| format!("{}.toml", scenario.name)),
+            scenario_text: scenario.source.text.clone(),
+            seed,
+            duration_s,
+            physics_dt_s: scenario.physics_dt_s,
+            decision_period_s: scenario.decision_period_s,
+            plugins,
+            replay_agents: None,
+        };
+        Ok(Simulation {
+            world,
+            clock: Clock::new(scenario.physics_dt_s, scenario.decision_period_s, duration_s),
+            slots,
+            lane_index: LaneIndex::default(),
+            sweep_order: Vec::with_capacity(n),
+            xs: Vec::with_capacity(n),
+            candidates: Vec::with_capacity(4 * n),
+            pairs: Vec::with_capacity(n),
+            events: Vec::new(),
+            counter: EventCounter::default(),
+            lateral: LateralGains::default(),
+            longitudinal: LongitudinalGains::default(),
+            perception: PerceptionModel {
+                visibility_m: scenario.perception.visibility_m,
+                noise: scenario.perception.noise,
+                boundary_recognition: scenario.perception.boundary_recognition,
+            },
+            perception_rngs: (0..n).map(|i| seeds::perception_rng(seed, i)).collect(),
+            lane_changes: Vec::new(),
+            max_icol: 0.0,
+            step_max_icol: 0.0,
+            tracked_pairs,
+            tracked_names,
+            tracked_peaks,
+            shared_events: BTreeMap::new(),
+            traffic,
+            vehicle_steps: 0,
+            agents: None,
+            run_info,
+        })
+    }
+}
+
+/// Resolves, loads and instantiates plugins: one instance per (plugin file, config), shared by
+/// every vehicle and traffic population entry that names the same pair.
+struct SlotBuilder<'a> {
+    slots: Vec<InstanceSlot>,
+    keys: Vec<(PathBuf, String)>,
+    plugins: Vec<PluginInfo>,
+    file: String,
+    base_dir: PathBuf,
+    overrides: &'a BTreeMap<String, PathBuf>,
+    create: CreateParams,
+    run_seed: u64,
+}
+
+impl SlotBuilder<'_> {
+    /// The slot for `reference` with `config_json`, and the plugin's id (the vehicle label).
+    fn slot_for(
+        &mut self,
+        reference: &str,
+        config_json: &str,
+        who: &str,
+        span: &SourceSpan,
+    ) -> Result<(usize, String), SimError> {
+        let (line, column) = (span.line, span.column);
+        let load_err = |source| SimError::PluginLoad {
+            file: self.file.clone(),
+            line,
+            column,
+            vehicle: who.to_string(),
+            source: Box::new(source),
+        };
+        let path = plugin::resolve(reference, self.overrides, &self.base_dir).map_err(load_err)?;
+        let loaded = plugin::load(&path).map_err(load_err)?;
+        if !self
+            .plugins
+            .iter()
+            .any(|p| p.sha256 == loaded.sha256 && p.reference == reference)
+        {
+            self.plugins.push(PluginInfo {
+                trace: loaded.trace.clone(),
+                reference: reference.to_string(),
+                id: loaded.id.clone(),
+                version: loaded.version.clone(),
+                sha256: loaded.sha256.clone(),
+                file_name: loaded
+                    .path
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                abi: format!("{}.{}", loaded.abi_major, loaded.abi_minor),
+            });
+        }
+        let key = (loaded.path.clone(), config_json.to_string());
+        if let Some(i) = self.keys.iter().position(|k| *k == key) {
+            return Ok((i, loaded.id.clone()));
+        }
+        let params = CreateParams {
+            seed: derive_seed(self.run_seed, self.slots.len() as u64 + 1),
+            ..self.create
+        };
+        let inst = PluginInstance::create(loaded, config_json, params).map_err(|message| {
+            SimError::PluginCreate {
+                file: self.file.clone(),
+                line,
+                column,
+                plugin: loaded.id.clone(),
+                vehicle: who.to_string(),
+                message,
+            }
+        })?;
+        self.keys.push(key);
+        self.slots.push(InstanceSlot {
+            instance: inst,
+            vehicles: Vec::new(),
+            observations: Vec::new(),
+            decisions: Vec::new(),
+        });
+        Ok((self.slots.len() - 1, loaded.id.clone()))
+    }
+}
+
+/// A plugin-driven vehicle at the centre of `lane`, heading along the road.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn plugin_vehicle(
+    id: String,
+    label: String,
+    params: VehicleParams,
+    road: &Road,
+    lane: u32,
+    x_m: f64,
+    speed_mps: f64,
+    desired_speed_mps: f64,
+    q: f64,
+    instance: usize,
+) -> Vehicle {
+    Vehicle {
+        id,
+        label,
+        params,
+        state: VehicleState {
+            x_m,
+            y_m: road.lane_center_y(lane),
+            speed_mps,
+            ..Default::default()
+        },
+        disposition: Disposition { q },
+        desired_speed_mps,
+        lane,
+        lane_change: None,
+        driver: Driver::Plugin(PluginDriver {
+            instance,
+            target_lane: lane,
+            long_mode: LP_LONG_SPEED,
+            long_value: desired_speed_mps,
+            lane_change_duration_s: 0.0,
+            leader: None,
+        }),
+        icol: 0.0,
+        peak_icol: 0.0,
+        stats: Default::default(),
+        active: true,
+    }
+}

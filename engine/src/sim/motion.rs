@@ -1,0 +1,158 @@
+//! Moving every vehicle one physics step: plugin-driven vehicles through the controllers and
+//! the dynamics, props along their set paths, and every vehicle's lane and lane-change status
+//! afterwards. Log-replay agents are moved by `agents`.
+
+use laneplay_abi::ffi::LP_LONG_ACCEL;
+
+use super::{EventKind, EventRecord, Simulation};
+use crate::physics::control::{self, LeaderGap};
+use crate::physics::dynamics::integrate;
+use crate::world::World;
+use crate::world::driver::{Driver, LaneChange, PropPath};
+use crate::world::road::Road;
+use crate::world::vehicle::VehicleState;
+
+impl Simulation {
+    pub(super) fn control_and_integrate(&mut self, t: f64, dt: f64) {
+        let World {
+            road,
+            vehicles,
+            bodies,
+            ..
+        } = &mut self.world;
+        for (i, v) in vehicles.iter_mut().enumerate() {
+            if !v.active {
+                continue;
+            }
+            match &mut v.driver {
+                Driver::Plugin(d) => {
+                    let y_ref = match &v.lane_change {
+                        Some(lc) => control::lane_change_reference(lc, t),
+                        None => (road.lane_center_y(v.lane), 0.0, 0.0),
+                    };
+                    let steer =
+                        control::lateral_steer(&v.params, v.disposition, &self.lateral, &v.state, y_ref);
+                    let accel = if d.long_mode == LP_LONG_ACCEL {
+                        control::physical_accel(&v.params, d.long_value)
+                    } else {
+                        let leader = d.leader.and_then(|l| {
+                            let b = bodies[l as usize];
+                            let gap = b.x_m - v.state.x_m - (b.length_m + v.params.length_m) / 2.0;
+                            // A leader that fell behind (we passed it) or left the road is no
+                            // longer followed.
+                            (b.active && b.x_m > v.state.x_m && l as usize != i).then_some(LeaderGap {
+                                gap_m: gap,
+                                speed_mps: b.speed_x_mps,
+                            })
+                        });
+                        control::longitudinal_accel(
+                            &v.params,
+                            v.disposition,
+                            &self.longitudinal,
+                            v.state.speed_mps,
+                            d.long_value,
+                            leader,
+                        )
+                    };
+                    integrate(&v.params, &mut v.state, accel, steer, dt);
+                }
+                Driver::Prop(path) => {
+                    if advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
+                        && let Some(lc) = v.lane_change
+                    {
+                        let (step, vi) = (self.clock.step, i as u32);
+                        let e = EventRecord::vehicle(
+                            step,
+                            EventKind::LaneChangeStart,
+                            vi,
+                            lc.from_lane,
+                            lc.to_lane,
+                        );
+                        self.events.push(e);
+                    }
+                }
+                // Moved to its logged pose after the clock advances (`agents_step`).
+                Driver::Replay(_) => continue,
+            }
+            let (vx, _) = v.state.world_velocity();
+            v.stats.step(vx, v.state.accel_mps2, dt);
+        }
+    }
+
+    pub(super) fn update_lanes(&mut self) {
+        let t = self.clock.t_s();
+        let step = self.clock.step;
+        let road = self.world.road;
+        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            // A replayed agent's lane is the log's (`agents_step`).
+            if !v.active || v.is_replayed() {
+                continue;
+            }
+            v.lane = road.lane_at(v.state.y_m);
+            if let Some(lc) = v.lane_change
+                && lc.is_complete(t)
+            {
+                v.lane_change = None;
+                v.lane = lc.to_lane;
+                let end =
+                    EventRecord::vehicle(step, EventKind::LaneChangeEnd, i as u32, lc.from_lane, lc.to_lane);
+                self.events.push(end);
+                if let Some(s) = self
+                    .lane_changes
+                    .iter_mut()
+                    .rev()
+                    .find(|s| s.vehicle == v.id && s.t_end.is_none())
+                {
+                    s.t_end = Some(t);
+                }
+            }
+        }
+    }
+}
+
+/// Props follow their lane at a set speed, with scheduled quintic lane changes. True when a
+/// lane change started this step.
+#[allow(clippy::too_many_arguments)]
+fn advance_prop(
+    state: &mut VehicleState,
+    lane_change: &mut Option<LaneChange>,
+    lane: u32,
+    road: &Road,
+    path: &mut PropPath,
+    t: f64,
+    dt: f64,
+) -> bool {
+    let mut started = false;
+    if lane_change.is_none()
+        && let Some(&(at, to, duration)) = path.lane_changes.get(path.next)
+        && t >= at - 1e-9
+    {
+        started = true;
+        path.next += 1;
+        *lane_change = Some(LaneChange {
+            from_lane: lane,
+            to_lane: to,
+            t_start_s: t,
+            duration_s: duration,
+            y_from_m: state.y_m,
+            y_to_m: road.lane_center_y(to),
+        });
+    }
+    let t1 = t + dt;
+    state.x_m += path.speed_mps * dt;
+    let (y, y_dot) = match lane_change {
+        Some(lc) => {
+            let (y, y_dot, _) = control::lane_change_reference(lc, t1);
+            (y, y_dot)
+        }
+        None => (road.lane_center_y(lane), 0.0),
+    };
+    state.y_m = y;
+    state.heading_rad = y_dot.atan2(path.speed_mps.max(1e-6));
+    state.speed_mps = path.speed_mps;
+    state.lateral_speed_mps = 0.0;
+    state.yaw_rate_radps = 0.0;
+    state.accel_mps2 = 0.0;
+    state.steer_rad = 0.0;
+    started
+}

@@ -1,0 +1,149 @@
+//! What a run shows to whoever watches it. The simulation hands every decision tick, every
+//! physics step and every event to an [`Observer`], as rapier's `step` hands collision events
+//! to its `EventHandler`, so it knows nothing of who listens: the MCAP writer (`log::write`) is
+//! one, `replay`'s comparison with a recorded log is another, a live view can be a third.
+
+use std::path::PathBuf;
+
+use laneplay_abi::ffi::{LpDecision, LpObservation};
+
+use crate::plugin::{TraceBuffer, TraceSpec};
+use crate::world::World;
+
+/// Why an observer stopped the run; its message is the run's error.
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Watches a run. Calls come in this order: `run_started`; then, per physics step, on decision
+/// ticks one `decided` per plugin instance and one `tick_decided`, then `stepped`; at the end
+/// `run_ended` and `finish`, or `abandon` when the run failed.
+pub trait Observer {
+    /// Before the first step: `text` says for people what runs.
+    fn run_started(&mut self, text: &str) -> Result<(), ObserverError>;
+    /// One plugin instance decided for its vehicles.
+    fn decided(&mut self, world: &World, batch: &DecisionBatch<'_>) -> Result<(), ObserverError>;
+    /// Every plugin instance has decided at decision tick `step`.
+    fn tick_decided(&mut self, step: u64) -> Result<(), ObserverError>;
+    /// The world after physics step `frame.step` (step 0 is the initial state).
+    fn stepped(&mut self, frame: &Frame<'_>) -> Result<(), ObserverError>;
+    /// After the last step: `text` says for people how the run ended.
+    fn run_ended(&mut self, step: u64, text: &str) -> Result<(), ObserverError>;
+    /// The run is over: write out what is pending. The file the run was kept in, if any.
+    fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError>;
+    /// The run failed: drop what was kept.
+    fn abandon(&mut self);
+}
+
+/// One plugin instance's decisions at one tick, each with the observation it answered.
+#[derive(Debug, Clone, Copy)]
+pub struct DecisionBatch<'a> {
+    pub step: u64,
+    pub plugin_id: &'a str,
+    /// Vehicle indices, one per observation and decision.
+    pub vehicles: &'a [u32],
+    pub observations: &'a [LpObservation],
+    pub decisions: &'a [LpDecision],
+    /// Trace messages the plugin emitted in this call.
+    pub traces: &'a TraceBuffer,
+}
+
+/// The world after one physics step, with what the collision stage found and the step's events.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    pub step: u64,
+    pub world: &'a World,
+    /// Every pair in collision range (the observer applies its own threshold).
+    pub pairs: &'a [PairRecord],
+    /// Highest I_col of any pair this step.
+    pub max_icol: f64,
+    pub events: &'a [EventRecord],
+}
+
+/// A pair the collision stage measured this step (vehicle indices, low first).
+#[derive(Debug, Clone, Copy)]
+pub struct PairRecord {
+    pub a: u32,
+    pub b: u32,
+    pub icol: f64,
+    pub d_col_v_m: f64,
+    pub d_col_u_m: f64,
+    pub contact: bool,
+}
+
+/// What happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    LaneChangeStart,
+    LaneChangeEnd,
+    NearCrash,
+    Crash,
+    VehicleEnter,
+    VehicleExit,
+}
+
+/// An event the step produced, with vehicle indices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EventRecord {
+    pub step: u64,
+    pub kind: EventKind,
+    pub vehicle: u32,
+    pub other: Option<u32>,
+    pub from_lane: u32,
+    pub to_lane: u32,
+    pub icol: f64,
+}
+
+impl EventRecord {
+    /// An event about one vehicle: entering or leaving (in one lane), a lane change starting or
+    /// ending (between two).
+    pub fn vehicle(step: u64, kind: EventKind, vehicle: u32, from_lane: u32, to_lane: u32) -> EventRecord {
+        EventRecord {
+            step,
+            kind,
+            vehicle,
+            other: None,
+            from_lane,
+            to_lane,
+            icol: 0.0,
+        }
+    }
+}
+
+/// What a run is: its scenario, seed, timing and plugins (what a log's metadata and attachment
+/// carry about it).
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    pub scenario_name: String,
+    pub scenario_file_name: String,
+    pub scenario_text: String,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub physics_dt_s: f64,
+    pub decision_period_s: f64,
+    pub plugins: Vec<PluginInfo>,
+    /// The log the agents of a `--replay-agents` run came from.
+    pub replay_agents: Option<ReplayAgentsInfo>,
+}
+
+/// One plugin file a run loaded, as the scenario named it.
+#[derive(Debug, Clone)]
+pub struct PluginInfo {
+    /// The trace channel the plugin declares (ABI 1.1).
+    pub trace: Option<TraceSpec>,
+    /// The scenario's `plugin = ...` value.
+    pub reference: String,
+    pub id: String,
+    pub version: String,
+    pub sha256: String,
+    pub file_name: String,
+    /// "major.minor"
+    pub abi: String,
+}
+
+/// The agent log of a run with log-replay agents, so a replay can find the same agents again.
+#[derive(Debug, Clone)]
+pub struct ReplayAgentsInfo {
+    /// The agent log as it was given on the command line.
+    pub log: String,
+    pub sha256: String,
+    pub egos: Vec<String>,
+}

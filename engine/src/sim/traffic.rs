@@ -1,0 +1,233 @@
+//! `[traffic]` runs (the paper's micro-simulation, docs/model.md "Props and traffic runs"):
+//! the initial cast placed where the gaps are safe, vehicles leaving at the road's end and new
+//! ones entering upstream when their lane has a safe gap, who drives each drawn from the
+//! population shares.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use super::build::plugin_vehicle;
+use super::seeds::perception_rng;
+use super::{EventKind, EventRecord, SimError, Simulation};
+use crate::scenario::{SafeGap, SpeedDist, TrafficSpec};
+use crate::world::World;
+use crate::world::driver::Driver;
+
+impl Simulation {
+    /// Place a traffic run's first `density` vehicles at random with safe gaps.
+    pub(super) fn with_initial_traffic(mut self) -> Result<Simulation, SimError> {
+        let Some(density) = self.traffic.as_ref().map(|t| t.spec.density) else {
+            return Ok(self);
+        };
+        const ATTEMPTS_PER_VEHICLE: u32 = 200;
+        let length = self.world.road.length_m;
+        let mut attempts = 0;
+        let mut placed = 0;
+        while placed < density {
+            if attempts >= ATTEMPTS_PER_VEHICLE * density {
+                return Err(SimError::TrafficPlacement {
+                    file: self.run_info.scenario_file_name.clone(),
+                    density,
+                    length,
+                    placed,
+                    attempts,
+                });
+            }
+            attempts += 1;
+            let Some(t) = self.traffic.as_mut() else { break };
+            let (entry, lane, speed) = t.draw();
+            let vehicle_length = t.spec.population[entry].params.length_m;
+            let gap = t.spec.safe_gap;
+            // Draw x uniformly from the positions of the lane where the gaps are safe (not by
+            // rejection: at density 8 on 200 m, random tries left the last vehicle unplaced).
+            let free = free_positions(&self.world, &gap, lane, vehicle_length, speed);
+            let total: f64 = free.iter().map(|(a, b)| b - a).sum();
+            if total <= 0.0 {
+                continue;
+            }
+            let mut u = t.rng.random_range(0.0..total);
+            let mut x = free[0].0;
+            for &(a, b) in &free {
+                if u <= b - a {
+                    x = a + u;
+                    break;
+                }
+                u -= b - a;
+            }
+            if has_safe_gap(&self.world, &gap, lane, x, vehicle_length, speed) {
+                self.spawn(entry, lane, x, speed);
+                placed += 1;
+            }
+        }
+        self.events.clear(); // the initial cast is not "entering"
+        Ok(self)
+    }
+
+    /// Add a traffic vehicle driven by population entry `entry`.
+    pub(super) fn spawn(&mut self, entry: usize, lane: u32, x: f64, speed: f64) {
+        let Some(t) = self.traffic.as_mut() else { return };
+        t.spawned += 1;
+        let p = &t.spec.population[entry];
+        let (slot, label) = t.entries[entry].clone();
+        let index = self.world.vehicles.len() as u32;
+        let id = format!("t{}", t.spawned);
+        self.world.vehicles.push(plugin_vehicle(
+            id,
+            label,
+            p.params,
+            &self.world.road,
+            lane,
+            x,
+            speed,
+            speed,
+            p.q,
+            slot,
+        ));
+        let body = self.world.vehicles[index as usize].body();
+        self.world.bodies.push(body);
+        self.world.roster_version += 1;
+        self.world.on_road += 1;
+        self.slots[slot].add(index);
+        self.perception_rngs
+            .push(perception_rng(self.run_info.seed, index as usize));
+        let names: Vec<&str> = self.world.vehicles.iter().map(|v| v.id.as_str()).collect();
+        for s in &mut self.slots {
+            s.instance.set_vehicle_names(names.iter().copied());
+        }
+        let enter = EventRecord::vehicle(self.clock.step, EventKind::VehicleEnter, index, lane, lane);
+        self.events.push(enter);
+    }
+
+    /// Traffic runs: vehicles whose centre passed the road's end leave; while fewer than
+    /// `density` are on the road, one new vehicle a step tries to enter upstream (rear at
+    /// x = 0) in a drawn lane at a drawn speed, and waits for the next step when the gap there
+    /// is not safe.
+    pub(super) fn traffic_step(&mut self) {
+        let Some(t) = self.traffic.as_mut() else { return };
+        let length = self.world.road.length_m;
+        let step = self.clock.step;
+        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            if v.active && v.state.x_m > length {
+                v.active = false;
+                self.world.bodies[i].active = false;
+                self.world.roster_version += 1;
+                self.world.on_road -= 1;
+                t.exits += 1;
+                if let Driver::Plugin(d) = &v.driver {
+                    self.slots[d.instance].remove(i as u32);
+                }
+                let exit = EventRecord::vehicle(step, EventKind::VehicleExit, i as u32, v.lane, v.lane);
+                self.events.push(exit);
+            }
+        }
+        if t.done() {
+            return;
+        }
+        if (self.world.on_road as u32) < t.spec.density {
+            let (entry, lane, speed) = t.draw();
+            let vehicle_length = t.spec.population[entry].params.length_m;
+            let x = vehicle_length / 2.0;
+            let gap = t.spec.safe_gap;
+            if has_safe_gap(&self.world, &gap, lane, x, vehicle_length, speed) {
+                self.spawn(entry, lane, x, speed);
+            }
+        }
+    }
+}
+
+/// The state of a traffic run: the spawner's random stream and progress.
+pub(super) struct Traffic {
+    pub(super) spec: TrafficSpec,
+    pub(super) rng: ChaCha8Rng,
+    /// (slot, plugin id) per population entry.
+    pub(super) entries: Vec<(usize, String)>,
+    pub(super) exits: u32,
+    pub(super) spawned: u32,
+}
+
+impl Traffic {
+    pub(super) fn done(&self) -> bool {
+        self.exits >= self.spec.density * self.spec.groups
+    }
+
+    /// Draw who drives, lane and speed for one new vehicle.
+    pub(super) fn draw(&mut self) -> (usize, u32, f64) {
+        let u: f64 = self.rng.random();
+        let mut acc = 0.0;
+        let mut entry = self.spec.population.len() - 1;
+        for (i, p) in self.spec.population.iter().enumerate() {
+            acc += p.share;
+            if u < acc {
+                entry = i;
+                break;
+            }
+        }
+        let lane = self.spec.lanes[self.rng.random_range(0..self.spec.lanes.len())];
+        let speed = match self.spec.spawn_speed {
+            SpeedDist::Fixed(v) => v,
+            SpeedDist::Uniform(lo, hi) => {
+                if hi > lo {
+                    self.rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            }
+            SpeedDist::Normal { mean, sd, min } => {
+                let z: f64 = self.rng.sample(rand_distr::StandardNormal);
+                (mean + sd * z).max(min)
+            }
+        };
+        (entry, lane, speed)
+    }
+}
+
+/// The intervals of centre positions along the road where a vehicle of `length` at `speed`
+/// would have a safe gap in `lane` (the road minus a forbidden zone around each vehicle there).
+fn free_positions(world: &World, gap: &SafeGap, lane: u32, length: f64, speed: f64) -> Vec<(f64, f64)> {
+    let mut forbidden: Vec<(f64, f64)> = world
+        .vehicles
+        .iter()
+        .zip(&world.bodies)
+        .filter(|(v, _)| v.active && (v.lane == lane || v.target_lane() == lane))
+        .map(|(_, b)| {
+            let half = (b.length_m + length) / 2.0;
+            // Behind b the newcomer follows it; ahead of b it leads it.
+            let behind = half + gap.needed(speed, b.speed_x_mps);
+            let ahead = half + gap.needed(b.speed_x_mps, speed);
+            (b.x_m - behind, b.x_m + ahead)
+        })
+        .collect();
+    forbidden.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut free = Vec::new();
+    let mut start = length / 2.0;
+    let end = world.road.length_m - length / 2.0;
+    for (a, b) in forbidden {
+        if a > start {
+            free.push((start, a.min(end)));
+        }
+        start = start.max(b);
+    }
+    if end > start {
+        free.push((start, end));
+    }
+    free.retain(|(a, b)| b > a);
+    free
+}
+
+/// Is there room for a vehicle of `length` at `x` in `lane` at `speed`: a safe gap to the
+/// nearest vehicle ahead and behind in that lane (MODEL.md lesson a)? A vehicle changing into
+/// `lane` counts as in it: letting a fast car enter behind a car that is merging into its lane
+/// made crashes out of spawning, not out of the drivers (seen at seed 10 of the density-6 run).
+fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, speed: f64) -> bool {
+    world.vehicles.iter().zip(&world.bodies).all(|(v, b)| {
+        if !v.active || (v.lane != lane && v.target_lane() != lane) {
+            return true;
+        }
+        let bumper = (b.x_m - x).abs() - (b.length_m + length) / 2.0;
+        if b.x_m >= x {
+            bumper > gap.needed(speed, b.speed_x_mps)
+        } else {
+            bumper > gap.needed(b.speed_x_mps, speed)
+        }
+    })
+}
