@@ -1,0 +1,179 @@
+//! What a scenario file says, as serde reads it (`deny_unknown_fields`, so a misspelt key is an
+//! error), with the spans validation needs to point at a value. Integers are read as i64
+//! (TOML's integer type) so that a negative value gets validation's message instead of serde's.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::Deserialize;
+use serde::de::{self, Visitor};
+use toml::Spanned;
+
+use crate::world::vehicle::VehicleParams;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawScenario {
+    pub(super) name: Option<Spanned<String>>,
+    pub(super) description: Option<String>,
+    pub(super) duration: Option<Spanned<f64>>,
+    pub(super) seed: Option<Spanned<i64>>,
+    pub(super) sim: Option<RawSim>,
+    pub(super) road: Option<RawRoad>,
+    pub(super) record: Option<RawRecord>,
+    pub(super) perception: Option<RawPerception>,
+    pub(super) traffic: Option<Spanned<RawTraffic>>,
+    #[serde(default)]
+    pub(super) vehicle_types: BTreeMap<Spanned<String>, Spanned<VehicleParams>>,
+    #[serde(default)]
+    pub(super) vehicle: Vec<Spanned<RawVehicle>>,
+    #[serde(default)]
+    pub(super) prop: Vec<Spanned<RawProp>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSim {
+    pub(super) physics_dt: Option<Spanned<f64>>,
+    pub(super) decision_period: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRoad {
+    // Integers are read as i64 (TOML's integer type) so that a negative value gets this
+    // module's message instead of serde's "expected u32".
+    pub(super) lanes: Option<Spanned<i64>>,
+    pub(super) lane_width: Option<Spanned<f64>>,
+    pub(super) length: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTraffic {
+    pub(super) density: Spanned<i64>,
+    pub(super) groups: Option<Spanned<i64>>,
+    pub(super) spawn_speed: Spanned<RawSpeedDist>,
+    pub(super) lanes: Option<Spanned<Vec<i64>>>,
+    pub(super) safe_gap: Option<RawSafeGap>,
+    #[serde(default)]
+    pub(super) population: Vec<Spanned<RawPopulation>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSpeedDist {
+    pub(super) fixed: Option<Spanned<Speed>>,
+    pub(super) uniform: Option<Vec<Spanned<Speed>>>,
+    pub(super) normal: Option<RawNormalSpeed>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawNormalSpeed {
+    pub(super) mean: Spanned<Speed>,
+    pub(super) sd: Spanned<Speed>,
+    pub(super) min: Option<Spanned<Speed>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSafeGap {
+    pub(super) standstill: Option<Spanned<f64>>,
+    pub(super) headway: Option<Spanned<f64>>,
+    pub(super) closing: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPopulation {
+    pub(super) share: Spanned<f64>,
+    pub(super) plugin: Spanned<String>,
+    pub(super) q: Option<Spanned<f64>>,
+    pub(super) config: Option<Spanned<toml::Value>>,
+    #[serde(rename = "type")]
+    pub(super) vehicle_type: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPerception {
+    pub(super) visibility: Option<Spanned<f64>>,
+    pub(super) noise: Option<bool>,
+    pub(super) boundary_recognition: Option<bool>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRecord {
+    pub(super) viewer_every: Option<Spanned<i64>>,
+    pub(super) icol_threshold: Option<Spanned<f64>>,
+    pub(super) track_pairs: Option<Vec<Spanned<(String, String)>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawVehicle {
+    pub(super) id: Spanned<String>,
+    #[serde(rename = "type")]
+    pub(super) vehicle_type: Option<Spanned<String>>,
+    pub(super) lane: Spanned<i64>,
+    pub(super) x: Spanned<f64>,
+    pub(super) speed: Spanned<Speed>,
+    pub(super) desired_speed: Option<Spanned<Speed>>,
+    pub(super) q: Option<Spanned<f64>>,
+    pub(super) plugin: Spanned<String>,
+    pub(super) config: Option<Spanned<toml::Value>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawProp {
+    pub(super) id: Spanned<String>,
+    #[serde(rename = "type")]
+    pub(super) vehicle_type: Option<Spanned<String>>,
+    pub(super) lane: Spanned<i64>,
+    pub(super) x: Spanned<f64>,
+    pub(super) speed: Spanned<Speed>,
+    #[serde(default)]
+    pub(super) lane_changes: Vec<Spanned<RawLaneChange>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawLaneChange {
+    pub(super) at: Spanned<f64>,
+    pub(super) to: Spanned<i64>,
+    pub(super) duration: Option<Spanned<f64>>,
+}
+
+/// A speed as written: the unit is resolved during validation, where the span is at hand.
+pub(super) enum Speed {
+    Number(f64),
+    Text(String),
+}
+
+impl<'de> Deserialize<'de> for Speed {
+    fn deserialize<D: de::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct SpeedVisitor;
+        impl Visitor<'_> for SpeedVisitor {
+            type Value = Speed;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a speed: a number in m/s or a string with a unit such as \"100 km/h\"")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Speed, E> {
+                Ok(Speed::Number(v))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Speed, E> {
+                Ok(Speed::Number(v as f64))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Speed, E> {
+                Ok(Speed::Number(v as f64))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<Speed, E> {
+                Ok(Speed::Text(v.to_owned()))
+            }
+        }
+        deserializer.deserialize_any(SpeedVisitor)
+    }
+}

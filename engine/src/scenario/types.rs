@@ -1,0 +1,205 @@
+//! What a validated scenario is: every value in SI units, checked. The engine reads these
+//! types; nothing here parses. The defaults a file may leave out are here too, once.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use crate::world::vehicle::VehicleParams;
+
+pub const DEFAULT_DURATION_S: f64 = 20.0;
+pub const DEFAULT_PHYSICS_DT_S: f64 = 0.01;
+pub const DEFAULT_DECISION_PERIOD_S: f64 = 0.1;
+pub const DEFAULT_LANES: u32 = 3;
+pub const DEFAULT_LANE_WIDTH_M: f64 = 3.3;
+pub const DEFAULT_ROAD_LENGTH_M: f64 = 1000.0;
+pub const DEFAULT_VIEWER_EVERY: u32 = 1;
+pub const DEFAULT_ICOL_LOG_THRESHOLD: f64 = 0.01;
+pub const DEFAULT_Q: f64 = 0.5;
+pub const DEFAULT_LANE_CHANGE_DURATION_S: f64 = 4.0;
+pub const DEFAULT_VEHICLE_TYPE: &str = "car";
+
+/// A validated scenario. Every value is in SI units and has passed the checks of `validate`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub duration_s: f64,
+    pub seed: u64,
+    pub physics_dt_s: f64,
+    pub decision_period_s: f64,
+    /// decision_period_s / physics_dt_s as an exact integer (>= 1), so the clock never has to
+    /// compare floating-point times to decide when drivers decide.
+    pub decision_every_steps: u32,
+    pub road: RoadSpec,
+    pub record: RecordSpec,
+    pub perception: PerceptionSpec,
+    /// `[traffic]`: density held by inflow and outflow (paper IV.D); None for a fixed cast.
+    pub traffic: Option<TrafficSpec>,
+    /// Every vehicle type by name, including the built-in `car`, resolved to parameters; the
+    /// traffic experiments spawn vehicles by type name.
+    pub vehicle_types: BTreeMap<String, VehicleParams>,
+    pub vehicles: Vec<VehicleSpec>,
+    pub props: Vec<PropSpec>,
+    pub source: ScenarioSource,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadSpec {
+    pub lanes: u32,
+    pub lane_width_m: f64,
+    pub length_m: f64,
+}
+
+/// `[traffic]`: the paper's micro-simulation section (IV.D). `density` vehicles are kept on the
+/// road: placed with safe gaps at t = 0, and each one that leaves downstream (its centre passes
+/// the road's end) is replaced by one entering upstream (rear at x = 0) as soon as its lane has
+/// a safe gap. A run is one group passing: it ends when `density × groups` vehicles have left
+/// (or at `duration`, whichever comes first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrafficSpec {
+    pub density: u32,
+    pub groups: u32,
+    pub spawn_speed: SpeedDist,
+    /// Lanes a new vehicle may take, chosen uniformly.
+    pub lanes: Vec<u32>,
+    pub safe_gap: SafeGap,
+    /// Who drives: each new vehicle draws an entry with probability `share`.
+    pub population: Vec<PopulationEntry>,
+}
+
+/// How spawn speeds are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpeedDist {
+    Fixed(f64),
+    Uniform(f64, f64),
+    /// Normal, truncated at `min` (never below 1 m/s).
+    Normal {
+        mean: f64,
+        sd: f64,
+        min: f64,
+    },
+}
+
+/// Gap a vehicle needs to enter: gap > standstill + headway · v + closing · max(0, v - v_leader)
+/// (MODEL.md, micro-simulation lesson a: 2 m + 1.5 s · v + 3 s · closing speed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafeGap {
+    pub standstill_m: f64,
+    pub headway_s: f64,
+    pub closing_s: f64,
+}
+
+impl Default for SafeGap {
+    fn default() -> Self {
+        SafeGap {
+            standstill_m: 2.0,
+            headway_s: 1.5,
+            closing_s: 3.0,
+        }
+    }
+}
+
+impl SafeGap {
+    /// The gap a follower at `v_follower` needs behind a leader at `v_leader`.
+    pub fn needed(&self, v_follower: f64, v_leader: f64) -> f64 {
+        self.standstill_m + self.headway_s * v_follower + self.closing_s * (v_follower - v_leader).max(0.0)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PopulationEntry {
+    pub share: f64,
+    pub plugin: String,
+    pub q: f64,
+    pub config_json: String,
+    pub vehicle_type: String,
+    pub params: VehicleParams,
+    pub span: SourceSpan,
+}
+
+/// `[perception]`: what drivers see (MODEL.md, Perception).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerceptionSpec {
+    /// d_v, the visibility distance (centre to centre), m. Default 100.
+    pub visibility_m: f64,
+    /// Seeded Gaussian errors on perceived gaps and speeds. Default on.
+    pub noise: bool,
+    /// The boundary-recognition rule of Figure 4 (a straddling vehicle is seen in the lane its
+    /// recognition point has entered). Default on; off = a vehicle is in the lane of its centre.
+    pub boundary_recognition: bool,
+}
+
+impl Default for PerceptionSpec {
+    fn default() -> Self {
+        PerceptionSpec {
+            visibility_m: 100.0,
+            noise: true,
+            boundary_recognition: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordSpec {
+    /// Physics steps between viewer-topic messages (scene/road); 1 = every step.
+    pub viewer_every: u32,
+    /// Collision-index pairs above this are logged.
+    pub icol_log_threshold: f64,
+    /// Pairs of vehicle ids whose peak I_col the run summary reports (`pair_peak_icol`).
+    pub track_pairs: Vec<(String, String)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleSpec {
+    pub id: String,
+    pub vehicle_type: String,
+    pub params: VehicleParams,
+    /// 1 = leftmost.
+    pub lane: u32,
+    /// Longitudinal position of the centre.
+    pub x_m: f64,
+    pub speed_mps: f64,
+    pub desired_speed_mps: f64,
+    pub q: f64,
+    pub plugin: String,
+    /// The `config` table as a JSON object string.
+    pub config_json: String,
+    /// Where this vehicle's table starts (the `[[vehicle]]` header).
+    pub span: SourceSpan,
+}
+
+/// A vehicle on a set path at a set speed, with no plugin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PropSpec {
+    pub id: String,
+    pub vehicle_type: String,
+    pub params: VehicleParams,
+    pub lane: u32,
+    pub x_m: f64,
+    /// Constant.
+    pub speed_mps: f64,
+    /// Sorted by time, non-overlapping, each to a lane other than the one before it.
+    pub lane_changes: Vec<PropLaneChange>,
+    pub span: SourceSpan,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PropLaneChange {
+    pub t_s: f64,
+    pub to_lane: u32,
+    pub duration_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioSource {
+    pub path: Option<PathBuf>,
+    /// The exact file text.
+    pub text: String,
+}
+
+/// A position in the scenario text, 1-based.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct SourceSpan {
+    pub line: usize,
+    pub column: usize,
+}
