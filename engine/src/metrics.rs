@@ -106,28 +106,28 @@ pub fn league<'a>(
     #[derive(Default)]
     struct Acc {
         vehicles: usize,
-        distance: f64,
-        time: f64,
+        distance_m: f64,
+        time_s: f64,
         crashes: u64,
         near: u64,
         lane_changes: u64,
-        min_ttc: f64,
+        min_ttc_s: f64,
         jerk_sq: f64,
         jerk_n: u64,
     }
     let mut by: BTreeMap<&str, Acc> = BTreeMap::new();
     for r in rows {
         let a = by.entry(r.plugin).or_insert_with(|| Acc {
-            min_ttc: f64::INFINITY,
+            min_ttc_s: f64::INFINITY,
             ..Default::default()
         });
         a.vehicles += 1;
-        a.distance += r.stats.distance_m;
-        a.time += r.stats.time_s;
+        a.distance_m += r.stats.distance_m;
+        a.time_s += r.stats.time_s;
         a.crashes += r.stats.crashes as u64;
         a.near += r.stats.near_crashes as u64;
         a.lane_changes += r.stats.lane_changes as u64;
-        a.min_ttc = a.min_ttc.min(r.stats.min_ttc_s);
+        a.min_ttc_s = a.min_ttc_s.min(r.stats.min_ttc_s);
         a.jerk_sq += r.stats.jerk_sq_sum;
         a.jerk_n += r.stats.jerk_samples;
     }
@@ -136,7 +136,7 @@ pub fn league<'a>(
             let (shared_crashes, shared_near) = shared.get(plugin).copied().unwrap_or((0, 0));
             let crashes = a.crashes - shared_crashes.min(a.crashes);
             let near = a.near - shared_near.min(a.near);
-            let miles = a.distance / METRES_PER_MILE;
+            let miles = a.distance_m / METRES_PER_MILE;
             let per_mvmt = |n: u64| if miles > 0.0 { n as f64 / miles * 1e6 } else { 0.0 };
             PluginStats {
                 plugin: plugin.to_string(),
@@ -146,14 +146,18 @@ pub fn league<'a>(
                 near_crashes: near,
                 crashes_per_mvmt: per_mvmt(crashes),
                 near_crashes_per_mvmt: per_mvmt(near),
-                mean_speed_mps: if a.time > 0.0 { a.distance / a.time } else { 0.0 },
-                lane_changes: a.lane_changes,
-                lane_changes_per_km: if a.distance > 0.0 {
-                    a.lane_changes as f64 / (a.distance / 1000.0)
+                mean_speed_mps: if a.time_s > 0.0 {
+                    a.distance_m / a.time_s
                 } else {
                     0.0
                 },
-                min_ttc_s: a.min_ttc.is_finite().then_some(a.min_ttc),
+                lane_changes: a.lane_changes,
+                lane_changes_per_km: if a.distance_m > 0.0 {
+                    a.lane_changes as f64 / (a.distance_m / 1000.0)
+                } else {
+                    0.0
+                },
+                min_ttc_s: a.min_ttc_s.is_finite().then_some(a.min_ttc_s),
                 rms_jerk_mps3: if a.jerk_n > 0 {
                     (a.jerk_sq / a.jerk_n as f64).sqrt()
                 } else {

@@ -1,11 +1,12 @@
 //! Collisions: parry2d's exact intersection test of the vehicles' oriented rectangles, and the
-//! paper's collision possibility index I_col (eq. 6, 7, 8) for every pair in range.
+//! paper's collision possibility index I_col (eq. 6, 7, 8) for every pair in range
+//! (docs/model.md, "Collision (eq. 6, 7, 8)").
 //!
 //! I_col comes from separating-axis gaps: for rectangle A with edge vectors v1, v2 from one
 //! corner, every corner of B (relative to that corner) is projected on each unit v_i; the gap
 //! on axis i is the distance from B's projection interval to [0, |v_i|] (eq. 6). D_col,v is the
-//! norm of the two gaps (eq. 7), D_col,u the same with A and B swapped, and
-//! I_col = exp(-sqrt((D_col,v² + D_col,u²) / 2)) (eq. 8). Two rectangles are disjoint exactly
+//! norm of the two gaps (eq. 8), D_col,u the same with A and B swapped, and
+//! I_col = exp(-sqrt((D_col,v² + D_col,u²) / 2)) (eq. 7). Two rectangles are disjoint exactly
 //! when one of their four edge normals separates them, so I_col = 1 exactly on overlap; parry2d
 //! confirms contact independently and the two are tested against each other.
 //!
@@ -20,7 +21,7 @@ use std::collections::BTreeMap;
 pub const BROAD_PHASE_M: f64 = 30.0;
 /// Near crash: I_col above this (paper IV.D).
 pub const NEAR_CRASH_ICOL: f64 = 0.5;
-/// An event on a pair re-arms only once I_col has fallen below this (MODEL.md hysteresis).
+/// An event on a pair re-arms only once I_col has fallen below this (docs/model.md, "Collision").
 pub const REARM_ICOL: f64 = NEAR_CRASH_ICOL - 0.05;
 
 /// An oriented rectangle: centre, heading (with its sine and cosine, so the per-pair tests do
@@ -88,7 +89,7 @@ impl Rect {
     }
 }
 
-/// Gap norm from A's frame (eq. 6, 7): D_col,v.
+/// Gap norm from A's frame (eq. 6, 8): D_col,v.
 fn axis_gap_norm(a: &Rect, b_corners: &[Vector2<f64>; 4]) -> f64 {
     let (o, e1, e2) = a.corner_and_edges();
     let mut sum = 0.0;
@@ -114,7 +115,7 @@ pub struct PairIndex {
     pub d_col_u_m: f64,
 }
 
-/// I_col of two rectangles (eq. 8); symmetric in A and B.
+/// I_col of two rectangles (eq. 7); symmetric in A and B.
 pub fn collision_index(a: &Rect, b: &Rect) -> PairIndex {
     let d_col_v = axis_gap_norm(a, &b.corners());
     let d_col_u = axis_gap_norm(b, &a.corners());

@@ -3,7 +3,7 @@
 //! current lane centre to the target centre over T_lc(q); the lateral PD (eq. 4) tracks it with
 //! the steering angle; the longitudinal PD (eq. 3) blends a speed loop and a headway loop.
 //!
-//! Gains (MODEL.md asks for "slightly over-damped" and documented values):
+//! Gains (the paper asks for "slightly over-damped"; docs/model.md, "Driver's manipulation"):
 //! - lateral: ω = 2.0 rad/s, ζ = 1.2 on the lateral-position error, scheduled by (L + K v²)/v²
 //!   so the closed loop has the same poles at every speed, plus the reference's lateral
 //!   acceleration as feed-forward. Tracking a 4.5 s quintic at 100 km/h: worst error 4.0 cm
@@ -35,14 +35,16 @@ pub fn lane_change_reference(lc: &LaneChange, t_s: f64) -> (f64, f64, f64) {
 /// Lateral controller gains (see the module doc).
 #[derive(Debug, Clone, Copy)]
 pub struct LateralGains {
-    pub omega: f64,
+    /// natural frequency of the lateral loop
+    pub omega_radps: f64,
+    /// damping ratio
     pub zeta: f64,
 }
 
 impl Default for LateralGains {
     fn default() -> Self {
         LateralGains {
-            omega: 2.0,
+            omega_radps: 2.0,
             zeta: 1.2,
         }
     }
@@ -50,7 +52,8 @@ impl Default for LateralGains {
 
 /// Steering limit: ±min(δ_lat, δ_pl), δ_lat[deg] = a_yl[g] (57.3 L g + K_us v²) / v² (eq. 5,
 /// Gillespie), K_us in deg/g.
-pub fn steering_limit_rad(p: &VehicleParams, d: Disposition, v: f64) -> f64 {
+pub fn steering_limit_rad(p: &VehicleParams, d: Disposition, speed_mps: f64) -> f64 {
+    let v = speed_mps;
     if v < 1e-3 {
         return p.max_steer_rad;
     }
@@ -73,7 +76,8 @@ pub fn lateral_steer(
     let v = s.speed_mps.max(1.0);
     let e = y_ref.0 - s.y_m;
     let e_dot = y_ref.1 - y_dot;
-    let demand = y_ref.2 + gains.omega * gains.omega * e + 2.0 * gains.zeta * gains.omega * e_dot;
+    let demand =
+        y_ref.2 + gains.omega_radps * gains.omega_radps * e + 2.0 * gains.zeta * gains.omega_radps * e_dot;
     let k = p.understeer_rad_per_mps2();
     let delta = demand * (p.wheelbase_m() + k * v * v) / (v * v);
     let limit = steering_limit_rad(p, d, s.speed_mps);
@@ -83,17 +87,20 @@ pub fn lateral_steer(
 /// Longitudinal PD gains (see the module doc).
 #[derive(Debug, Clone, Copy)]
 pub struct LongitudinalGains {
-    pub k_speed: f64,
-    pub kp_headway: f64,
-    pub kd_headway: f64,
+    /// speed loop: acceleration per m/s of speed error
+    pub k_speed_per_s: f64,
+    /// headway loop: acceleration per m of gap error
+    pub kp_headway_per_s2: f64,
+    /// headway loop: acceleration per m/s of closing speed
+    pub kd_headway_per_s: f64,
 }
 
 impl Default for LongitudinalGains {
     fn default() -> Self {
         LongitudinalGains {
-            k_speed: 0.5,
-            kp_headway: 0.1,
-            kd_headway: 0.7,
+            k_speed_per_s: 0.5,
+            kp_headway_per_s2: 0.1,
+            kd_headway_per_s: 0.7,
         }
     }
 }
@@ -105,8 +112,8 @@ pub struct LeaderGap {
     pub speed_mps: f64,
 }
 
-/// Acceleration bounds of eq. 3 with both sides saturated (MODEL.md: the paper's `min` bounds
-/// only one side): a ∈ [max(-b_l(q), -g_pl_brake), min(g_l(q), g_pl)].
+/// Acceleration bounds of eq. 3 with both sides saturated (the paper's `min` bounds only one side;
+/// docs/model.md, "Deviations and open choices"): a ∈ [max(-b_l(q), -g_pl_brake), min(g_l(q), g_pl)].
 pub fn driver_accel_bounds(p: &VehicleParams, d: Disposition) -> (f64, f64) {
     (
         -d.brake_limit_mps2().min(p.max_brake_mps2),
@@ -121,17 +128,19 @@ pub fn longitudinal_accel(
     p: &VehicleParams,
     d: Disposition,
     gains: &LongitudinalGains,
-    v: f64,
-    v_desired: f64,
+    speed_mps: f64,
+    desired_speed_mps: f64,
     leader: Option<LeaderGap>,
 ) -> f64 {
-    let a_speed = gains.k_speed * (v_desired - v);
+    let (v, v_desired) = (speed_mps, desired_speed_mps);
+    let a_speed = gains.k_speed_per_s * (v_desired - v);
     let a = match leader {
         None => a_speed,
         Some(l) => {
             let d_ref = 2.0 + v * d.headway_time_s();
             let w = (2.0 - l.gap_m / d_ref).clamp(0.0, 1.0);
-            let a_headway = gains.kp_headway * (l.gap_m - d_ref) + gains.kd_headway * (l.speed_mps - v);
+            let a_headway =
+                gains.kp_headway_per_s2 * (l.gap_m - d_ref) + gains.kd_headway_per_s * (l.speed_mps - v);
             w * a_headway + (1.0 - w) * a_speed
         }
     };
@@ -169,7 +178,7 @@ mod tests {
     }
 
     /// A 3.3 m lateral step (the reference jumps to the next lane centre): the PD must settle
-    /// without overshooting by more than 2 % (MODEL.md: slightly over-damped).
+    /// without overshooting by more than 2 % (docs/model.md: slightly over-damped).
     #[test]
     fn lateral_step_response_overshoot_below_2_percent() {
         let p = VehicleParams::default();

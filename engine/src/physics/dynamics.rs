@@ -14,9 +14,10 @@ use crate::world::vehicle::{VehicleParams, VehicleState};
 /// kinematic bicycle (MODEL.md: "Below 2 m/s the model is singular").
 pub const KINEMATIC_BELOW_MPS: f64 = 2.0;
 
-/// Linear lateral system of the single-track model at speed v (eq. 2, Rajamani's form):
+/// Linear lateral system of the single-track model at speed v (eq. 1, Rajamani's form):
 /// d/dt [v_lat, r] = A [v_lat, r] + B δ.
-fn lateral_system(p: &VehicleParams, v: f64) -> (Matrix2<f64>, Vector2<f64>) {
+fn lateral_system(p: &VehicleParams, speed_mps: f64) -> (Matrix2<f64>, Vector2<f64>) {
+    let v = speed_mps;
     let (m, iz, lf, lr, cf, cr) = (p.mass_kg, p.yaw_inertia_kgm2, p.lf_m, p.lr_m, p.cf_npr, p.cr_npr);
     let a = Matrix2::new(
         -(cf + cr) / (m * v),
@@ -35,30 +36,31 @@ fn dynamic_derivative(
     s: &Vector6<f64>,
     a_sys: &Matrix2<f64>,
     b_sys: &Vector2<f64>,
-    accel: f64,
-    steer: f64,
+    accel_mps2: f64,
+    steer_rad: f64,
 ) -> Vector6<f64> {
     let (sin, cos) = s[2].sin_cos();
-    let lat = a_sys * Vector2::new(s[4], s[5]) + b_sys * steer;
+    let lat = a_sys * Vector2::new(s[4], s[5]) + b_sys * steer_rad;
     Vector6::new(
         s[3] * cos - s[4] * sin,
         s[3] * sin + s[4] * cos,
         s[5],
-        accel,
+        accel_mps2,
         lat[0],
         lat[1],
     )
 }
 
-/// Advance one vehicle by `dt` with acceleration `accel` and steering angle `steer` held
-/// constant (zero-order hold). RK4 for the dynamic model; the kinematic bicycle below
+/// Advance one vehicle by `dt_s` with acceleration `accel_mps2` and steering angle `steer_rad`
+/// held constant (zero-order hold). RK4 for the dynamic model; the kinematic bicycle below
 /// `KINEMATIC_BELOW_MPS`.
-pub fn integrate(p: &VehicleParams, s: &mut VehicleState, accel: f64, steer: f64, dt: f64) {
+pub fn integrate(p: &VehicleParams, s: &mut VehicleState, accel_mps2: f64, steer_rad: f64, dt_s: f64) {
+    let (steer, dt) = (steer_rad, dt_s);
     // A vehicle at rest cannot brake into reverse.
-    let accel = if s.speed_mps <= 0.0 && accel < 0.0 {
+    let accel = if s.speed_mps <= 0.0 && accel_mps2 < 0.0 {
         0.0
     } else {
-        accel
+        accel_mps2
     };
     if s.speed_mps < KINEMATIC_BELOW_MPS {
         integrate_kinematic(p, s, accel, steer, dt);
@@ -94,7 +96,8 @@ pub fn integrate(p: &VehicleParams, s: &mut VehicleState, accel: f64, steer: f64
 /// Kinematic bicycle at the centre of gravity: slip angle β = atan(lr tan δ / L); the lateral
 /// speed and yaw rate are algebraic (v_lat = v tan β, r = v tan β / lr), so switching back to
 /// the dynamic model starts from a consistent state.
-fn integrate_kinematic(p: &VehicleParams, s: &mut VehicleState, accel: f64, steer: f64, dt: f64) {
+fn integrate_kinematic(p: &VehicleParams, s: &mut VehicleState, accel_mps2: f64, steer_rad: f64, dt_s: f64) {
+    let (accel, steer, dt) = (accel_mps2, steer_rad, dt_s);
     let tan_beta = p.lr_m * steer.tan() / p.wheelbase_m();
     let v0 = s.speed_mps;
     let v1 = (v0 + accel * dt).max(0.0);

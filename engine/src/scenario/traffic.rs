@@ -58,9 +58,9 @@ pub(super) fn resolve_traffic(
             SpeedDist::Uniform(lo, hi)
         }
         (None, None, Some(n)) => SpeedDist::Normal {
-            mean: ctx.speed(&n.mean, "[traffic] `spawn_speed.normal.mean`")?,
-            sd: ctx.speed(&n.sd, "[traffic] `spawn_speed.normal.sd`")?,
-            min: match &n.min {
+            mean_mps: ctx.speed(&n.mean, "[traffic] `spawn_speed.normal.mean`")?,
+            sd_mps: ctx.speed(&n.sd, "[traffic] `spawn_speed.normal.sd`")?,
+            min_mps: match &n.min {
                 Some(m) => ctx.speed(m, "[traffic] `spawn_speed.normal.min`")?.max(1.0),
                 None => 1.0,
             },

@@ -74,9 +74,9 @@ pub enum SpeedDist {
     Uniform(f64, f64),
     /// Normal, truncated at `min` (never below 1 m/s).
     Normal {
-        mean: f64,
-        sd: f64,
-        min: f64,
+        mean_mps: f64,
+        sd_mps: f64,
+        min_mps: f64,
     },
 }
 

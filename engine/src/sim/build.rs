@@ -17,7 +17,7 @@ use crate::physics::collision::EventCounter;
 use crate::physics::control::{LateralGains, LongitudinalGains};
 use crate::plugin::{self, CreateParams, PluginInstance};
 use crate::scenario::{Scenario, SourceSpan};
-use crate::world::driver::{Disposition, Driver, PluginDriver, PropPath};
+use crate::world::driver::{Disposition, Driver, PluginDriver, PropPath, ScheduledLaneChange};
 use crate::world::road::Road;
 use crate::world::vehicle::{VehicleParams, VehicleState};
 use crate::world::{Vehicle, World};
@@ -145,7 +145,11 @@ impl Simulation {
                     lane_changes: spec
                         .lane_changes
                         .iter()
-                        .map(|c| (c.t_s, c.to_lane, c.duration_s))
+                        .map(|c| ScheduledLaneChange {
+                            at_s: c.t_s,
+                            to_lane: c.to_lane,
+                            duration_s: c.duration_s,
+                        })
                         .collect(),
                     next: 0,
                 }),

@@ -93,12 +93,12 @@ pub enum SimError {
         message: String,
     },
     #[error(
-        "{file}: [traffic]: could not place {density} vehicles with safe gaps on a {length} m road (placed {placed} in {attempts} tries)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
+        "{file}: [traffic]: could not place {density} vehicles with safe gaps on a {length_m} m road (placed {placed} in {attempts} tries)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
     )]
     TrafficPlacement {
         file: String,
         density: u32,
-        length: f64,
+        length_m: f64,
         placed: u32,
         attempts: u32,
     },

@@ -119,27 +119,27 @@ fn advance_prop(
     lane: u32,
     road: &Road,
     path: &mut PropPath,
-    t: f64,
-    dt: f64,
+    t_s: f64,
+    dt_s: f64,
 ) -> bool {
     let mut started = false;
     if lane_change.is_none()
-        && let Some(&(at, to, duration)) = path.lane_changes.get(path.next)
-        && t >= at - 1e-9
+        && let Some(&change) = path.lane_changes.get(path.next)
+        && t_s >= change.at_s - 1e-9
     {
         started = true;
         path.next += 1;
         *lane_change = Some(LaneChange {
             from_lane: lane,
-            to_lane: to,
-            t_start_s: t,
-            duration_s: duration,
+            to_lane: change.to_lane,
+            t_start_s: t_s,
+            duration_s: change.duration_s,
             y_from_m: state.y_m,
-            y_to_m: road.lane_center_y(to),
+            y_to_m: road.lane_center_y(change.to_lane),
         });
     }
-    let t1 = t + dt;
-    state.x_m += path.speed_mps * dt;
+    let t1 = t_s + dt_s;
+    state.x_m += path.speed_mps * dt_s;
     let (y, y_dot) = match lane_change {
         Some(lc) => {
             let (y, y_dot, _) = control::lane_change_reference(lc, t1);

@@ -28,7 +28,7 @@ impl Simulation {
                 return Err(SimError::TrafficPlacement {
                     file: self.run_info.scenario_file_name.clone(),
                     density,
-                    length,
+                    length_m: length,
                     placed,
                     attempts,
                 });
@@ -172,7 +172,11 @@ impl Traffic {
                     lo
                 }
             }
-            SpeedDist::Normal { mean, sd, min } => {
+            SpeedDist::Normal {
+                mean_mps: mean,
+                sd_mps: sd,
+                min_mps: min,
+            } => {
                 let z: f64 = self.rng.sample(rand_distr::StandardNormal);
                 (mean + sd * z).max(min)
             }

@@ -95,6 +95,16 @@ pub struct PluginDriver {
 #[derive(Debug, Clone)]
 pub struct PropPath {
     pub speed_mps: f64,
-    pub lane_changes: Vec<(f64, u32, f64)>,
+    /// In time order.
+    pub lane_changes: Vec<ScheduledLaneChange>,
+    /// The next one to start.
     pub next: usize,
+}
+
+/// A lane change a prop makes at a set time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduledLaneChange {
+    pub at_s: f64,
+    pub to_lane: u32,
+    pub duration_s: f64,
 }
