@@ -1,4 +1,4 @@
-//! Same scenario + same seed + same binaries = byte-identical MCAP (DESIGN.md, Determinism).
+//! Same scenario + same seed + same binaries = byte-identical MCAP (ARCHITECTURE.md, "Determinism").
 
 use laneplay_tests::*;
 

@@ -2,7 +2,7 @@
 //! Stackelberg plugin: the four disposition pairs of `scenarios/paper/unit-*.toml`, each checked
 //! for the paper's qualitative result from the run summary (`--summary-json`).
 //!
-//! What "sooner" means is MODEL.md's reading: with its defaults V1 decides at the first tick in
+//! What "sooner" means is docs/model.md's reading: with its defaults V1 decides at the first tick in
 //! both the normal and the aggressive case, so "the aggressive drivers' lane changes happen
 //! sooner" shows as V1's change completing earlier (T_lc = 6 - 3q is shorter) and V2's response
 //! starting earlier.
@@ -111,14 +111,14 @@ fn aggressive_pair_follows_the_same_pattern_sooner() {
 }
 
 /// The paper's Figure 9: the aggressive pair's collision possibility rises distinctly above the
-/// normal pair's. It does not come out with MODEL.md's defaults (measured: peak I_col of v1-v2
+/// normal pair's. It does not come out with the defaults of docs/model.md (measured: peak I_col of v1-v2
 /// 0.010 for aggressive/aggressive against 0.939 for normal/normal, the latter from the second
 /// round of changes at 17.8-24.9 s; 0.182 in the first 12 s): the aggressive V2 perceives V1's
 /// change sooner and responds at 1.5 s instead of 2.6 s, when it is still 37 m behind, so the
 /// two never come close. README ("The paper's unit tests") has the analysis. Run with
 /// `cargo test -- --ignored` to see it fail.
 #[test]
-#[ignore = "does not hold with MODEL.md's defaults; see README, The paper's unit tests"]
+#[ignore = "does not hold with the defaults of docs/model.md; see docs/experiments.md"]
 fn aggressive_pair_has_the_higher_peak_icol() {
     let (_, nn) = run_unit("normal-normal");
     let (_, aa) = run_unit("aggressive-aggressive");

@@ -1,5 +1,5 @@
 //! The paper's bulk-experiment trends (section IV.D, Table 2, Figures 13-14) on the real sweep
-//! files `scenarios/paper/traffic-density{6,8}.toml`, 500 runs per population as MODEL.md asks
+//! files `scenarios/paper/traffic-density{6,8}.toml`, 500 runs per population as docs/model.md asks
 //! (at 50 runs the ordering was noise). Trends, not exact numbers. docs/reproduction.md shows the
 //! numbers; the Monte Carlo trend (small separations riskier) is in tests/sweep.rs.
 
@@ -63,7 +63,7 @@ fn aggressive_populations_accumulate_more_collision_possibility() {
 /// CCP per vehicle below the normal one's (density 6: 0.058 vs 0.060, intervals overlapping;
 /// density 8: 0.073 vs 0.087, significant). See docs/reproduction.md. Run with --ignored.
 #[test]
-#[ignore = "does not hold with MODEL.md's defaults; see docs/reproduction.md"]
+#[ignore = "does not hold with the defaults of docs/model.md; see docs/reproduction.md"]
 fn aggressive_timid_accumulates_more_than_normal_normal() {
     for d in [6, 8] {
         let s = sweep(d);

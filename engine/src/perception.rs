@@ -3,7 +3,8 @@
 //! the observation handed to plugins, built once in the engine so every model sees the same
 //! world.
 //!
-//! Three rules of MODEL.md's Perception section, each a scenario switch (`[perception]`):
+//! Three rules (docs/model.md, "Perception (II.A, III.D, Figure 4)"), each a scenario switch
+//! (`[perception]`):
 //! - Visibility: only vehicles within d_v (centre to centre along x) are seen.
 //! - Boundary recognition (Figure 4): a vehicle is seen in the lane of its centre, and also in
 //!   the adjacent lane once its recognition point has crossed the boundary into it. The point
@@ -21,7 +22,7 @@ use laneplay_abi::ffi::{LP_NEIGHBOR_PRESENT, LpNeighbor, LpObservation};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-/// Default visibility distance d_v (MODEL.md).
+/// Default visibility distance d_v (docs/model.md, "Perception").
 pub const DEFAULT_VISIBILITY_M: f64 = 100.0;
 
 /// The switches and range of the perception model.

@@ -1,6 +1,6 @@
 //! Loading and calling decision plugins through the C ABI (plugins/abi/include/laneplay_plugin.h).
 //!
-//! Rules this module enforces (DESIGN.md, reference/plugin-abi.md):
+//! Rules this module enforces (docs/plugins.md; ARCHITECTURE.md, "The plugin ABI"):
 //! - `dlopen(RTLD_NOW | RTLD_LOCAL)`: a missing symbol fails at load, not mid-run, and plugins
 //!   that all export the same entry name do not see each other.
 //! - Libraries are never unloaded (Rust TLS destructors in a dlclosed library crash the

@@ -14,8 +14,9 @@ use std::path::{Path, PathBuf};
 use crate::log::diff::{DiffReport, MsgView, StreamCompare, read_ahead};
 use crate::log::format::{metadata, metadata_number};
 use crate::log::read::{LogError, LogFile};
+use crate::log::sink::{ChannelSpec, MessageSink, RecordError};
 use crate::log::tracks;
-use crate::log::write::{ChannelSpec, MessageSink, RecordError, RecordOptions, Recorder};
+use crate::log::write::{RecordOptions, Recorder};
 use crate::scenario::Scenario;
 use crate::sim::{AgentTracks, SimOptions, Simulation};
 

@@ -1,15 +1,18 @@
 //! The log as a layer: everything that knows the log is MCAP lives here, and the simulation
 //! knows nothing of it. `format` names every topic, schema and metadata key once; `schema` is
-//! the generated protobuf; `viewer` and `write` turn what a run shows into messages and a file;
+//! the generated protobuf; `viewer` and `write` turn what a run shows into messages, `sink` is
+//! where messages go and `file` the MCAP file that is one;
 //! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on.
 //! docs/log-format.md describes the same for people.
 
 pub mod diff;
+pub mod file;
 mod flat;
 pub mod format;
 pub mod inspect;
 pub mod read;
 pub mod schema;
+pub mod sink;
 pub mod tracks;
 mod viewer;
 pub mod write;

@@ -11,7 +11,7 @@ use nalgebra::{Matrix2, Vector2, Vector6};
 use crate::world::vehicle::{VehicleParams, VehicleState};
 
 /// Below this longitudinal speed the dynamic model (which divides by v) is replaced by the
-/// kinematic bicycle (MODEL.md: "Below 2 m/s the model is singular").
+/// kinematic bicycle (docs/model.md, "Vehicle dynamics (eq. 1, 2)").
 pub const KINEMATIC_BELOW_MPS: f64 = 2.0;
 
 /// Linear lateral system of the single-track model at speed v (eq. 1, Rajamani's form):

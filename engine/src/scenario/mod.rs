@@ -27,7 +27,7 @@
 //! icol_threshold = 0.01      # log collision-index pairs above this, default 0.01, in [0, 1]
 //! track_pairs = [["v1", "v2"]] # the summary reports these pairs' peak I_col
 //!
-//! [perception]               # what drivers see (MODEL.md, Perception)
+//! [perception]               # what drivers see (docs/model.md, Perception)
 //! visibility = 100.0         # d_v, m, default 100
 //! noise = true               # seeded Gaussian errors on perceived gaps and speeds, default on
 //! boundary_recognition = true # Figure 4's rule for straddling vehicles, default on
@@ -83,6 +83,7 @@ mod traffic;
 mod types;
 mod units;
 mod validate;
+mod values;
 
 pub mod generated;
 

@@ -7,7 +7,7 @@ use super::located::{Ctx, Result};
 use super::raw::RawTraffic;
 use super::types::{DEFAULT_Q, PopulationEntry, SafeGap, SpeedDist, TrafficSpec};
 use super::units::num;
-use super::validate::{VehicleTypes, check_q, config_to_json};
+use super::values::{VehicleTypes, check_q, config_to_json};
 
 pub(super) fn resolve_traffic(
     ctx: &Ctx,

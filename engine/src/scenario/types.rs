@@ -81,7 +81,7 @@ pub enum SpeedDist {
 }
 
 /// Gap a vehicle needs to enter: gap > standstill + headway · v + closing · max(0, v - v_leader)
-/// (MODEL.md, micro-simulation lesson a: 2 m + 1.5 s · v + 3 s · closing speed).
+/// (docs/model.md, "Props and traffic runs": 2 m + 1.5 s · v + 3 s · closing speed).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SafeGap {
     pub standstill_m: f64,
@@ -117,7 +117,7 @@ pub struct PopulationEntry {
     pub span: SourceSpan,
 }
 
-/// `[perception]`: what drivers see (MODEL.md, Perception).
+/// `[perception]`: what drivers see (docs/model.md, "Perception").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PerceptionSpec {
     /// d_v, the visibility distance (centre to centre), m. Default 100.

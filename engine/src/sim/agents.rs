@@ -8,8 +8,8 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use super::build::plugin_vehicle;
 use super::seeds::perception_rng;
+use super::vehicles::plugin_vehicle;
 use super::{EventKind, EventRecord, ReplayAgentsInfo, SimError, SimOptions, Simulation};
 use crate::scenario::{Scenario, TrafficSpec};
 use crate::world::Vehicle;

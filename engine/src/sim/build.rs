@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::seeds::{self, TRAFFIC_STREAM, derive_seed};
 use super::traffic::Traffic;
+use super::vehicles::{plugin_vehicle, prop_vehicle};
 use super::{PluginInfo, RunInfo, SimError, SimOptions, Simulation};
 use crate::clock::Clock;
 use crate::perception::{LaneIndex, PerceptionModel};
@@ -17,10 +18,8 @@ use crate::physics::collision::EventCounter;
 use crate::physics::control::{LateralGains, LongitudinalGains};
 use crate::plugin::{self, CreateParams, PluginInstance};
 use crate::scenario::{Scenario, SourceSpan};
-use crate::world::driver::{Disposition, Driver, PluginDriver, PropPath, ScheduledLaneChange};
+use crate::world::World;
 use crate::world::road::Road;
-use crate::world::vehicle::{VehicleParams, VehicleState};
-use crate::world::{Vehicle, World};
 
 pub(super) struct InstanceSlot {
     pub(super) instance: PluginInstance,
@@ -126,38 +125,7 @@ impl Simulation {
             mut slots, plugins, ..
         } = builder;
         for spec in &scenario.props {
-            vehicles.push(Vehicle {
-                id: spec.id.clone(),
-                label: "prop".into(),
-                params: spec.params,
-                state: VehicleState {
-                    x_m: spec.x_m,
-                    y_m: road.lane_center_y(spec.lane),
-                    speed_mps: spec.speed_mps,
-                    ..Default::default()
-                },
-                disposition: Disposition { q: 0.0 },
-                desired_speed_mps: spec.speed_mps,
-                lane: spec.lane,
-                lane_change: None,
-                driver: Driver::Prop(PropPath {
-                    speed_mps: spec.speed_mps,
-                    lane_changes: spec
-                        .lane_changes
-                        .iter()
-                        .map(|c| ScheduledLaneChange {
-                            at_s: c.t_s,
-                            to_lane: c.to_lane,
-                            duration_s: c.duration_s,
-                        })
-                        .collect(),
-                    next: 0,
-                }),
-                icol: 0.0,
-                peak_icol: 0.0,
-                stats: Default::default(),
-                active: true,
-            });
+            vehicles.push(prop_vehicle(spec, &road));
         }
         for slot in &mut slots {
             slot.instance
@@ -313,48 +281,5 @@ impl SlotBuilder<'_> {
             decisions: Vec::new(),
         });
         Ok((self.slots.len() - 1, loaded.id.clone()))
-    }
-}
-
-/// A plugin-driven vehicle at the centre of `lane`, heading along the road.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn plugin_vehicle(
-    id: String,
-    label: String,
-    params: VehicleParams,
-    road: &Road,
-    lane: u32,
-    x_m: f64,
-    speed_mps: f64,
-    desired_speed_mps: f64,
-    q: f64,
-    instance: usize,
-) -> Vehicle {
-    Vehicle {
-        id,
-        label,
-        params,
-        state: VehicleState {
-            x_m,
-            y_m: road.lane_center_y(lane),
-            speed_mps,
-            ..Default::default()
-        },
-        disposition: Disposition { q },
-        desired_speed_mps,
-        lane,
-        lane_change: None,
-        driver: Driver::Plugin(PluginDriver {
-            instance,
-            target_lane: lane,
-            long_mode: LP_LONG_SPEED,
-            long_value: desired_speed_mps,
-            lane_change_duration_s: 0.0,
-            leader: None,
-        }),
-        icol: 0.0,
-        peak_icol: 0.0,
-        stats: Default::default(),
-        active: true,
     }
 }

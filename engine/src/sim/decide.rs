@@ -174,7 +174,7 @@ fn apply_decision(
         });
     }
     // The headway loop follows the perceived own-lane leader; during a lane change the nearer
-    // of the leaders in the current and target lanes (MODEL.md, experiments item 1).
+    // of the leaders in the current and target lanes (docs/model.md, "Driver's manipulation").
     let own = &obs.neighbors[LP_SLOT_OWN_LEADER];
     let mut leader = own.is_present().then_some(*own);
     if let Some(lc) = v.lane_change {

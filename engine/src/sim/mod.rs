@@ -15,7 +15,7 @@
 //! One file per stage: `build` makes the world from a scenario, `decide` asks the plugins,
 //! `motion` moves every vehicle, `collide` measures every pair, `traffic` lets vehicles enter
 //! and leave, `agents` drives log-replay agents, `summary` is what a run reports, `seeds`
-//! derives every random stream from the run seed.
+//! derives every random stream from the run seed, `vehicles` makes each kind of vehicle.
 
 mod agents;
 mod build;
@@ -26,6 +26,7 @@ mod observer;
 mod seeds;
 mod summary;
 mod traffic;
+mod vehicles;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

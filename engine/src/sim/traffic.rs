@@ -6,8 +6,8 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::build::plugin_vehicle;
 use super::seeds::perception_rng;
+use super::vehicles::plugin_vehicle;
 use super::{EventKind, EventRecord, SimError, Simulation};
 use crate::scenario::{SafeGap, SpeedDist, TrafficSpec};
 use crate::world::World;
@@ -219,7 +219,7 @@ fn free_positions(world: &World, gap: &SafeGap, lane: u32, length: f64, speed: f
 }
 
 /// Is there room for a vehicle of `length` at `x` in `lane` at `speed`: a safe gap to the
-/// nearest vehicle ahead and behind in that lane (MODEL.md lesson a)? A vehicle changing into
+/// nearest vehicle ahead and behind in that lane (docs/model.md, "Props and traffic runs")? A vehicle changing into
 /// `lane` counts as in it: letting a fast car enter behind a car that is merging into its lane
 /// made crashes out of spawning, not out of the drivers (seen at seed 10 of the density-6 run).
 fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, speed: f64) -> bool {

@@ -1,4 +1,5 @@
-//! The road: a straight highway of `lanes` parallel lanes. World frame (MODEL.md): x along the
+//! The road: a straight highway of `lanes` parallel lanes. World frame (docs/model.md, "Frame,
+//! lanes and units"): x along the
 //! road in the direction of travel, y to the left, z up. Lane 1 is the leftmost; its centre
 //! line is y = 0 and lane k's centre is y = -(k-1)·w, the paper's lateral coordinate negated.
 

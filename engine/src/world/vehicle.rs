@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 const G: f64 = 9.81;
 
 /// Physical parameters of one vehicle type. Defaults: CommonRoad vehicle 2 (BMW 320i),
-/// reference/model-parameters.md §4; physical limits from MODEL.md.
+/// with the physical limits of docs/model.md, "Vehicle dynamics (eq. 1, 2)".
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleParams {

@@ -1,5 +1,5 @@
 //! The plugin config: the open parameters of the paper's utilities (eq. 9-11), with the
-//! defaults MODEL.md fixes. Every key is optional; a bad value is an error that names the key.
+//! defaults docs/model.md fixes. Every key is optional; a bad value is an error that names the key.
 
 use serde::Deserialize;
 
@@ -8,7 +8,7 @@ use serde::Deserialize;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AlphaShape {
     /// α(q) = 0.5 + q: the aggressive driver wants more open road ahead, which makes it
-    /// overtake more (MODEL.md's default).
+    /// overtake more (docs/model.md's default).
     #[default]
     Increasing,
     /// α(q) = 1.5 - q: the tailgater, content with a short headway. The mirror image of
@@ -62,14 +62,14 @@ pub struct Config {
     /// 0 is the paper's form).
     pub c0: f64,
     /// true: eq. 10 as printed, so a safe gap adds a bonus to a lane change; false: only its
-    /// negative part counts (MODEL.md: the literal form makes drivers weave).
+    /// negative part counts (docs/model.md: the literal form makes drivers weave).
     pub literal_ul: bool,
     /// The disposition P1 assumes for P2 and P3, whose q it cannot know.
     pub assumed_q: f64,
     /// true (default): a lane change into a lane where a competitor overlaps the player along
     /// x (bumper gap < 0: the car is beside it) is infeasible, U_l = -∞. false: eq. 10 as
-    /// MODEL.md states it, which charges such a cut-in only its (small) margin deficit. Not in
-    /// the paper or MODEL.md; see README "Deviations".
+    /// stated, which charges such a cut-in only its (small) margin deficit. Not in the paper;
+    /// see docs/model.md, "Deviations and open choices".
     pub occupied_infeasible: bool,
 }
 
@@ -163,7 +163,7 @@ impl Config {
         self.t0 - self.t1 * q
     }
 
-    /// c_lc(q) = (1 - q) c0 (MODEL.md's lane-change effort).
+    /// c_lc(q) = (1 - q) c0 (docs/model.md's lane-change effort).
     pub fn lane_change_cost(&self, q: f64) -> f64 {
         (1.0 - q) * self.c0
     }

@@ -24,8 +24,8 @@
 //! while keeping a headway. When the run is logged, every game goes to the `/game` trace
 //! ([`trace`]) with its whole payoff table.
 //!
-//! Where MODEL.md (shared/MODEL.md) fixes what the paper leaves open, the code follows it and
-//! says so; [`choose`] is the whole decision, allocation-free, for tests and benchmarks.
+//! Where docs/model.md fixes what the paper leaves open, the code follows it and says so;
+//! [`choose`] is the whole decision, allocation-free, for tests and benchmarks.
 #![deny(unsafe_code)]
 
 pub mod config;
@@ -64,7 +64,7 @@ pub struct Choice {
 
 /// Decide for one observation: the game, or the lane change already under way.
 pub fn choose(config: &Config, obs: &LpObservation) -> Result<Choice, String> {
-    // A lane change runs to completion (MODEL.md): re-deciding halfway would let a driver
+    // A lane change runs to completion (docs/model.md): re-deciding halfway would let a driver
     // swerve back and forth across the boundary.
     if obs.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0 {
         let on_road = (1..=obs.lane_count).contains(&obs.target_lane);

@@ -436,7 +436,7 @@ mod tests {
     /// -4.37 m). Swapping lanes puts neither in the other's way *after* the move, but the two
     /// would cross paths during it, so a change into the lane of a car beside you is -∞ now,
     /// for both of them, whatever the other does. With `occupied_infeasible = false` the swap
-    /// is scored as MODEL.md's eq. 10 alone scores it.
+    /// is scored as eq. 10 alone scores it.
     #[test]
     fn a_car_beside_you_now_blocks_the_lane_whatever_it_plans() {
         let mut o = observation(0.5);

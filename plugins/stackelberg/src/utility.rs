@@ -1,5 +1,5 @@
 //! The paper's utilities (section III.C) for one player in one joint placement: headway
-//! (eq. 9), lane-change feasibility (eq. 10) and their sum (eq. 11), with MODEL.md's
+//! (eq. 9), lane-change feasibility (eq. 10) and their sum (eq. 11), with docs/model.md's
 //! lane-change effort and its "negative part only" reading of eq. 10.
 //!
 //! Every utility is in metres: of open road ahead, less the shortfall of a safe gap.
@@ -68,7 +68,7 @@ pub fn headway_utility(model: &PlayerModel, leader_gap: Option<f64>) -> f64 {
 /// `gap - (v_follower - v) T(q) - D_suf` and `gap - (v - v_leader) T(q) - D_suf`.
 ///
 /// With no competitor there is no collision risk, so U_l = 0. Unless `literal_ul`, only the
-/// negative part counts (MODEL.md): a safe gap makes a lane change feasible, not desirable.
+/// negative part counts (docs/model.md): a safe gap makes a lane change feasible, not desirable.
 ///
 /// With `occupied_infeasible` (the default) a competitor that overlaps the player along x
 /// (gap < 0: it is beside it) makes the change -∞, like leaving the road: the space is taken.
@@ -118,7 +118,7 @@ impl Terms {
         effort: 0.0,
     };
 
-    /// U = U_h + U_l - c_lc (eq. 11 plus MODEL.md's effort).
+    /// U = U_h + U_l - c_lc (eq. 11 plus docs/model.md's effort).
     pub fn total(&self) -> f64 {
         self.headway + self.lane_change - self.effort
     }

@@ -1,9 +1,9 @@
 //! The paper's unit test (section IV.A, Table 1, Figures 7-10) at the decision level: the
-//! observations the drivers have at the first tick, built by hand, and the decisions MODEL.md
+//! observations the drivers have at the first tick, built by hand, and the decisions docs/model.md
 //! expects from them. The engine runs the whole scenario (scenarios/paper/); this checks the
 //! model alone, with every number worked out.
 //!
-//! Layout (MODEL.md, "The paper's experiments" 1): V1 in lane 2 at 100 km/h; V2 in lane 3,
+//! Layout (docs/experiments.md, the unit tests): V1 in lane 2 at 100 km/h; V2 in lane 3,
 //! 50 m behind, at 130 km/h; props at 100 km/h in lanes 1 and 2 at +60 m and in lane 3 at
 //! +90 m. Every car is 4.508 m × 1.610 m (diagonal 4.787 m, D_suf = 7.180 m); d_v = 100 m.
 //!

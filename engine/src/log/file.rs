@@ -1,0 +1,172 @@
+//! The MCAP file a run writes (the `mcap` crate): zstd chunks, chunk and message indexes, a
+//! summary and statistics, so viewers seek instantly and `laneplay replay` needs nothing else.
+//! Header, metadata and the scenario attachment are written on creation, then the channels and
+//! messages the recorder hands over, then the summary at the end. zstd runs with a fixed worker
+//! count, so the same run gives the same bytes. The file is written as `NAME.partial` and
+//! renamed on success: a failed run never leaves a log that looks complete.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Metadata};
+
+use super::format::{self, metadata};
+use super::sink::{ChannelSpec, MessageSink, RecordError, err};
+use crate::sim::RunInfo;
+
+/// An MCAP log file: header, metadata and the scenario attachment on creation, then the
+/// channels and messages, and the summary and indexes at the end.
+pub struct McapFile {
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    final_path: PathBuf,
+    partial_path: PathBuf,
+    /// Per channel id, the last message sequence number.
+    sequence: BTreeMap<u16, u32>,
+}
+
+impl McapFile {
+    /// Open `path` (as `path.partial`) and write the header, the run's metadata and the
+    /// scenario attachment. `vehicles` is the number of vehicles the run starts with.
+    pub fn create(path: &Path, info: &RunInfo, vehicles: usize) -> Result<McapFile, RecordError> {
+        let partial_path = {
+            let mut p = path.as_os_str().to_owned();
+            p.push(".partial");
+            PathBuf::from(p)
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| err(path, e))?;
+        }
+        let file = File::create(&partial_path).map_err(|e| err(path, e))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            // A fixed worker count keeps the compressed bytes identical on every machine.
+            .compression_threads(1)
+            .chunk_size(Some(4 * 1024 * 1024))
+            .library(format::library())
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|e| err(path, e))?;
+        // Metadata and attachments live outside chunks; writing them first keeps the first chunk
+        // from holding only schema and channel records, which has no message index (Foxglove
+        // refuses such a chunk).
+        use metadata::{plugin as pk, replay_agents as ak, run as rk};
+        let run = BTreeMap::from([
+            (rk::ENGINE, format::ENGINE.to_string()),
+            (rk::ENGINE_VERSION, format::ENGINE_VERSION.to_string()),
+            (rk::LOG_FORMAT, format::LOG_FORMAT.to_string()),
+            (rk::SCENARIO, info.scenario_name.clone()),
+            (rk::SCENARIO_FILE, info.scenario_file_name.clone()),
+            (rk::SEED, info.seed.to_string()),
+            (rk::DURATION_S, info.duration_s.to_string()),
+            (rk::PHYSICS_DT_S, info.physics_dt_s.to_string()),
+            (rk::DECISION_PERIOD_S, info.decision_period_s.to_string()),
+            (rk::VEHICLES, vehicles.to_string()),
+            (rk::PLUGINS, info.plugins.len().to_string()),
+        ]);
+        let mut records = vec![(metadata::RUN.to_string(), run)];
+        for (i, p) in info.plugins.iter().enumerate() {
+            let m = BTreeMap::from([
+                (pk::REFERENCE, p.reference.clone()),
+                (pk::ID, p.id.clone()),
+                (pk::VERSION, p.version.clone()),
+                (pk::SHA256, p.sha256.clone()),
+                (pk::FILE, p.file_name.clone()),
+                (pk::ABI, p.abi.clone()),
+            ]);
+            records.push((metadata::plugin_record(i), m));
+        }
+        if let Some(a) = &info.replay_agents {
+            let m = BTreeMap::from([
+                (ak::LOG, a.log.clone()),
+                (ak::SHA256, a.sha256.clone()),
+                (ak::EGOS, a.egos.join(",")),
+            ]);
+            records.push((metadata::REPLAY_AGENTS.to_string(), m));
+        }
+        for (name, m) in records {
+            let metadata = m.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+            writer
+                .write_metadata(&Metadata { name, metadata })
+                .map_err(|e| err(path, e))?;
+        }
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: info.scenario_file_name.clone(),
+                media_type: format::SCENARIO_MEDIA_TYPE.into(),
+                data: Cow::Borrowed(info.scenario_text.as_bytes()),
+            })
+            .map_err(|e| err(path, e))?;
+        Ok(McapFile {
+            writer: Some(writer),
+            final_path: path.to_path_buf(),
+            partial_path,
+            sequence: BTreeMap::new(),
+        })
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, RecordError> {
+        let path = &self.final_path;
+        self.writer
+            .as_mut()
+            .ok_or_else(|| err(path, "the log is already finished"))
+    }
+}
+
+impl MessageSink for McapFile {
+    fn path(&self) -> &Path {
+        &self.final_path
+    }
+
+    fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError> {
+        let path = self.final_path.clone();
+        let writer = self.writer()?;
+        let schema = writer
+            .add_schema(spec.schema_name, spec.schema_encoding, spec.schema)
+            .map_err(|e| err(&path, e))?;
+        writer
+            .add_channel(schema, spec.topic, spec.message_encoding, &BTreeMap::new())
+            .map_err(|e| err(&path, e))
+    }
+
+    fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        let seq = self.sequence.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        let path = self.final_path.clone();
+        self.writer()?
+            .write_to_known_channel(&header, data)
+            .map_err(|e| err(&path, e))
+    }
+
+    /// Write the summary and indexes, then move the file into place.
+    fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
+        let path = self.final_path.clone();
+        let Some(mut writer) = self.writer.take() else {
+            return Ok(Some(path));
+        };
+        writer.finish().map_err(|e| err(&path, e))?;
+        let file = writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| err(&path, e.error()))?;
+        file.sync_all().map_err(|e| err(&path, e))?;
+        std::fs::rename(&self.partial_path, &path).map_err(|e| err(&path, e))?;
+        Ok(Some(path))
+    }
+
+    /// Remove the partial file of a run that failed.
+    fn abandon(&mut self) {
+        drop(self.writer.take());
+        let _ = std::fs::remove_file(&self.partial_path);
+    }
+}

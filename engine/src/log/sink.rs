@@ -1,0 +1,42 @@
+//! Where a recorder's encoded messages go: a [`MessageSink`] opens channels and takes messages.
+//! The MCAP file (`log::file`) is one; replay's comparison with a recorded log is another.
+
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write log {path}: {cause}")]
+pub struct RecordError {
+    pub path: PathBuf,
+    pub cause: String,
+}
+
+pub(super) fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
+    RecordError {
+        path: path.to_path_buf(),
+        cause: e.to_string(),
+    }
+}
+
+/// A channel to open: its topic, its messages' schema and encodings.
+#[derive(Debug, Clone, Copy)]
+pub struct ChannelSpec<'a> {
+    pub topic: &'a str,
+    pub schema_name: &'a str,
+    pub schema_encoding: &'a str,
+    pub schema: &'a [u8],
+    pub message_encoding: &'a str,
+}
+
+/// Where a recorder's encoded messages go.
+pub trait MessageSink {
+    /// What the messages go to, for error messages.
+    fn path(&self) -> &Path;
+    /// Open a channel; its id, by which `write` names it.
+    fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError>;
+    /// One message: its channel, its log time and its bytes.
+    fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError>;
+    /// Every message is written: the file they are kept in, if any.
+    fn finish(&mut self) -> Result<Option<PathBuf>, RecordError>;
+    /// The run failed: drop what was written.
+    fn abandon(&mut self);
+}
