@@ -11,8 +11,7 @@
 //! leader only the free-road term acts. The output is an acceleration (`LP_LONG_ACCEL`) and
 //! the current lane.
 //!
-//! Config (JSON, every key optional; defaults close to Treiber's highway values, docs/model.md,
-//! "IDM (the baseline plugin)"):
+//! Config (JSON, every key optional; Treiber's highway values, near enough; docs/model.md):
 //! `v0` desired speed m/s (absent or null: each driver's `desired_speed_mps`), `T` time
 //! headway 1.5 s, `s0` jam distance 2 m, `a` maximum acceleration 1.0 m/s², `b` comfortable
 //! deceleration 1.5 m/s², `delta` acceleration exponent 4.
