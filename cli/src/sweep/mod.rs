@@ -21,6 +21,7 @@
 mod aggregate;
 mod bars;
 mod output;
+mod overrides;
 mod plot;
 mod run;
 mod spec;

@@ -18,7 +18,8 @@ use serde::Serialize;
 use serde_json::Value as Json;
 
 use super::SweepError;
-use super::spec::{Override, SweepSpec};
+use super::overrides::Override;
+use super::spec::SweepSpec;
 use laneplay::log::write::{self, RecordOptions};
 use laneplay::sim::{SimOptions, Simulation, Summary, derive_seed};
 
