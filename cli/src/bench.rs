@@ -10,11 +10,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
-
-use crate::args::Outcome;
 use laneplay::log::write::{self, RecordOptions};
 use laneplay::scenario::{Scenario, generated};
 use laneplay::sim::{SimError, SimOptions, Simulation};
+
+use crate::args::Outcome;
 
 #[derive(Args)]
 pub struct BenchArgs {

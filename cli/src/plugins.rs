@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
+use laneplay::plugin;
 
 use crate::args::Outcome;
-use laneplay::plugin;
 
 #[derive(Args)]
 pub struct PluginsArgs {

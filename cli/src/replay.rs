@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
+use laneplay::replay::{ReplayOptions, replay};
 
 use crate::args::{Outcome, plugin_override, tolerance};
-use laneplay::replay::{ReplayOptions, replay};
 
 #[derive(Args)]
 pub struct ReplayArgs {

@@ -7,11 +7,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-
-use crate::args::{Outcome, plugin_override};
 use laneplay::log::{tracks, write};
 use laneplay::scenario::Scenario;
 use laneplay::sim::{SimOptions, Simulation, Summary};
+
+use crate::args::{Outcome, plugin_override};
 
 #[derive(Args)]
 pub struct RunArgs {

@@ -13,8 +13,9 @@
 //!   the collision broad phase where the follower is faster, gap / closing speed, s.
 //! - RMS jerk: root mean square of the change of applied acceleration per physics step, m/s³.
 
-use serde::Serialize;
 use std::collections::BTreeMap;
+
+use serde::Serialize;
 
 pub const METRES_PER_MILE: f64 = 1609.344;
 

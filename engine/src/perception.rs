@@ -16,11 +16,12 @@
 //!   driver misjudges more. d is the true bumper gap. A perceived gap never goes below zero
 //!   while the true one is not (no phantom overlaps); rel_x moves with the gap.
 
-use crate::world::road::Road;
-use crate::world::vehicle::Body;
 use laneplay_abi::ffi::{LP_NEIGHBOR_PRESENT, LpNeighbor, LpObservation};
 use rand::Rng;
 use rand_distr::StandardNormal;
+
+use crate::world::road::Road;
+use crate::world::vehicle::Body;
 
 /// Default visibility distance d_v (docs/model.md, "Perception").
 pub const DEFAULT_VISIBILITY_M: f64 = 100.0;

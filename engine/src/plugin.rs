@@ -11,13 +11,14 @@
 //!   unknown mode or a vehicle id that does not echo the observation stop the run with a
 //!   message naming plugin, vehicle, step and value.
 
-use laneplay_abi::ffi::*;
-use libloading::os::unix::{Library, RTLD_LOCAL, RTLD_NOW};
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::ffi::{CStr, CString, c_void};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
+
+use laneplay_abi::ffi::*;
+use libloading::os::unix::{Library, RTLD_LOCAL, RTLD_NOW};
+use sha2::{Digest, Sha256};
 
 /// Why a plugin could not be loaded or run. Each message says what, where, and what to do.
 #[derive(Debug, thiserror::Error)]

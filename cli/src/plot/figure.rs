@@ -4,6 +4,7 @@
 
 use std::ops::Range;
 
+use laneplay::physics::collision::NEAR_CRASH_ICOL;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -11,7 +12,6 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use super::canvas::{FONT, GlyphText, THRESHOLD_COLOUR, colour, encode_png, font, register_font};
 use super::series::Series;
 use super::{Figure, Format, PlotError, VehicleSeries};
-use laneplay::physics::collision::NEAR_CRASH_ICOL;
 
 /// The figure as PNG or SVG bytes.
 pub(super) fn render(figure: &Figure, format: Format, width: u32, height: u32) -> Result<Vec<u8>, PlotError> {

@@ -22,14 +22,14 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use laneplay::metrics::METRES_PER_MILE;
+use laneplay::sim::derive_seed;
 use rand::{Rng as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::spec::{SweepMeta, Trend, split_difference};
-use laneplay::metrics::METRES_PER_MILE;
-use laneplay::sim::derive_seed;
 
 pub(crate) const BOOTSTRAP_RESAMPLES: usize = 1000;
 

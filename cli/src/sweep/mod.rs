@@ -31,10 +31,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
+use laneplay::scenario::ScenarioError;
 use serde::{Deserialize, Serialize};
 
 use crate::args::Outcome;
-use laneplay::scenario::ScenarioError;
 pub use run::Shard;
 use spec::{SweepMeta, SweepSpec};
 

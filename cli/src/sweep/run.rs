@@ -11,6 +11,8 @@
 use std::path::Path;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use laneplay::log::write::{self, RecordOptions};
+use laneplay::sim::{SimOptions, Simulation, Summary, derive_seed};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -20,8 +22,6 @@ use serde_json::Value as Json;
 use super::SweepError;
 use super::overrides::Override;
 use super::spec::SweepSpec;
-use laneplay::log::write::{self, RecordOptions};
-use laneplay::sim::{SimOptions, Simulation, Summary, derive_seed};
 
 /// `--shard K/N`: run the runs whose global index i has i % N == K - 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

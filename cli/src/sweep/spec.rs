@@ -18,6 +18,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use laneplay::scenario::{Scenario, ScenarioError, line_col};
+use laneplay::sim::{SimOptions, Simulation};
 use rand::{Rng as _, RngCore};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -25,8 +27,6 @@ use sha2::{Digest, Sha256};
 use toml::{Spanned, Value};
 
 use super::overrides::{Override, OverrideError, key_path, realize};
-use laneplay::scenario::{Scenario, ScenarioError, line_col};
-use laneplay::sim::{SimOptions, Simulation};
 
 /// What `laneplay merge` needs besides the runs themselves to write the same files as the
 /// sweep; stored in every shard's `shard.json`.

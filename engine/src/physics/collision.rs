@@ -13,10 +13,11 @@
 //! Broad phase: sort-and-sweep along x. Pairs whose centres are more than `BROAD_PHASE_M`
 //! apart are skipped: their gap exceeds 25 m, so I_col < e^-25 ≈ 1e-11.
 
+use std::collections::BTreeMap;
+
 use nalgebra::{Isometry2, Vector2};
 use parry2d_f64::query;
 use parry2d_f64::shape::Cuboid;
-use std::collections::BTreeMap;
 
 pub const BROAD_PHASE_M: f64 = 30.0;
 /// Near crash: I_col above this (paper IV.D).

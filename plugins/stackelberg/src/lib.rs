@@ -34,13 +34,13 @@ pub mod scene;
 pub mod trace;
 pub mod utility;
 
-pub use config::{AlphaShape, Config};
-pub use game::{Action, ActionSet, PayoffTable, Response, Solution, solve};
-pub use scene::Scene;
-
 use laneplay_abi::{
     CreateContext, DriverModel, LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision, LpObservation, Tick,
 };
+
+pub use config::{AlphaShape, Config};
+pub use game::{Action, ActionSet, PayoffTable, Response, Solution, solve};
+pub use scene::Scene;
 
 /// A game P1 played: its setting, payoffs and solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
