@@ -1,7 +1,7 @@
 //! Golden logs: small logs of bundled scenarios (6 s each, under 500 KB) kept in tests/golden/.
 //! Each is replayed and must show no divergence, so any change to physics, perception, control or
 //! a bundled plugin that changes behaviour fails here with `laneplay replay`'s first-divergence
-//! report. When a change is meant, re-bless them (README, "Replay and diff"):
+//! report. When a change is meant, re-bless them (docs/replay.md, "Golden logs"):
 //!
 //!     cargo build --workspace && LANEPLAY_BLESS=1 cargo test -p laneplay-tests --test golden
 //!

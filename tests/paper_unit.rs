@@ -10,7 +10,7 @@
 //!
 //! The runs last 25 s. After the paper's pattern, the normal and aggressive pairs go on changing
 //! lanes (the fast V2 keeps chasing the larger headway between props at 100 km/h); the tests
-//! check the paper's pattern on each vehicle's first change and README reports the rest.
+//! check the paper's pattern on each vehicle's first change and docs/experiments.md reports the rest.
 
 use laneplay::log::schema as pb;
 use laneplay_tests::*;
@@ -115,7 +115,7 @@ fn aggressive_pair_follows_the_same_pattern_sooner() {
 /// 0.010 for aggressive/aggressive against 0.939 for normal/normal, the latter from the second
 /// round of changes at 17.8-24.9 s; 0.182 in the first 12 s): the aggressive V2 perceives V1's
 /// change sooner and responds at 1.5 s instead of 2.6 s, when it is still 37 m behind, so the
-/// two never come close. README ("The paper's unit tests") has the analysis. Run with
+/// two never come close. docs/experiments.md ("The unit tests") has the analysis. Run with
 /// `cargo test -- --ignored` to see it fail.
 #[test]
 #[ignore = "does not hold with the defaults of docs/model.md; see docs/experiments.md"]

@@ -1,7 +1,7 @@
 //! `laneplay bench`: throughput of the whole step pipeline on a long 3-lane road of IDM (or
 //! `--plugin`) drivers, with logging off and with every step logged, and of `laneplay replay` of
 //! that log against the logged run. A benchmark, not a test: it prints figures (vehicle-steps
-//! per second, log MB per second, replay speed as a ratio to the run) for README, and asserts
+//! per second, log MB per second, replay speed as a ratio to the run) for docs/performance.md, and asserts
 //! nothing.
 
 use std::fmt::Write as _;

@@ -6,7 +6,7 @@
 //! shards computes from exactly the same input as one unsharded sweep and its files are
 //! byte-identical.
 //!
-//! Definitions (README, "Bulk runs"):
+//! Definitions (docs/experiments.md, "Bulk runs"):
 //! - `vehicles` counts every vehicle of every run (plugin-driven and props, as `Summary.vehicles`);
 //!   `driven_vehicles` only the plugin-driven ones, the denominator of CCP per vehicle (the
 //!   cumulative collision possibility sums plugin-driven vehicles' peaks).

@@ -16,7 +16,7 @@
 //! index, and gives one `runs.jsonl` line per run; [`aggregate`] and [`output`] turn the lines
 //! into the other files, [`plot`] draws the `[plot]`. Everything after the runs is computed from
 //! the lines as written, which is all a merge has, so a merge cannot differ from a sweep.
-//! The file format is in README ("Bulk runs") and `scenarios/paper/montecarlo.toml`.
+//! The file format is in docs/experiments.md ("Bulk runs") and `scenarios/paper/montecarlo.toml`.
 
 mod aggregate;
 mod bars;
@@ -40,7 +40,7 @@ use spec::{SweepMeta, SweepSpec};
 
 #[derive(Args)]
 pub struct SweepArgs {
-    /// Sweep file (TOML; see README, "Bulk runs").
+    /// Sweep file (TOML; see docs/experiments.md, "Bulk runs").
     sweep: PathBuf,
     /// Runs per case (overrides the file's `runs`).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
