@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::log::diff::{DiffReport, MsgView, StreamCompare, read_ahead};
-use crate::log::format::{metadata, metadata_number};
+use crate::log::format::{self, metadata, metadata_number};
 use crate::log::read::{LogError, LogFile};
 use crate::log::sink::{ChannelSpec, MessageSink, RecordError};
 use crate::log::tracks;
@@ -169,7 +169,8 @@ pub fn replay(
     let meta = head.run_metadata(log_path, &mut notice)?;
     let Some((name, data)) = head.scenario_attachment() else {
         return fail(format!(
-            "{p} has no scenario attachment (an application/toml attachment holding the scenario file): it cannot be replayed"
+            "{p} has no scenario attachment (an {} attachment holding the scenario file): it cannot be replayed",
+            format::SCENARIO_MEDIA_TYPE
         ));
     };
     let Ok(text) = std::str::from_utf8(data) else {

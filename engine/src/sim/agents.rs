@@ -12,9 +12,9 @@ use super::seeds::perception_rng;
 use super::vehicles::plugin_vehicle;
 use super::{EventKind, EventRecord, ReplayAgentsInfo, SimError, SimOptions, Simulation};
 use crate::scenario::{Scenario, TrafficSpec};
-use crate::world::Vehicle;
 use crate::world::driver::{Disposition, Driver, ReplayDriver};
 use crate::world::vehicle::{VehicleParams, VehicleState};
+use crate::world::{PROP_LABEL, Vehicle};
 
 /// One vehicle at one logged step.
 #[derive(Debug, Clone, Copy)]
@@ -237,7 +237,7 @@ impl Simulation {
             let Some(first) = t.poses.first() else { continue };
             let index = self.world.vehicles.len() as u32;
             let vehicle = if is_ego(&t.id) {
-                if t.plugin == "prop" {
+                if t.plugin == PROP_LABEL {
                     return Err(SimError::ReplayAgents(format!(
                         "--ego {}: `{}` is a prop in {lp}; an ego is a vehicle a plugin drives",
                         t.id, t.id

@@ -192,3 +192,189 @@ fn apply_decision(
     }
     driver.leader = leader.map(|n| n.vehicle_id as u32);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::vehicles::plugin_vehicle;
+    use crate::world::vehicle::VehicleParams;
+
+    fn road() -> Road {
+        Road {
+            lanes: 3,
+            lane_width_m: 3.3,
+            length_m: 1000.0,
+        }
+    }
+
+    fn decision(target_lane: u32, duration_s: f64) -> LpDecision {
+        LpDecision {
+            target_lane,
+            long_mode: LP_LONG_SPEED,
+            long_value: 30.0,
+            lane_change_duration_s: duration_s,
+            ..Default::default()
+        }
+    }
+
+    /// A target two lanes away starts a change to the next lane only, lasting T_lc(q) unless the
+    /// plugin gives a duration; a decision while a change is under way starts no other.
+    #[test]
+    fn a_lane_change_goes_one_lane_at_a_time_and_runs_to_completion() {
+        let road = road();
+        let mut v = plugin_vehicle(
+            "v".into(),
+            "p".into(),
+            VehicleParams::default(),
+            &road,
+            1,
+            100.0,
+            25.0,
+            25.0,
+            0.5,
+            0,
+        );
+        let (mut events, mut changes) = (Vec::new(), Vec::new());
+        let obs = LpObservation::default();
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(3, 0.0),
+            &road,
+            2.0,
+            200,
+            &mut events,
+            &mut changes,
+        );
+        let lc = v.lane_change.expect("a lane change started");
+        assert_eq!((lc.from_lane, lc.to_lane), (1, 2));
+        assert_eq!(lc.duration_s, 4.5, "T_lc(0.5) = 6 - 3 q");
+        assert_eq!((lc.y_from_m, lc.y_to_m), (0.0, road.lane_center_y(2)));
+        assert_eq!(
+            events,
+            [EventRecord::vehicle(200, EventKind::LaneChangeStart, 0, 1, 2)]
+        );
+        assert_eq!(
+            (changes.len(), changes[0].t_start, changes[0].t_end),
+            (1, 2.0, None)
+        );
+        assert_eq!(v.stats.lane_changes, 1);
+        // Under way: the new target is kept as the command, but no second change starts.
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(1, 2.0),
+            &road,
+            2.1,
+            210,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!(v.lane_change, Some(lc));
+        assert_eq!((events.len(), changes.len(), v.stats.lane_changes), (1, 1, 1));
+        let Driver::Plugin(d) = &v.driver else {
+            panic!("a plugin driver")
+        };
+        assert_eq!((d.target_lane, d.lane_change_duration_s), (1, 2.0));
+        // From a settled lane the plugin's own duration is taken.
+        let mut w = plugin_vehicle(
+            "w".into(),
+            "p".into(),
+            VehicleParams::default(),
+            &road,
+            2,
+            0.0,
+            25.0,
+            25.0,
+            0.5,
+            0,
+        );
+        apply_decision(
+            &mut w,
+            1,
+            &obs,
+            &decision(1, 2.0),
+            &road,
+            0.0,
+            0,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!(
+            w.lane_change.map(|lc| (lc.to_lane, lc.duration_s)),
+            Some((1, 2.0))
+        );
+    }
+
+    /// The headway loop follows the own-lane leader, and during a change the nearer of it and
+    /// the target lane's leader.
+    #[test]
+    fn the_followed_leader_is_the_nearer_of_own_and_target_lane_leaders() {
+        let road = road();
+        let mut v = plugin_vehicle(
+            "v".into(),
+            "p".into(),
+            VehicleParams::default(),
+            &road,
+            2,
+            100.0,
+            25.0,
+            25.0,
+            0.5,
+            0,
+        );
+        let mut obs = LpObservation::default();
+        let neighbour = |id: u64, gap_m: f64| LpNeighbor {
+            flags: LP_NEIGHBOR_PRESENT,
+            vehicle_id: id,
+            gap_m,
+            ..Default::default()
+        };
+        obs.neighbors[LP_SLOT_OWN_LEADER] = neighbour(7, 40.0);
+        obs.neighbors[LP_SLOT_RIGHT_LEADER] = neighbour(8, 15.0);
+        let (mut events, mut changes) = (Vec::new(), Vec::new());
+        let leader = |v: &Vehicle| match &v.driver {
+            Driver::Plugin(d) => d.leader,
+            _ => None,
+        };
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(2, 0.0),
+            &road,
+            0.0,
+            0,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!(leader(&v), Some(7), "keeping the lane: the own-lane leader");
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(3, 0.0),
+            &road,
+            0.1,
+            10,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!(leader(&v), Some(8), "moving right: the nearer right-lane leader");
+        obs.neighbors[LP_SLOT_RIGHT_LEADER] = neighbour(8, 60.0);
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(3, 0.0),
+            &road,
+            0.2,
+            20,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!(leader(&v), Some(7), "the own-lane leader is nearer now");
+    }
+}

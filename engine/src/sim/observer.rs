@@ -147,3 +147,97 @@ pub struct ReplayAgentsInfo {
     pub sha256: String,
     pub egos: Vec<String>,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+    use crate::sim::{SimError, Simulation};
+
+    /// Writes down every call, and fails at step `fail_at` when given.
+    #[derive(Default)]
+    struct Calls {
+        seen: Vec<String>,
+        fail_at: Option<u64>,
+    }
+
+    impl Observer for Calls {
+        fn run_started(&mut self, text: &str) -> Result<(), ObserverError> {
+            assert!(
+                text.starts_with("run started: scenario s, seed 0, 1 vehicles"),
+                "{text}"
+            );
+            self.seen.push("start".into());
+            Ok(())
+        }
+        fn decided(&mut self, _: &World, batch: &DecisionBatch<'_>) -> Result<(), ObserverError> {
+            self.seen.push(format!("decided {}", batch.step));
+            Ok(())
+        }
+        fn tick_decided(&mut self, step: u64) -> Result<(), ObserverError> {
+            self.seen.push(format!("tick {step}"));
+            Ok(())
+        }
+        fn stepped(&mut self, frame: &Frame<'_>) -> Result<(), ObserverError> {
+            if self.fail_at == Some(frame.step) {
+                return Err("the disk is full".into());
+            }
+            assert_eq!(frame.world.vehicles.len(), 1);
+            self.seen.push(format!("step {}", frame.step));
+            Ok(())
+        }
+        fn run_ended(&mut self, step: u64, _: &str) -> Result<(), ObserverError> {
+            self.seen.push(format!("end {step}"));
+            Ok(())
+        }
+        fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError> {
+            self.seen.push("finish".into());
+            Ok(Some(PathBuf::from("kept.mcap")))
+        }
+        fn abandon(&mut self) {
+            self.seen.push("abandon".into());
+        }
+    }
+
+    /// A prop alone, 12 steps of 0.01 s, decisions every 10 steps: no plugin is needed.
+    fn sim() -> Simulation {
+        let text = "name = \"s\"\nduration = 0.12\n[[prop]]\nid = \"p\"\nlane = 1\nx = 10.0\nspeed = 20.0\n";
+        let scenario = Scenario::from_str(text, None).expect("scenario");
+        Simulation::new(&scenario, &Default::default()).expect("simulation")
+    }
+
+    #[test]
+    fn an_observer_sees_the_run_in_order() {
+        let mut calls = Calls::default();
+        let summary = sim().run(Some(&mut calls)).expect("run");
+        let mut want = vec!["start".to_string(), "step 0".into(), "tick 0".into()];
+        for k in 1..=12 {
+            want.push(format!("step {k}"));
+            if k == 10 {
+                want.push("tick 10".into());
+            }
+        }
+        want.extend(["end 12".into(), "finish".into()]);
+        assert_eq!(calls.seen, want);
+        assert_eq!(
+            summary.log,
+            Some(PathBuf::from("kept.mcap")),
+            "the summary names what finish kept"
+        );
+        assert_eq!(summary.steps, 12);
+    }
+
+    #[test]
+    fn an_observer_that_fails_stops_the_run_and_is_told_to_abandon() {
+        let mut calls = Calls {
+            fail_at: Some(3),
+            ..Default::default()
+        };
+        let e = sim().run(Some(&mut calls)).expect_err("the observer failed");
+        assert!(matches!(e, SimError::Observer(_)), "{e:?}");
+        assert_eq!(e.to_string(), "the disk is full");
+        assert_eq!(calls.seen.last().map(String::as_str), Some("abandon"));
+        assert!(!calls.seen.iter().any(|c| c == "finish"));
+        assert!(calls.seen.contains(&"step 2".to_string()) && !calls.seen.contains(&"step 3".to_string()));
+    }
+}

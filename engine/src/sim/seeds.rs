@@ -24,3 +24,24 @@ pub(super) const TRAFFIC_STREAM: u64 = 2 << 32;
 pub(super) fn perception_rng(run_seed: u64, index: usize) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(derive_seed(run_seed, PERCEPTION_STREAM + index as u64))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::RngCore;
+
+    /// Streams differ by stream number and by run seed, and depend on nothing else.
+    #[test]
+    fn every_stream_is_its_own_and_repeatable() {
+        let seeds: std::collections::BTreeSet<u64> = (0..3)
+            .flat_map(|run| {
+                [1, 2, PERCEPTION_STREAM, PERCEPTION_STREAM + 1, TRAFFIC_STREAM].map(|s| derive_seed(run, s))
+            })
+            .collect();
+        assert_eq!(seeds.len(), 15);
+        let draw = |run, index| perception_rng(run, index).next_u64();
+        assert_eq!(draw(7, 3), draw(7, 3));
+        assert_ne!(draw(7, 3), draw(7, 4));
+        assert_ne!(draw(7, 3), draw(8, 3));
+    }
+}

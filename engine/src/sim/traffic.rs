@@ -235,3 +235,97 @@ fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, sp
         }
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::vehicles::plugin_vehicle;
+    use crate::world::road::Road;
+    use crate::world::vehicle::VehicleParams;
+
+    /// One 4.508 m car at x = 500 m in lane 2 at 25 m/s on a 1000 m road.
+    fn world() -> World {
+        let road = Road {
+            lanes: 3,
+            lane_width_m: 3.3,
+            length_m: 1000.0,
+        };
+        let car = plugin_vehicle(
+            "a".into(),
+            "p".into(),
+            VehicleParams::default(),
+            &road,
+            2,
+            500.0,
+            25.0,
+            25.0,
+            0.5,
+            0,
+        );
+        let mut world = World {
+            road,
+            vehicles: vec![car],
+            bodies: Vec::new(),
+            roster_version: 0,
+            on_road: 1,
+        };
+        world.refresh_bodies();
+        world
+    }
+
+    /// The safe gap is 2 m + 1.5 s · v + 3 s · closing speed (docs/model.md): a newcomer at
+    /// 25 m/s behind the car needs 39.5 m of bumper gap, one at 30 m/s 2 + 45 + 15 = 62 m.
+    #[test]
+    fn safe_gaps_are_the_model_formula_in_both_directions() {
+        let world = world();
+        let gap = SafeGap::default();
+        let len = 4.508;
+        let x_behind = |bumper: f64| 500.0 - len - bumper;
+        assert!(has_safe_gap(&world, &gap, 2, x_behind(39.6), len, 25.0));
+        assert!(!has_safe_gap(&world, &gap, 2, x_behind(39.4), len, 25.0));
+        assert!(has_safe_gap(&world, &gap, 2, x_behind(62.1), len, 30.0));
+        assert!(!has_safe_gap(&world, &gap, 2, x_behind(61.9), len, 30.0));
+        // Ahead of the car, the car is the follower: a slow newcomer needs its closing term.
+        let x_ahead = |bumper: f64| 500.0 + len + bumper;
+        assert!(has_safe_gap(
+            &world,
+            &gap,
+            2,
+            x_ahead(39.6 + 3.0 * 5.0),
+            len,
+            20.0
+        ));
+        assert!(!has_safe_gap(
+            &world,
+            &gap,
+            2,
+            x_ahead(39.4 + 3.0 * 5.0),
+            len,
+            20.0
+        ));
+        // Other lanes are free.
+        assert!(has_safe_gap(&world, &gap, 1, 500.0, len, 25.0));
+    }
+
+    /// The free intervals are the road minus the car's forbidden zone, and every position in
+    /// them has a safe gap.
+    #[test]
+    fn free_positions_are_exactly_where_the_gap_is_safe() {
+        let world = world();
+        let gap = SafeGap::default();
+        let len = 4.508;
+        let free = free_positions(&world, &gap, 2, len, 25.0);
+        assert_eq!(free.len(), 2, "{free:?}");
+        let (behind_end, ahead_start) = (free[0].1, free[1].0);
+        assert!((behind_end - (500.0 - len - 39.5)).abs() < 1e-9, "{free:?}");
+        assert!((ahead_start - (500.0 + len + 39.5)).abs() < 1e-9, "{free:?}");
+        assert_eq!((free[0].0, free[1].1), (len / 2.0, 1000.0 - len / 2.0));
+        for x in [free[0].0, behind_end - 0.01, ahead_start + 0.01, free[1].1] {
+            assert!(has_safe_gap(&world, &gap, 2, x, len, 25.0), "x = {x}");
+        }
+        assert_eq!(
+            free_positions(&world, &gap, 1, len, 25.0),
+            [(len / 2.0, 1000.0 - len / 2.0)]
+        );
+    }
+}
