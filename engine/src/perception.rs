@@ -83,13 +83,17 @@ pub fn seen_in_lane(road: &Road, b: &Body, lane: u32, q: f64, boundary_recogniti
 }
 
 impl LaneIndex {
-    pub fn rebuild(&mut self, road: &Road, bodies: &[Body]) {
+    /// Bucket the bodies `on_road` names (indices into `bodies`).
+    pub fn rebuild(&mut self, road: &Road, bodies: &[Body], on_road: &[u32]) {
         self.buckets.resize_with(road.lanes as usize, Vec::new);
         for b in &mut self.buckets {
             b.clear();
         }
-        for (i, body) in bodies.iter().enumerate().filter(|(_, b)| b.active) {
-            self.buckets[(body.lane - 1) as usize].push(i as u32);
+        for &i in on_road {
+            let body = &bodies[i as usize];
+            if body.active {
+                self.buckets[(body.lane - 1) as usize].push(i);
+            }
         }
         for b in &mut self.buckets {
             b.sort_unstable_by(|&p, &q| {
@@ -249,6 +253,11 @@ mod tests {
         }
     }
 
+    /// Every body's index: all of them are on the road.
+    fn all(bodies: &[Body]) -> Vec<u32> {
+        (0..bodies.len() as u32).collect()
+    }
+
     const EXACT: PerceptionModel = PerceptionModel {
         visibility_m: 100.0,
         noise: false,
@@ -257,7 +266,7 @@ mod tests {
 
     fn observe(road: &Road, bodies: &[Body], me: usize, q: f64, model: &PerceptionModel) -> LpObservation {
         let mut index = LaneIndex::default();
-        index.rebuild(road, bodies);
+        index.rebuild(road, bodies, &all(bodies));
         let mut obs = LpObservation::default();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         observe_neighbors(road, &index, bodies, me, q, model, &mut rng, &mut obs);
@@ -363,7 +372,7 @@ mod tests {
         let bodies = vec![body(0.0, 1, &road), body(54.0, 1, &road)]; // gap 50 m
         let noisy = PerceptionModel { noise: true, ..EXACT };
         let mut index = LaneIndex::default();
-        index.rebuild(&road, &bodies);
+        index.rebuild(&road, &bodies, &all(&bodies));
         for q in [0.0, 1.0] {
             let mut rng = ChaCha8Rng::seed_from_u64(9);
             let (mut gaps, mut speeds) = (Vec::new(), Vec::new());

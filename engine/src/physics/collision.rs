@@ -196,11 +196,12 @@ impl EventCounter {
 
 /// Sort-and-sweep broad phase over centres along x. `order` is a scratch buffer reused across
 /// steps (nearly sorted already, so the insertion sort is linear in practice and allocates
-/// nothing).
+/// nothing); when the number of bodies changes it is sorted afresh.
 pub fn sweep_pairs(xs: &[f64], order: &mut Vec<u32>, mut visit: impl FnMut(u32, u32)) {
     if order.len() != xs.len() {
         order.clear();
         order.extend(0..xs.len() as u32);
+        order.sort_unstable_by(|&a, &b| xs[a as usize].total_cmp(&xs[b as usize]));
     }
     for i in 1..order.len() {
         let mut j = i;

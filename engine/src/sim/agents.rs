@@ -89,6 +89,9 @@ pub(super) struct Agents {
     pub(super) ends: Vec<EventRecord>,
     pub(super) exits: Vec<EventRecord>,
     pub(super) enters: Vec<EventRecord>,
+    /// Agents whose track starts or ends this step (scratch, kept between steps).
+    pub(super) entering: Vec<u32>,
+    pub(super) leaving: Vec<u32>,
 }
 
 impl Simulation {
@@ -331,7 +334,7 @@ impl Simulation {
                 v.active = set_replay_pose(&mut v, t, 0);
                 v
             };
-            self.world.vehicles.push(vehicle);
+            self.world.push(vehicle);
             self.perception_rngs
                 .push(perception_rng(self.run_info.seed, index as usize));
         }
@@ -354,8 +357,7 @@ impl Simulation {
                 .set_vehicle_names(self.world.vehicles.iter().map(|v| v.id.as_str()));
         }
         arriving.sort_by_key(|a| a.0);
-        self.world.on_road = self.world.vehicles.iter().filter(|v| v.active).count();
-        self.world.roster_version += 1;
+        self.world.recount_on_road();
         self.world.refresh_bodies();
         self.agents = Some(Agents {
             log,
@@ -364,6 +366,8 @@ impl Simulation {
             ends: Vec::new(),
             exits: Vec::new(),
             enters: Vec::new(),
+            entering: Vec::new(),
+            leaving: Vec::new(),
         });
         Ok(())
     }
@@ -388,9 +392,7 @@ impl Simulation {
             let was_active = v.active;
             if !set_replay_pose(v, track, step) {
                 if was_active {
-                    v.active = false;
-                    self.world.roster_version += 1;
-                    self.world.on_road -= 1;
+                    agents.leaving.push(vi);
                     agents.exits.push(EventRecord::vehicle(
                         step,
                         EventKind::VehicleExit,
@@ -402,8 +404,7 @@ impl Simulation {
                 continue;
             }
             if !was_active {
-                self.world.roster_version += 1;
-                self.world.on_road += 1;
+                agents.entering.push(vi);
                 agents.enters.push(EventRecord::vehicle(
                     step,
                     EventKind::VehicleEnter,
@@ -442,14 +443,18 @@ impl Simulation {
                 ));
             }
         }
+        for vi in agents.leaving.drain(..) {
+            self.world.leave(vi);
+        }
+        for vi in agents.entering.drain(..) {
+            self.world.enter(vi);
+        }
         while let Some(&(at, _, _)) = agents.arriving.first()
             && at <= step
         {
             let (_, vi, slot) = agents.arriving.remove(0);
-            let v = &mut self.world.vehicles[vi as usize];
-            v.active = true;
-            self.world.roster_version += 1;
-            self.world.on_road += 1;
+            self.world.enter(vi);
+            let v = &self.world.vehicles[vi as usize];
             self.slots[slot].add(vi);
             agents.enters.push(EventRecord::vehicle(
                 step,
@@ -478,16 +483,14 @@ impl Simulation {
         let length = self.world.road.length_m;
         let mut exits = std::mem::take(&mut agents.exits);
         if agents.exit_at_end {
-            for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+            let world = &mut self.world;
+            for k in (0..world.on_road.len()).rev() {
+                let vi = world.on_road[k];
+                let v = &world.vehicles[vi as usize];
                 let Driver::Plugin(d) = &v.driver else { continue };
-                if !(v.active && v.state.x_m > length) {
+                if v.state.x_m <= length {
                     continue;
                 }
-                let vi = i as u32;
-                v.active = false;
-                self.world.bodies[i].active = false;
-                self.world.roster_version += 1;
-                self.world.on_road -= 1;
                 self.slots[d.instance].remove(vi);
                 exits.push(EventRecord::vehicle(
                     step,
@@ -496,6 +499,7 @@ impl Simulation {
                     v.lane,
                     v.lane,
                 ));
+                world.leave(vi);
             }
         }
         // Vehicle order within the step, as `traffic_step` makes them.
@@ -505,13 +509,13 @@ impl Simulation {
     }
 }
 
-/// Put a log-replay agent at its logged pose at `step` and mark it on the road; false (and
-/// nothing changed) when the log has none: it has not entered yet, or has left.
+/// Put a log-replay agent at its logged pose at `step`; false (and nothing changed) when the
+/// log has none: it has not entered yet, or has left. Whether it is on the road is the
+/// caller's to change (`World::enter`, `World::leave`).
 fn set_replay_pose(v: &mut Vehicle, track: &Track, step: u64) -> bool {
     let Some(p) = track.pose(step) else {
         return false;
     };
-    v.active = true;
     v.state = p.state;
     v.lane = p.lane;
     if let Driver::Replay(r) = &mut v.driver {

@@ -145,14 +145,7 @@ impl Simulation {
             }
         }
         let tracked_peaks = vec![0.0; tracked_pairs.len()];
-        let mut world = World {
-            road,
-            vehicles,
-            bodies: Vec::with_capacity(n),
-            roster_version: 0,
-            on_road: n,
-        };
-        world.refresh_bodies();
+        let world = World::new(road, vehicles);
         let run_info = RunInfo {
             scenario_name: scenario.name.clone(),
             scenario_file_name: scenario

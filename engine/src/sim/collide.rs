@@ -10,16 +10,31 @@ impl Simulation {
     /// Broad phase, I_col for every pair in range, exact contact for close pairs, events.
     pub(super) fn collide(&mut self) {
         let step = self.clock.step;
+        // Only the vehicles on the road take part: one that has left costs nothing, however
+        // many have left before it.
+        let (on_road, bodies) = (&self.world.on_road, &self.world.bodies);
+        let everyone = on_road.len() == bodies.len();
         self.xs.clear();
-        self.xs.extend(self.world.bodies.iter().map(|b| b.x_m));
+        if everyone {
+            self.xs.extend(bodies.iter().map(|b| b.x_m));
+        } else {
+            self.xs.extend(on_road.iter().map(|&i| bodies[i as usize].x_m));
+        }
         self.candidates.clear();
         let candidates = &mut self.candidates;
-        collision::sweep_pairs(&self.xs, &mut self.sweep_order, |a, b| candidates.push((a, b)));
+        collision::sweep_pairs(&self.xs, &mut self.sweep_order, |a, b| {
+            // `on_road` is ascending, so the pair stays (low, high).
+            if everyone {
+                candidates.push((a, b));
+            } else {
+                candidates.push((on_road[a as usize], on_road[b as usize]));
+            }
+        });
         // Deterministic pair order, independent of how the sweep visited them.
         self.candidates.sort_unstable();
         self.pairs.clear();
-        for v in &mut self.world.vehicles {
-            v.icol = 0.0;
+        for &i in &self.world.on_road {
+            self.world.vehicles[i as usize].icol = 0.0;
         }
         self.step_max_icol = 0.0;
         for &(a, b) in &self.candidates {

@@ -29,7 +29,7 @@ impl Simulation {
             lane_changes,
             ..
         } = self;
-        lane_index.rebuild(&world.road, &world.bodies);
+        lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
         let want_traces = observer.is_some();
         for slot in slots.iter_mut() {
             for (k, &vi) in slot.vehicles.iter().enumerate() {

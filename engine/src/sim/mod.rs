@@ -244,7 +244,7 @@ impl Simulation {
         self.traffic_step();
         self.agents_leave_and_enter();
         self.collide();
-        self.vehicle_steps += self.world.on_road as u64;
+        self.vehicle_steps += self.world.on_road.len() as u64;
         self.flush(observer)
     }
 

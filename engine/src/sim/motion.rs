@@ -18,12 +18,12 @@ impl Simulation {
             road,
             vehicles,
             bodies,
+            on_road,
             ..
         } = &mut self.world;
-        for (i, v) in vehicles.iter_mut().enumerate() {
-            if !v.active {
-                continue;
-            }
+        for &vi in on_road.iter() {
+            let i = vi as usize;
+            let v = &mut vehicles[i];
             match &mut v.driver {
                 Driver::Plugin(d) => {
                     let y_ref = match &v.lane_change {
@@ -60,7 +60,7 @@ impl Simulation {
                     if advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
                         && let Some(lc) = v.lane_change
                     {
-                        let (step, vi) = (self.clock.step, i as u32);
+                        let step = self.clock.step;
                         let e = EventRecord::vehicle(
                             step,
                             EventKind::LaneChangeStart,
@@ -82,10 +82,16 @@ impl Simulation {
     pub(super) fn update_lanes(&mut self) {
         let t = self.clock.t_s();
         let step = self.clock.step;
-        let road = self.world.road;
-        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
+        let World {
+            road,
+            vehicles,
+            on_road,
+            ..
+        } = &mut self.world;
+        for &i in on_road.iter() {
+            let v = &mut vehicles[i as usize];
             // A replayed agent's lane is the log's (`agents_step`).
-            if !v.active || v.is_replayed() {
+            if v.is_replayed() {
                 continue;
             }
             v.lane = road.lane_at(v.state.y_m);
@@ -94,8 +100,7 @@ impl Simulation {
             {
                 v.lane_change = None;
                 v.lane = lc.to_lane;
-                let end =
-                    EventRecord::vehicle(step, EventKind::LaneChangeEnd, i as u32, lc.from_lane, lc.to_lane);
+                let end = EventRecord::vehicle(step, EventKind::LaneChangeEnd, i, lc.from_lane, lc.to_lane);
                 self.events.push(end);
                 if let Some(s) = self
                     .lane_changes

@@ -69,9 +69,8 @@ impl Simulation {
         t.spawned += 1;
         let p = &t.spec.population[entry];
         let (slot, label) = t.entries[entry].clone();
-        let index = self.world.vehicles.len() as u32;
         let id = format!("t{}", t.spawned);
-        self.world.vehicles.push(plugin_vehicle(
+        let index = self.world.push(plugin_vehicle(
             id,
             label,
             p.params,
@@ -83,10 +82,6 @@ impl Simulation {
             p.q,
             slot,
         ));
-        let body = self.world.vehicles[index as usize].body();
-        self.world.bodies.push(body);
-        self.world.roster_version += 1;
-        self.world.on_road += 1;
         self.slots[slot].add(index);
         self.perception_rngs
             .push(perception_rng(self.run_info.seed, index as usize));
@@ -106,24 +101,29 @@ impl Simulation {
         let Some(t) = self.traffic.as_mut() else { return };
         let length = self.world.road.length_m;
         let step = self.clock.step;
-        for (i, v) in self.world.vehicles.iter_mut().enumerate() {
-            if v.active && v.state.x_m > length {
-                v.active = false;
-                self.world.bodies[i].active = false;
-                self.world.roster_version += 1;
-                self.world.on_road -= 1;
-                t.exits += 1;
-                if let Driver::Plugin(d) = &v.driver {
-                    self.slots[d.instance].remove(i as u32);
-                }
-                let exit = EventRecord::vehicle(step, EventKind::VehicleExit, i as u32, v.lane, v.lane);
-                self.events.push(exit);
+        let world = &mut self.world;
+        // Walked backwards, so a vehicle leaving does not shift the ones still to look at.
+        let first_exit = self.events.len();
+        for k in (0..world.on_road.len()).rev() {
+            let i = world.on_road[k];
+            let v = &world.vehicles[i as usize];
+            if v.state.x_m <= length {
+                continue;
             }
+            t.exits += 1;
+            if let Driver::Plugin(d) = &v.driver {
+                self.slots[d.instance].remove(i);
+            }
+            let exit = EventRecord::vehicle(step, EventKind::VehicleExit, i, v.lane, v.lane);
+            self.events.push(exit);
+            world.leave(i);
         }
+        // The exit events in vehicle order.
+        self.events[first_exit..].reverse();
         if t.done() {
             return;
         }
-        if (self.world.on_road as u32) < t.spec.density {
+        if (self.world.on_road.len() as u32) < t.spec.density {
             let (entry, lane, speed) = t.draw();
             let vehicle_length = t.spec.population[entry].params.length_m;
             let x = vehicle_length / 2.0;
@@ -189,10 +189,10 @@ impl Traffic {
 /// would have a safe gap in `lane` (the road minus a forbidden zone around each vehicle there).
 fn free_positions(world: &World, gap: &SafeGap, lane: u32, length: f64, speed: f64) -> Vec<(f64, f64)> {
     let mut forbidden: Vec<(f64, f64)> = world
-        .vehicles
+        .on_road
         .iter()
-        .zip(&world.bodies)
-        .filter(|(v, _)| v.active && (v.lane == lane || v.target_lane() == lane))
+        .map(|&i| (&world.vehicles[i as usize], &world.bodies[i as usize]))
+        .filter(|(v, _)| v.lane == lane || v.target_lane() == lane)
         .map(|(_, b)| {
             let half = (b.length_m + length) / 2.0;
             // Behind b the newcomer follows it; ahead of b it leads it.
@@ -223,8 +223,9 @@ fn free_positions(world: &World, gap: &SafeGap, lane: u32, length: f64, speed: f
 /// `lane` counts as in it: letting a fast car enter behind a car that is merging into its lane
 /// made crashes out of spawning, not out of the drivers (seen at seed 10 of the density-6 run).
 fn has_safe_gap(world: &World, gap: &SafeGap, lane: u32, x: f64, length: f64, speed: f64) -> bool {
-    world.vehicles.iter().zip(&world.bodies).all(|(v, b)| {
-        if !v.active || (v.lane != lane && v.target_lane() != lane) {
+    world.on_road.iter().all(|&i| {
+        let (v, b) = (&world.vehicles[i as usize], &world.bodies[i as usize]);
+        if v.lane != lane && v.target_lane() != lane {
             return true;
         }
         let bumper = (b.x_m - x).abs() - (b.length_m + length) / 2.0;
@@ -262,15 +263,7 @@ mod tests {
             0.5,
             0,
         );
-        let mut world = World {
-            road,
-            vehicles: vec![car],
-            bodies: Vec::new(),
-            roster_version: 0,
-            on_road: 1,
-        };
-        world.refresh_bodies();
-        world
+        World::new(road, vec![car])
     }
 
     /// The safe gap is 2 m + 1.5 s · v + 3 s · closing speed (docs/model.md): a newcomer at

@@ -91,27 +91,175 @@ impl Vehicle {
 #[derive(Debug)]
 pub struct World {
     pub road: Road,
+    /// Every vehicle of the run, on the road or not; a vehicle's index never changes.
     pub vehicles: Vec<Vehicle>,
-    /// `vehicles[i].body()`, refreshed once per step.
+    /// `vehicles[i].body()`, refreshed once per step for the vehicles on the road.
     pub bodies: Vec<Body>,
+    /// Indices of the vehicles on the road, ascending: what every per-step loop walks, so a
+    /// vehicle that has left costs nothing however long the run goes on.
+    pub on_road: Vec<u32>,
     /// Bumped whenever a vehicle enters or leaves, so the recorder knows to rebuild its lists.
     pub roster_version: u64,
-    /// How many vehicles are on the road (active), kept as they enter and leave.
-    pub on_road: usize,
 }
 
 impl World {
-    pub fn refresh_bodies(&mut self) {
-        self.bodies.clear();
-        self.bodies.extend(self.vehicles.iter().map(Vehicle::body));
+    /// A world of `vehicles`, those marked active on the road.
+    pub fn new(road: Road, vehicles: Vec<Vehicle>) -> World {
+        let bodies = vehicles.iter().map(Vehicle::body).collect();
+        let mut world = World {
+            road,
+            vehicles,
+            bodies,
+            on_road: Vec::new(),
+            roster_version: 0,
+        };
+        world.recount_on_road();
+        world
     }
 
-    /// Indices of the vehicles on the road, in order.
-    pub fn active_indices(&self) -> impl Iterator<Item = u32> + '_ {
-        self.vehicles
+    /// Refresh the bodies of the vehicles on the road (the others keep theirs, marked inactive).
+    pub fn refresh_bodies(&mut self) {
+        if self.on_road.len() == self.vehicles.len() {
+            // Everyone is on the road (no traffic has left): no indirection.
+            for (b, v) in self.bodies.iter_mut().zip(&self.vehicles) {
+                *b = v.body();
+            }
+            return;
+        }
+        for &i in &self.on_road {
+            self.bodies[i as usize] = self.vehicles[i as usize].body();
+        }
+    }
+
+    /// Add a vehicle; its index.
+    pub fn push(&mut self, vehicle: Vehicle) -> u32 {
+        let index = self.vehicles.len() as u32;
+        let active = vehicle.active;
+        self.bodies.push(vehicle.body());
+        self.vehicles.push(vehicle);
+        if active {
+            self.on_road.push(index);
+            self.roster_version += 1;
+        }
+        index
+    }
+
+    /// Vehicle `i` enters the road (nothing happens when it is on it).
+    pub fn enter(&mut self, i: u32) {
+        let v = &mut self.vehicles[i as usize];
+        if v.active {
+            return;
+        }
+        v.active = true;
+        self.bodies[i as usize] = v.body();
+        let at = self.on_road.partition_point(|&k| k < i);
+        self.on_road.insert(at, i);
+        self.roster_version += 1;
+    }
+
+    /// Vehicle `i` leaves the road (nothing happens when it is not on it).
+    pub fn leave(&mut self, i: u32) {
+        let v = &mut self.vehicles[i as usize];
+        if !v.active {
+            return;
+        }
+        v.active = false;
+        self.bodies[i as usize].active = false;
+        self.on_road.retain(|&k| k != i);
+        self.roster_version += 1;
+    }
+
+    /// Rebuild `on_road` from the vehicles' own flags, after many were set at once.
+    pub fn recount_on_road(&mut self) {
+        self.on_road = self
+            .vehicles
             .iter()
             .enumerate()
             .filter(|(_, v)| v.active)
             .map(|(i, _)| i as u32)
+            .collect();
+        for (v, b) in self.vehicles.iter().zip(&mut self.bodies) {
+            b.active = v.active;
+        }
+        self.roster_version += 1;
+    }
+
+    /// Indices of the vehicles on the road, in order.
+    pub fn active_indices(&self) -> impl Iterator<Item = u32> + '_ {
+        self.on_road.iter().copied()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::driver::PropPath;
+
+    fn prop(id: &str, x_m: f64, active: bool) -> Vehicle {
+        Vehicle {
+            id: id.into(),
+            label: PROP_LABEL.into(),
+            params: VehicleParams::default(),
+            state: VehicleState {
+                x_m,
+                ..Default::default()
+            },
+            disposition: Disposition { q: 0.0 },
+            desired_speed_mps: 0.0,
+            lane: 1,
+            lane_change: None,
+            driver: Driver::Prop(PropPath {
+                speed_mps: 0.0,
+                lane_changes: Vec::new(),
+                next: 0,
+            }),
+            icol: 0.0,
+            peak_icol: 0.0,
+            stats: Default::default(),
+            active,
+        }
+    }
+
+    /// `on_road` names exactly the active vehicles, ascending, through every way in and out,
+    /// and a vehicle off the road has an inactive body.
+    #[test]
+    fn on_road_follows_vehicles_entering_and_leaving() {
+        let road = Road {
+            lanes: 1,
+            lane_width_m: 3.3,
+            length_m: 100.0,
+        };
+        let mut w = World::new(
+            road,
+            vec![
+                prop("a", 10.0, true),
+                prop("b", 20.0, false),
+                prop("c", 30.0, true),
+            ],
+        );
+        assert_eq!(w.on_road, [0, 2]);
+        assert!(!w.bodies[1].active && w.bodies[2].active);
+        let version = w.roster_version;
+        w.enter(1);
+        assert_eq!(
+            (w.on_road.as_slice(), w.roster_version),
+            (&[0, 1, 2][..], version + 1)
+        );
+        w.enter(1);
+        assert_eq!(w.roster_version, version + 1, "entering twice changes nothing");
+        w.leave(0);
+        assert_eq!(w.on_road, [1, 2]);
+        assert!(!w.vehicles[0].active && !w.bodies[0].active);
+        assert_eq!(w.push(prop("d", 40.0, true)), 3);
+        assert_eq!(w.on_road, [1, 2, 3]);
+        assert_eq!(w.push(prop("e", 50.0, false)), 4);
+        assert_eq!((w.on_road.len(), w.bodies.len()), (3, 5));
+        w.vehicles[4].state.x_m = 55.0;
+        w.refresh_bodies();
+        assert_eq!(
+            w.bodies[4].x_m, 50.0,
+            "a vehicle off the road keeps its last body"
+        );
+        assert_eq!(w.active_indices().collect::<Vec<_>>(), [1, 2, 3]);
     }
 }
