@@ -30,6 +30,8 @@ pub struct VehicleStats {
     pub lane_changes: u32,
     pub crashes: u32,
     pub near_crashes: u32,
+    /// Highest I_col with any other vehicle where and when the run measures.
+    pub peak_icol: f64,
     last_accel: Option<f64>,
 }
 
@@ -44,6 +46,7 @@ impl Default for VehicleStats {
             lane_changes: 0,
             crashes: 0,
             near_crashes: 0,
+            peak_icol: 0.0,
             last_accel: None,
         }
     }
@@ -60,6 +63,12 @@ impl VehicleStats {
             self.jerk_samples += 1;
         }
         self.last_accel = Some(accel);
+    }
+
+    /// A step that is not measured (outside the section or before the warm-up): nothing is
+    /// accounted, and the next measured step starts a new jerk series.
+    pub fn pause(&mut self) {
+        self.last_accel = None;
     }
 
     pub fn ttc(&mut self, ttc_s: f64) {

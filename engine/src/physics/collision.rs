@@ -151,6 +151,8 @@ pub enum PairEvent {
 struct Episode {
     near_counted: bool,
     crash_counted: bool,
+    /// The episode's near crash is in the totals (it happened where and when counting is on).
+    near_in_totals: bool,
 }
 
 /// Counts crashes and near crashes per pair with hysteresis: an episode starts when I_col
@@ -165,7 +167,23 @@ pub struct EventCounter {
 }
 
 impl EventCounter {
+    /// This step's I_col of pair (a, b) and whether it is in contact; the event it makes, if any.
     pub fn update(&mut self, a: u32, b: u32, icol: f64, contact: bool) -> Option<PairEvent> {
+        self.update_counted(a, b, icol, contact, true)
+    }
+
+    /// As `update`, with `counted` false where the event happens outside what the totals
+    /// measure (a section of the road, after a warm-up): the episode is followed all the same,
+    /// so it gives one event either way, but the totals do not count it. `was_near_crash` of a
+    /// crash says that a near crash of its episode is in the totals and has just been taken out.
+    pub fn update_counted(
+        &mut self,
+        a: u32,
+        b: u32,
+        icol: f64,
+        contact: bool,
+        counted: bool,
+    ) -> Option<PairEvent> {
         let key = (a.min(b), a.max(b));
         if icol < REARM_ICOL && !contact {
             self.episodes.remove(&key);
@@ -177,17 +195,22 @@ impl EventCounter {
         let ep = self.episodes.entry(key).or_default();
         if contact && !ep.crash_counted {
             ep.crash_counted = true;
-            self.crashes += 1;
-            if ep.near_counted {
-                self.near_crashes -= 1;
+            let was_near_crash = counted && ep.near_in_totals;
+            if counted {
+                self.crashes += 1;
             }
-            return Some(PairEvent::Crash {
-                was_near_crash: ep.near_counted,
-            });
+            if was_near_crash {
+                self.near_crashes -= 1;
+                ep.near_in_totals = false;
+            }
+            return Some(PairEvent::Crash { was_near_crash });
         }
         if !ep.near_counted && !ep.crash_counted {
             ep.near_counted = true;
-            self.near_crashes += 1;
+            if counted {
+                ep.near_in_totals = true;
+                self.near_crashes += 1;
+            }
             return Some(PairEvent::NearCrash);
         }
         None

@@ -22,6 +22,7 @@ pub(super) struct RawScenario {
     pub(super) road: Option<RawRoad>,
     pub(super) record: Option<RawRecord>,
     pub(super) perception: Option<RawPerception>,
+    pub(super) measure: Option<Spanned<RawMeasure>>,
     pub(super) traffic: Option<Spanned<RawTraffic>>,
     #[serde(default)]
     pub(super) vehicle_types: BTreeMap<Spanned<String>, Spanned<VehicleParams>>,
@@ -93,6 +94,13 @@ pub(super) struct RawPopulation {
     pub(super) config: Option<Spanned<toml::Value>>,
     #[serde(rename = "type")]
     pub(super) vehicle_type: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawMeasure {
+    pub(super) section: Option<Spanned<Vec<Spanned<f64>>>>,
+    pub(super) warm_up: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize, Default)]

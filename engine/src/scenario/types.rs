@@ -33,6 +33,8 @@ pub struct Scenario {
     pub road: RoadSpec,
     pub record: RecordSpec,
     pub perception: PerceptionSpec,
+    /// `[measure]`: where and from when the summary counts; None counts the whole run.
+    pub measure: Option<MeasureSpec>,
     /// `[traffic]`: density held by inflow and outflow (paper IV.D); None for a fixed cast.
     pub traffic: Option<TrafficSpec>,
     /// Every vehicle type by name, including the built-in `car`, resolved to parameters; the
@@ -115,6 +117,27 @@ pub struct PopulationEntry {
     pub vehicle_type: String,
     pub params: VehicleParams,
     pub span: SourceSpan,
+}
+
+/// `[measure]`: the part of the run the summary's figures count, as traffic engineers measure
+/// a road: a section of it, after a warm-up (docs/model.md, "Metrics"). Crashes, near crashes,
+/// peak I_col, vehicle miles and every league figure count only what happens with the pair's
+/// (or the vehicle's) centre inside the section, from the warm-up on. Events outside are still
+/// logged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasureSpec {
+    /// The section along x, m: [from, to].
+    pub from_m: f64,
+    pub to_m: f64,
+    /// Nothing counts before this simulation time, s.
+    pub warm_up_s: f64,
+}
+
+impl MeasureSpec {
+    /// Does a moment at `t_s` with a centre at `x_m` count?
+    pub fn counts(&self, t_s: f64, x_m: f64) -> bool {
+        t_s >= self.warm_up_s && (self.from_m..=self.to_m).contains(&x_m)
+    }
 }
 
 /// `[perception]`: what drivers see (docs/model.md, "Perception").

@@ -9,7 +9,9 @@ use std::path::Path;
 use toml::Spanned;
 
 use super::located::{Ctx, Result, line_col};
-use super::raw::{RawLaneChange, RawPerception, RawProp, RawRecord, RawRoad, RawScenario, RawVehicle};
+use super::raw::{
+    RawLaneChange, RawMeasure, RawPerception, RawProp, RawRecord, RawRoad, RawScenario, RawVehicle,
+};
 use super::traffic::resolve_traffic;
 use super::types::*;
 use super::units::num;
@@ -28,6 +30,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
     let road = resolve_road(ctx, raw.road.as_ref())?;
     let mut record = resolve_record(ctx, raw.record.as_ref())?;
     let perception = resolve_perception(ctx, raw.perception.as_ref())?;
+    let measure = resolve_measure(ctx, raw.measure.as_ref(), &road)?;
     let types = VehicleTypes::resolve(ctx, &raw.vehicle_types)?;
     let vehicles = raw
         .vehicle
@@ -82,6 +85,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
         road,
         record,
         perception,
+        measure,
         traffic,
         vehicle_types: types.0,
         vehicles,
@@ -284,6 +288,66 @@ fn resolve_perception(ctx: &Ctx, raw: Option<&RawPerception>) -> Result<Percepti
             .unwrap_or(perception_default.boundary_recognition),
     };
     Ok(perception)
+}
+
+/// `[measure]`: a section within the road, a warm-up of 0 s or more.
+fn resolve_measure(
+    ctx: &Ctx,
+    raw: Option<&Spanned<RawMeasure>>,
+    road: &RoadSpec,
+) -> Result<Option<MeasureSpec>> {
+    let Some(raw) = raw else { return Ok(None) };
+    let m = raw.get_ref();
+    let (from_m, to_m) = match &m.section {
+        None => (0.0, road.length_m),
+        Some(s) => {
+            let ends = s.get_ref();
+            if ends.len() != 2 {
+                return Err(ctx.err(
+                    s.span(),
+                    "[measure] `section` must be [from, to] in metres along the road",
+                    Some(
+                        "e.g. section = [300.0, 500.0] measures the 200 m in the middle of an 800 m road"
+                            .into(),
+                    ),
+                ));
+            }
+            let from = ctx.finite(&ends[0], "[measure] `section` start")?;
+            let to = ctx.finite(&ends[1], "[measure] `section` end")?;
+            if !(0.0 <= from && from < to && to <= road.length_m) {
+                return Err(ctx.err(
+                    s.span(),
+                    format!(
+                        "[measure] `section` = [{}, {}] is not a stretch of the road, which runs from 0 to {} m",
+                        num(from),
+                        num(to),
+                        num(road.length_m)
+                    ),
+                    Some("give 0 <= from < to <= the road's `length`".into()),
+                ));
+            }
+            (from, to)
+        }
+    };
+    let warm_up_s = match &m.warm_up {
+        None => 0.0,
+        Some(w) => {
+            let x = ctx.finite(w, "[measure] `warm_up`")?;
+            if x < 0.0 {
+                return Err(ctx.err(
+                    w.span(),
+                    format!("[measure] `warm_up` must be 0 or more, not {} s", num(x)),
+                    Some("the simulated seconds before anything counts, e.g. 20.0".into()),
+                ));
+            }
+            x
+        }
+    };
+    Ok(Some(MeasureSpec {
+        from_m,
+        to_m,
+        warm_up_s,
+    }))
 }
 
 fn check_id(ctx: &Ctx, id: &Spanned<String>, kind: &str) -> Result<()> {

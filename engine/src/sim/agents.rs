@@ -383,6 +383,7 @@ impl Simulation {
         };
         let step = self.clock.step;
         let dt = self.clock.dt_s;
+        let measure = self.measure;
         for (i, v) in self.world.vehicles.iter_mut().enumerate() {
             let vi = i as u32;
             let Driver::Replay(r) = &v.driver else { continue };
@@ -414,8 +415,12 @@ impl Simulation {
                 ));
                 continue;
             }
-            let (vx, _) = v.state.world_velocity();
-            v.stats.step(vx, v.state.accel_mps2, dt);
+            if measure.is_none_or(|m| m.counts(step as f64 * dt, v.state.x_m)) {
+                let (vx, _) = v.state.world_velocity();
+                v.stats.step(vx, v.state.accel_mps2, dt);
+            } else {
+                v.stats.pause();
+            }
             // A logged lane change starts at the decision step before the first state that
             // shows it, and ends at the first state that no longer does (as `apply_decision`
             // and `update_lanes` time them).

@@ -176,6 +176,7 @@ impl Simulation {
             counter: EventCounter::default(),
             lateral: LateralGains::default(),
             longitudinal: LongitudinalGains::default(),
+            measure: scenario.measure,
             perception: PerceptionModel {
                 visibility_m: scenario.perception.visibility_m,
                 noise: scenario.perception.noise,

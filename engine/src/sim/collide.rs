@@ -37,6 +37,7 @@ impl Simulation {
             self.world.vehicles[i as usize].icol = 0.0;
         }
         self.step_max_icol = 0.0;
+        let t = self.clock.t_s();
         for &(a, b) in &self.candidates {
             let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
             if !(ba.active && bb.active) {
@@ -46,12 +47,17 @@ impl Simulation {
             let idx = collision::collision_index(&ra, &rb);
             let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
             let icol = if contact { 1.0 } else { idx.icol };
+            // A pair counts in the summary where its midpoint is (`[measure]`).
+            let counted = self.measure.is_none_or(|m| m.counts(t, (ba.x_m + bb.x_m) / 2.0));
             for vi in [a, b] {
                 let v = &mut self.world.vehicles[vi as usize];
                 v.icol = v.icol.max(icol);
                 v.peak_icol = v.peak_icol.max(icol);
+                if counted {
+                    v.stats.peak_icol = v.stats.peak_icol.max(icol);
+                }
             }
-            if ba.lane == bb.lane {
+            if counted && ba.lane == bb.lane {
                 let (f, l) = if ba.x_m < bb.x_m { (a, b) } else { (b, a) };
                 let (bf, bl) = (self.world.bodies[f as usize], self.world.bodies[l as usize]);
                 let gap = bl.x_m - bf.x_m - (bl.length_m + bf.length_m) / 2.0;
@@ -60,36 +66,43 @@ impl Simulation {
                 }
             }
             for (k, &(pa, pb)) in self.tracked_pairs.iter().enumerate() {
-                if (pa, pb) == (a, b) {
+                if counted && (pa, pb) == (a, b) {
                     self.tracked_peaks[k] = self.tracked_peaks[k].max(icol);
                 }
             }
             self.step_max_icol = self.step_max_icol.max(icol);
-            if let Some(kind) = self.counter.update(a, b, icol, contact) {
-                let same_plugin = {
-                    let (va, vb) = (&self.world.vehicles[a as usize], &self.world.vehicles[b as usize]);
-                    (va.is_driven() && vb.is_driven() && va.label == vb.label).then(|| va.label.clone())
-                };
-                for vi in [a, b] {
-                    let st = &mut self.world.vehicles[vi as usize].stats;
-                    match kind {
-                        PairEvent::NearCrash => st.near_crashes += 1,
-                        PairEvent::Crash { was_near_crash } => {
-                            st.crashes += 1;
-                            if was_near_crash {
-                                st.near_crashes -= 1;
+            if counted {
+                self.max_icol = self.max_icol.max(icol);
+            }
+            let event = self.counter.update_counted(a, b, icol, contact, counted);
+            if let Some(kind) = event {
+                // Logged wherever it happens; counted only where the run measures.
+                if counted {
+                    let same_plugin = {
+                        let (va, vb) = (&self.world.vehicles[a as usize], &self.world.vehicles[b as usize]);
+                        (va.is_driven() && vb.is_driven() && va.label == vb.label).then(|| va.label.clone())
+                    };
+                    for vi in [a, b] {
+                        let st = &mut self.world.vehicles[vi as usize].stats;
+                        match kind {
+                            PairEvent::NearCrash => st.near_crashes += 1,
+                            PairEvent::Crash { was_near_crash } => {
+                                st.crashes += 1;
+                                if was_near_crash {
+                                    st.near_crashes -= 1;
+                                }
                             }
                         }
                     }
-                }
-                if let Some(label) = same_plugin {
-                    let e = self.shared_events.entry(label).or_default();
-                    match kind {
-                        PairEvent::NearCrash => e.1 += 1,
-                        PairEvent::Crash { was_near_crash } => {
-                            e.0 += 1;
-                            if was_near_crash {
-                                e.1 -= 1;
+                    if let Some(label) = same_plugin {
+                        let e = self.shared_events.entry(label).or_default();
+                        match kind {
+                            PairEvent::NearCrash => e.1 += 1,
+                            PairEvent::Crash { was_near_crash } => {
+                                e.0 += 1;
+                                if was_near_crash {
+                                    e.1 -= 1;
+                                }
                             }
                         }
                     }
@@ -116,6 +129,43 @@ impl Simulation {
                 contact,
             });
         }
-        self.max_icol = self.max_icol.max(self.step_max_icol);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scenario::Scenario;
+    use crate::sim::{Simulation, Summary};
+
+    /// Two props in one lane, the one behind 20 m/s faster: they meet about 1.3 s in, near
+    /// x = 50 m, and drive through each other (props do not brake).
+    fn run(measure: &str) -> Summary {
+        let text = format!(
+            "duration = 4.0\n[road]\nlength = 300.0\n{measure}\n\
+             [[prop]]\nid = \"fast\"\nlane = 1\nx = 10.0\nspeed = 30.0\n\
+             [[prop]]\nid = \"slow\"\nlane = 1\nx = 40.0\nspeed = 10.0\n"
+        );
+        let scenario = Scenario::from_str(&text, None).expect("scenario");
+        Simulation::new(&scenario, &Default::default())
+            .expect("simulation")
+            .run(None)
+            .expect("run")
+    }
+
+    #[test]
+    fn the_summary_counts_only_the_measured_section_after_the_warm_up() {
+        let all = run("");
+        assert_eq!((all.crashes, all.near_crashes, all.max_icol), (1, 0, 1.0));
+        assert_eq!(all.peak_icol["fast"], 1.0);
+        // The same run measured over the whole road from t = 0 counts the same.
+        let whole = run("[measure]\nsection = [0.0, 300.0]\nwarm_up = 0.0");
+        assert_eq!((whole.crashes, whole.near_crashes, whole.max_icol), (1, 0, 1.0));
+        // The contact happens near x = 50 m, 1.3 s in: outside [100, 300], and before 2 s.
+        for measure in ["[measure]\nsection = [100.0, 300.0]", "[measure]\nwarm_up = 2.0"] {
+            let s = run(measure);
+            assert_eq!((s.crashes, s.near_crashes), (0, 0), "{measure}");
+            assert!(s.max_icol < 0.5, "{measure}: max I_col {}", s.max_icol);
+            assert!(s.peak_icol["fast"] < 0.5, "{measure}");
+        }
     }
 }

@@ -19,6 +19,7 @@ impl Simulation {
     ) -> Result<(), SimError> {
         let step = self.clock.step;
         let t = self.clock.t_s();
+        let measure = self.measure;
         let Simulation {
             world,
             slots,
@@ -67,7 +68,8 @@ impl Simulation {
                 })?;
                 let road = world.road;
                 let v = &mut world.vehicles[vi as usize];
-                apply_decision(v, vi, obs, d, &road, t, step, events, lane_changes);
+                let counted = measure.is_none_or(|m| m.counts(t, v.state.x_m));
+                apply_decision(v, vi, obs, d, &road, t, step, counted, events, lane_changes);
             }
             if let Some(o) = observer.as_deref_mut() {
                 let batch = DecisionBatch {
@@ -126,6 +128,7 @@ fn apply_decision(
     road: &Road,
     t: f64,
     step: u64,
+    counted: bool,
     events: &mut Vec<EventRecord>,
     lane_changes: &mut Vec<LaneChangeSummary>,
 ) {
@@ -164,7 +167,9 @@ fn apply_decision(
             v.lane,
             to,
         ));
-        v.stats.lane_changes += 1;
+        if counted {
+            v.stats.lane_changes += 1;
+        }
         lane_changes.push(LaneChangeSummary {
             vehicle: v.id.clone(),
             from: v.lane,
@@ -244,6 +249,7 @@ mod tests {
             &road,
             2.0,
             200,
+            true,
             &mut events,
             &mut changes,
         );
@@ -269,6 +275,7 @@ mod tests {
             &road,
             2.1,
             210,
+            true,
             &mut events,
             &mut changes,
         );
@@ -299,6 +306,7 @@ mod tests {
             &road,
             0.0,
             0,
+            true,
             &mut events,
             &mut changes,
         );
@@ -347,6 +355,7 @@ mod tests {
             &road,
             0.0,
             0,
+            true,
             &mut events,
             &mut changes,
         );
@@ -359,6 +368,7 @@ mod tests {
             &road,
             0.1,
             10,
+            true,
             &mut events,
             &mut changes,
         );
@@ -372,6 +382,7 @@ mod tests {
             &road,
             0.2,
             20,
+            true,
             &mut events,
             &mut changes,
         );

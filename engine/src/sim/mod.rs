@@ -39,7 +39,7 @@ use crate::perception::{LaneIndex, PerceptionModel};
 use crate::physics::collision::EventCounter;
 use crate::physics::control::{LateralGains, LongitudinalGains};
 use crate::plugin::PluginError;
-use crate::scenario::Scenario;
+use crate::scenario::{MeasureSpec, Scenario};
 use crate::world::{Vehicle, World};
 
 pub use agents::{AgentTracks, Pose, Track};
@@ -133,6 +133,8 @@ pub struct Simulation {
     lateral: LateralGains,
     longitudinal: LongitudinalGains,
     perception: PerceptionModel,
+    /// `[measure]`: where and from when the summary counts (None: everywhere, always).
+    measure: Option<MeasureSpec>,
     /// One perception-noise stream per vehicle (index order), seeded from the run seed.
     perception_rngs: Vec<ChaCha8Rng>,
     lane_changes: Vec<LaneChangeSummary>,

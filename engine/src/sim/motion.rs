@@ -14,6 +14,7 @@ use crate::world::vehicle::VehicleState;
 
 impl Simulation {
     pub(super) fn control_and_integrate(&mut self, t: f64, dt: f64) {
+        let measure = self.measure;
         let World {
             road,
             vehicles,
@@ -74,8 +75,13 @@ impl Simulation {
                 // Moved to its logged pose after the clock advances (`agents_step`).
                 Driver::Replay(_) => continue,
             }
-            let (vx, _) = v.state.world_velocity();
-            v.stats.step(vx, v.state.accel_mps2, dt);
+            // The step counts where it ends: after the warm-up, inside the section.
+            if measure.is_none_or(|m| m.counts(t + dt, v.state.x_m)) {
+                let (vx, _) = v.state.world_velocity();
+                v.stats.step(vx, v.state.accel_mps2, dt);
+            } else {
+                v.stats.pause();
+            }
         }
     }
 

@@ -75,10 +75,10 @@ impl Simulation {
                 .world
                 .vehicles
                 .iter()
-                .map(|v| (v.id.clone(), v.peak_icol))
+                .map(|v| (v.id.clone(), v.stats.peak_icol))
                 .collect(),
             vehicle_miles: driven().map(|v| v.stats.distance_m).sum::<f64>() / metrics::METRES_PER_MILE,
-            cumulative_collision_possibility: driven().map(|v| v.peak_icol).sum(),
+            cumulative_collision_possibility: driven().map(|v| v.stats.peak_icol).sum(),
             pair_peak_icol: self
                 .tracked_names
                 .iter()

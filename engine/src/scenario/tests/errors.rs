@@ -623,3 +623,35 @@ fn bad_prop_lane_changes() {
         Some("add `at`"),
     );
 }
+
+#[test]
+fn measure_section_and_warm_up() {
+    let s = parse("[road]\nlength = 800.0\n[measure]\nsection = [300.0, 500.0]\nwarm_up = 20.0\n");
+    assert_eq!(
+        s.measure,
+        Some(MeasureSpec {
+            from_m: 300.0,
+            to_m: 500.0,
+            warm_up_s: 20.0
+        })
+    );
+    assert_eq!(parse("").measure, None);
+    let whole = parse("[road]\nlength = 800.0\n[measure]\nwarm_up = 5.0\n").measure;
+    assert_eq!(whole.map(|m| (m.from_m, m.to_m)), Some((0.0, 800.0)));
+    for (text, needle) in [
+        (
+            "[measure]\nsection = [300.0, 2000.0]\n",
+            "is not a stretch of the road",
+        ),
+        (
+            "[measure]\nsection = [500.0, 300.0]\n",
+            "is not a stretch of the road",
+        ),
+        ("[measure]\nsection = [300.0]\n", "must be [from, to]"),
+        ("[measure]\nwarm_up = -1.0\n", "must be 0 or more"),
+    ] {
+        let e = parse_err(text);
+        assert!(e.message.contains(needle), "{text}: {e}");
+        assert_eq!(e.line, 2, "{text}: {e}");
+    }
+}
