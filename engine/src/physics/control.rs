@@ -148,6 +148,30 @@ pub fn longitudinal_accel(
     a.clamp(lo, hi)
 }
 
+/// The bumper gap an emergency stop aims to keep: short of contact, with room for the tenth of
+/// a second before the next look.
+pub const EMERGENCY_MARGIN_M: f64 = 1.0;
+
+/// Emergency braking beyond the driver's comfort limit (not in the paper; docs/model.md,
+/// "Deviations and open choices"). The deceleration that stops the closing on `leader` (held at
+/// its speed) before the gap falls to `EMERGENCY_MARGIN_M` is Δv² / (2 (gap - margin)). When
+/// that exceeds what the driver would do, b_l(q), the comfort limit cannot avoid contact and
+/// the driver brakes as hard as needed, up to the vehicle's physical limit: Some(that
+/// acceleration, negative). None while comfort braking suffices or the gap is opening.
+pub fn emergency_accel(p: &VehicleParams, d: Disposition, speed_mps: f64, leader: LeaderGap) -> Option<f64> {
+    let closing = speed_mps - leader.speed_mps;
+    if closing <= 0.0 {
+        return None;
+    }
+    let room = leader.gap_m - EMERGENCY_MARGIN_M;
+    let needed = if room > 0.0 {
+        closing * closing / (2.0 * room)
+    } else {
+        f64::INFINITY
+    };
+    (needed > d.brake_limit_mps2().min(p.max_brake_mps2)).then(|| -needed.min(p.max_brake_mps2))
+}
+
 /// Clamp a plugin's direct acceleration command to the vehicle's physical limits only: a plugin
 /// that commands accelerations owns its comfort limits.
 pub fn physical_accel(p: &VehicleParams, a: f64) -> f64 {
@@ -281,6 +305,62 @@ mod tests {
         }
         assert!((gap - d_ref).abs() < 0.05, "gap {gap} d_ref {d_ref}");
         assert!(max_gap - d_ref < 0.02 * step, "overshoot {}", max_gap - d_ref);
+    }
+
+    /// A follower at 30 m/s that finds a car at 10 m/s 25 m ahead (a cut-in): comfort braking,
+    /// b_l(0.5) = 4.5 m/s², would need 400 / (2 · 24) = 8.3 m/s², so it cannot avoid contact.
+    /// The emergency response brakes at the physical limit and the cars never touch; without it
+    /// they collide. Gap closing only slowly, or opening: no emergency.
+    #[test]
+    fn emergency_braking_avoids_what_comfort_braking_cannot() {
+        let p = VehicleParams::default();
+        let d = Disposition { q: 0.5 };
+        let g = LongitudinalGains::default();
+        let closes = |emergency: bool| -> f64 {
+            let (mut gap, mut v, lead) = (25.0, 30.0, 10.0);
+            let mut min_gap = gap;
+            for _ in 0..1000 {
+                let leader = LeaderGap {
+                    gap_m: gap,
+                    speed_mps: lead,
+                };
+                let mut a = longitudinal_accel(&p, d, &g, v, 30.0, Some(leader));
+                if emergency && let Some(e) = emergency_accel(&p, d, v, leader) {
+                    a = a.min(e);
+                }
+                v = (v + a * 0.01).max(0.0);
+                gap += (lead - v) * 0.01;
+                min_gap = min_gap.min(gap);
+            }
+            min_gap
+        };
+        assert!(
+            closes(false) < 0.0,
+            "comfort braking alone collides: {}",
+            closes(false)
+        );
+        let kept = closes(true);
+        assert!(kept > 0.0 && kept < EMERGENCY_MARGIN_M + 0.5, "kept {kept} m");
+        let at = |gap_m, speed_mps| emergency_accel(&p, d, 30.0, LeaderGap { gap_m, speed_mps });
+        assert_eq!(
+            at(25.0, 10.0),
+            Some(-p.max_brake_mps2),
+            "8.3 m/s² needed, 8 available"
+        );
+        assert_eq!(at(60.0, 25.0), None, "25 / (2 · 59) = 0.2 m/s²: comfort suffices");
+        assert_eq!(at(5.0, 31.0), None, "the gap opens");
+        assert_eq!(
+            at(0.5, 20.0),
+            Some(-p.max_brake_mps2),
+            "inside the margin: full braking"
+        );
+        let needed = at(40.0, 10.0).expect("20² / (2 · 39) = 5.1 > 4.5");
+        assert!((needed + 400.0 / 78.0).abs() < 1e-12, "{needed}");
+        let moderate = at(60.0, 5.0).map(|a| -a);
+        assert!(
+            moderate.is_some_and(|a| (a - 625.0 / 118.0).abs() < 1e-12),
+            "{moderate:?}"
+        );
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub(super) struct RawScenario {
     pub(super) record: Option<RawRecord>,
     pub(super) perception: Option<RawPerception>,
     pub(super) measure: Option<Spanned<RawMeasure>>,
+    pub(super) control: Option<RawControl>,
     pub(super) traffic: Option<Spanned<RawTraffic>>,
     #[serde(default)]
     pub(super) vehicle_types: BTreeMap<Spanned<String>, Spanned<VehicleParams>>,
@@ -94,6 +95,12 @@ pub(super) struct RawPopulation {
     pub(super) config: Option<Spanned<toml::Value>>,
     #[serde(rename = "type")]
     pub(super) vehicle_type: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawControl {
+    pub(super) emergency_braking: Option<bool>,
 }
 
 #[derive(Deserialize, Default)]

@@ -35,6 +35,8 @@ pub struct Scenario {
     pub perception: PerceptionSpec,
     /// `[measure]`: where and from when the summary counts; None counts the whole run.
     pub measure: Option<MeasureSpec>,
+    /// `[control]`: how the engine executes decisions, beyond the paper's controllers.
+    pub control: ControlSpec,
     /// `[traffic]`: density held by inflow and outflow (paper IV.D); None for a fixed cast.
     pub traffic: Option<TrafficSpec>,
     /// Every vehicle type by name, including the built-in `car`, resolved to parameters; the
@@ -117,6 +119,15 @@ pub struct PopulationEntry {
     pub vehicle_type: String,
     pub params: VehicleParams,
     pub span: SourceSpan,
+}
+
+/// `[control]`: the engine's responses that the paper's controllers do not have (docs/model.md,
+/// "Deviations and open choices"), each a switch so that its effect can be measured alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ControlSpec {
+    /// Brake beyond the driver's comfort limit, up to the physical limit, when the comfort limit
+    /// cannot avoid contact with the followed leader. Default off.
+    pub emergency_braking: bool,
 }
 
 /// `[measure]`: the part of the run the summary's figures count, as traffic engineers measure

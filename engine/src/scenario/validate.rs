@@ -31,6 +31,13 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
     let mut record = resolve_record(ctx, raw.record.as_ref())?;
     let perception = resolve_perception(ctx, raw.perception.as_ref())?;
     let measure = resolve_measure(ctx, raw.measure.as_ref(), &road)?;
+    let control = ControlSpec {
+        emergency_braking: raw
+            .control
+            .as_ref()
+            .and_then(|c| c.emergency_braking)
+            .unwrap_or(false),
+    };
     let types = VehicleTypes::resolve(ctx, &raw.vehicle_types)?;
     let vehicles = raw
         .vehicle
@@ -86,6 +93,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
         record,
         perception,
         measure,
+        control,
         traffic,
         vehicle_types: types.0,
         vehicles,

@@ -177,6 +177,7 @@ impl Simulation {
             lateral: LateralGains::default(),
             longitudinal: LongitudinalGains::default(),
             measure: scenario.measure,
+            control: scenario.control,
             perception: PerceptionModel {
                 visibility_m: scenario.perception.visibility_m,
                 noise: scenario.perception.noise,

@@ -39,7 +39,7 @@ use crate::perception::{LaneIndex, PerceptionModel};
 use crate::physics::collision::EventCounter;
 use crate::physics::control::{LateralGains, LongitudinalGains};
 use crate::plugin::PluginError;
-use crate::scenario::{MeasureSpec, Scenario};
+use crate::scenario::{ControlSpec, MeasureSpec, Scenario};
 use crate::world::{Vehicle, World};
 
 pub use agents::{AgentTracks, Pose, Track};
@@ -135,6 +135,8 @@ pub struct Simulation {
     perception: PerceptionModel,
     /// `[measure]`: where and from when the summary counts (None: everywhere, always).
     measure: Option<MeasureSpec>,
+    /// `[control]`: the engine's responses beyond the paper's controllers.
+    control: ControlSpec,
     /// One perception-noise stream per vehicle (index order), seeded from the run seed.
     perception_rngs: Vec<ChaCha8Rng>,
     lane_changes: Vec<LaneChangeSummary>,

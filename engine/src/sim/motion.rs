@@ -15,6 +15,7 @@ use crate::world::vehicle::VehicleState;
 impl Simulation {
     pub(super) fn control_and_integrate(&mut self, t: f64, dt: f64) {
         let measure = self.measure;
+        let emergency_braking = self.control.emergency_braking;
         let World {
             road,
             vehicles,
@@ -46,14 +47,18 @@ impl Simulation {
                                 speed_mps: b.speed_x_mps,
                             })
                         });
-                        control::longitudinal_accel(
+                        let comfort = control::longitudinal_accel(
                             &v.params,
                             v.disposition,
                             &self.longitudinal,
                             v.state.speed_mps,
                             d.long_value,
                             leader,
-                        )
+                        );
+                        let emergency = leader.filter(|_| emergency_braking).and_then(|l| {
+                            control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, l)
+                        });
+                        emergency.map_or(comfort, |e| comfort.min(e))
                     };
                     integrate(&v.params, &mut v.state, accel, steer, dt);
                 }
