@@ -72,7 +72,7 @@ fn a_cut_in_is_answered_by_braking_beyond_the_comfort_limit() {
     assert_eq!(crashes, 0, "emergency braking avoids the contact");
     assert!(peak < 0.5, "not even a near crash: peak I_col {peak}");
     assert!(
-        hardest < -4.5 && hardest >= -8.0,
+        (-8.0..-4.5).contains(&hardest),
         "it brakes beyond the comfort limit, within the physical one: {hardest}"
     );
 }
