@@ -76,3 +76,73 @@ fn a_cut_in_is_answered_by_braking_beyond_the_comfort_limit() {
         "it brakes beyond the comfort limit, within the physical one: {hardest}"
     );
 }
+
+/// The lane keeper in lane 1 and a prop in lane 3, 30 m ahead, that changes to lane 2 at 0.5 s
+/// over 3 s: with lane-change cues, the lane keeper perceives it in its right merging slot
+/// (ABI 1.2) once it has moved far enough sideways, and sees it changing left; without, never.
+fn merge_from_two_lanes(cues: bool) -> String {
+    format!(
+        "duration = 3.0\n[road]\nlength = 500.0\nlanes = 3\n\
+         [perception]\nnoise = false\nlane_change_cues = {cues}\n\
+         [[vehicle]]\nid = \"v1\"\nlane = 1\nx = 100.0\nspeed = 25.0\nplugin = \"./liblane_keeper.so\"\n\
+         [[prop]]\nid = \"p1\"\nlane = 3\nx = 130.0\nspeed = 25.0\n\
+         lane_changes = [{{ at = 0.5, to = 2, duration = 3.0 }}]\n"
+    )
+}
+
+/// The decision ticks (t, the merging neighbours) of v1 in a log.
+fn merging_seen(dir: &std::path::Path, name: &str, scenario: &str) -> Vec<(f64, Vec<pb::Neighbor>)> {
+    std::fs::write(dir.join(format!("{name}.toml")), scenario).unwrap();
+    let out = laneplay(
+        dir,
+        &["run", &format!("{name}.toml"), "-o", &format!("{name}.mcap")],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let log = LogFile::open(&dir.join(format!("{name}.mcap"))).unwrap();
+    let mut ticks = Vec::new();
+    for m in log.messages().unwrap() {
+        let m = m.unwrap();
+        if m.topic() == topic::DECISIONS {
+            let tick = pb::DecisionTick::decode(m.data.as_slice()).unwrap();
+            for d in tick.decisions.iter().filter(|d| d.vehicle == "v1") {
+                ticks.push((tick.t, d.observation.clone().unwrap_or_default().merging));
+            }
+        }
+    }
+    ticks
+}
+
+#[test]
+fn a_merge_into_the_lane_beside_is_perceived_with_lane_change_cues() {
+    let dir = scratch("conflict-merge-cue");
+    build_lane_keeper(&dir);
+    let ticks = merging_seen(&dir, "cues", &merge_from_two_lanes(true));
+    assert!(ticks.len() >= 20, "v1 decides every 0.1 s: {} ticks", ticks.len());
+    let first = ticks
+        .iter()
+        .find(|(_, m)| !m.is_empty())
+        .expect("the merge is perceived");
+    // Before the change begins nobody is merging; v1 (q drawn by the scenario) perceives it
+    // once the prop has moved 0.2..0.8 m sideways, within a second of its start.
+    assert!(first.0 > 0.5 && first.0 < 1.5, "perceived at t = {}", first.0);
+    let n = &first.1[0];
+    assert_eq!(
+        (n.slot, n.vehicle.as_str(), n.lane),
+        (1, "p1", 3),
+        "right merging slot"
+    );
+    assert!(n.changing_left && !n.changing_right, "it heads left, for lane 2");
+    assert!(
+        (n.rel_x - 30.0).abs() < 1e-6,
+        "30 m ahead at equal speeds: {}",
+        n.rel_x
+    );
+    // Once it is perceived it stays perceived while its centre is still in lane 3.
+    let last_in_lane_3 = ticks.iter().rposition(|(_, m)| !m.is_empty()).unwrap();
+    let first_at = ticks.iter().position(|(_, m)| !m.is_empty()).unwrap();
+    assert!(ticks[first_at..=last_in_lane_3].iter().all(|(_, m)| m.len() == 1));
+    // Cues off: the same run never fills the slot.
+    let off = merging_seen(&dir, "no-cues", &merge_from_two_lanes(false));
+    assert_eq!(off.len(), ticks.len());
+    assert!(off.iter().all(|(_, m)| m.is_empty()));
+}

@@ -16,7 +16,10 @@
 //!   driver misjudges more. d is the true bumper gap. A perceived gap never goes below zero
 //!   while the true one is not (no phantom overlaps); rel_x moves with the gap.
 
-use laneplay_abi::ffi::{LP_NEIGHBOR_PRESENT, LpNeighbor, LpObservation};
+use laneplay_abi::ffi::{
+    LP_MERGING_LEFT, LP_MERGING_RIGHT, LP_MERGING_SLOTS, LP_NEIGHBOR_CHANGING_LEFT,
+    LP_NEIGHBOR_CHANGING_RIGHT, LP_NEIGHBOR_PRESENT, LpNeighbor, LpObservation,
+};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -32,6 +35,9 @@ pub struct PerceptionModel {
     pub visibility_m: f64,
     pub noise: bool,
     pub boundary_recognition: bool,
+    /// Lane-change cues (ABI 1.2): a neighbour's change is perceived from its lateral motion,
+    /// and so is a vehicle two lanes away heading for the lane beside the driver.
+    pub lane_change_cues: bool,
 }
 
 impl Default for PerceptionModel {
@@ -40,8 +46,21 @@ impl Default for PerceptionModel {
             visibility_m: DEFAULT_VISIBILITY_M,
             noise: true,
             boundary_recognition: true,
+            lane_change_cues: false,
         }
     }
+}
+
+/// How far a neighbour must have moved sideways into its lane change before a driver with
+/// disposition `q` perceives it: 0.2 m for the attentive (q = 0) to 0.8 m for the inattentive
+/// (q = 1), linear between (not in the paper; docs/model.md, "Perception").
+pub fn lane_change_cue_m(q: f64) -> f64 {
+    0.2 + 0.6 * q
+}
+
+/// Does an observer with disposition `q` perceive that `b` is changing lanes, and which way?
+fn perceived_change(b: &Body, q: f64) -> Option<i8> {
+    (b.changing != 0 && b.changed_m >= lane_change_cue_m(q)).then_some(b.changing)
 }
 
 /// Vehicles bucketed by the lane of their centre and sorted by (x, index). Buckets are reused
@@ -103,6 +122,37 @@ impl LaneIndex {
                     .then(p.cmp(&q))
             });
         }
+    }
+
+    /// The vehicle centred in `lane` nearest to `me` along x (within `visibility`; ties to the
+    /// lower index) that the observer perceives changing `toward` (-1 left, +1 right).
+    pub fn nearest_changing(
+        &self,
+        bodies: &[Body],
+        me: usize,
+        lane: u32,
+        toward: i8,
+        q: f64,
+        visibility: f64,
+    ) -> Option<u32> {
+        let x = bodies[me].x_m;
+        let bucket = &self.buckets[(lane - 1) as usize];
+        let from = bucket.partition_point(|&j| bodies[j as usize].x_m < x - visibility);
+        let mut best: Option<(f64, u32)> = None;
+        for &j in &bucket[from..] {
+            let b = &bodies[j as usize];
+            if b.x_m > x + visibility {
+                break;
+            }
+            if j as usize == me || perceived_change(b, q) != Some(toward) {
+                continue;
+            }
+            let d = (b.x_m - x).abs();
+            if best.is_none_or(|(bd, bj)| d < bd || (d == bd && j < bj)) {
+                best = Some((d, j));
+            }
+        }
+        best.map(|(_, j)| j)
     }
 
     /// Nearest vehicle ahead of and behind `me` that the observer sees in `lane`, within
@@ -194,33 +244,65 @@ pub fn observe_neighbors(
         let (leader, follower) = index.leader_follower(road, bodies, me, lane, q, model);
         for (slot, other) in [(slot_pair, leader), (slot_pair + 1, follower)] {
             let Some(j) = other else { continue };
-            let b = bodies[j as usize];
-            let rel_x = b.x_m - own.x_m;
-            let gap = rel_x.abs() - (b.length_m + own.length_m) / 2.0;
-            let (mut gap_p, mut rel_x_p, mut speed_p) = (gap, rel_x, b.speed_x_mps);
-            if model.noise {
-                let e_d: f64 = rng.sample::<f64, _>(StandardNormal) * 0.02 * gap.abs() * (0.5 + q);
-                let e_v: f64 = rng.sample::<f64, _>(StandardNormal) * 0.3 * (0.5 + q);
-                gap_p = gap + e_d;
-                if gap >= 0.0 {
-                    gap_p = gap_p.max(0.0);
-                }
-                rel_x_p = rel_x + rel_x.signum() * (gap_p - gap);
-                speed_p = b.speed_x_mps + e_v;
-            }
-            obs.neighbors[slot] = LpNeighbor {
-                flags: LP_NEIGHBOR_PRESENT,
-                lane,
-                vehicle_id: j as u64,
-                gap_m: gap_p,
-                rel_x_m: rel_x_p,
-                rel_y_m: b.y_m - own.y_m,
-                speed_mps: speed_p,
-                accel_mps2: b.accel_mps2,
-                length_m: b.length_m,
-                width_m: b.width_m,
-            };
+            obs.neighbors[slot] = perceive(&own, &bodies[j as usize], j, lane, q, model, rng);
         }
+    }
+    obs.merging = [LpNeighbor::default(); LP_MERGING_SLOTS];
+    if !model.lane_change_cues {
+        return;
+    }
+    // Two lanes away, heading for the lane beside the driver: a merge into the same gap.
+    for (slot, offset, toward) in [(LP_MERGING_LEFT, -2i32, 1i8), (LP_MERGING_RIGHT, 2, -1)] {
+        let Some(lane) = road.neighbor_lane(own.lane, offset) else {
+            continue;
+        };
+        if let Some(j) = index.nearest_changing(bodies, me, lane, toward, q, model.visibility_m) {
+            obs.merging[slot] = perceive(&own, &bodies[j as usize], j, lane, q, model, rng);
+        }
+    }
+}
+
+/// What a driver with disposition `q` perceives of `b` (vehicle `j`) seen in `lane`: the gap
+/// and speed with the model's noise, and the lane change it is perceived making.
+#[allow(clippy::too_many_arguments)]
+fn perceive(
+    own: &Body,
+    b: &Body,
+    j: u32,
+    lane: u32,
+    q: f64,
+    model: &PerceptionModel,
+    rng: &mut impl Rng,
+) -> LpNeighbor {
+    let rel_x = b.x_m - own.x_m;
+    let gap = rel_x.abs() - (b.length_m + own.length_m) / 2.0;
+    let (mut gap_p, mut rel_x_p, mut speed_p) = (gap, rel_x, b.speed_x_mps);
+    if model.noise {
+        let e_d: f64 = rng.sample::<f64, _>(StandardNormal) * 0.02 * gap.abs() * (0.5 + q);
+        let e_v: f64 = rng.sample::<f64, _>(StandardNormal) * 0.3 * (0.5 + q);
+        gap_p = gap + e_d;
+        if gap >= 0.0 {
+            gap_p = gap_p.max(0.0);
+        }
+        rel_x_p = rel_x + rel_x.signum() * (gap_p - gap);
+        speed_p = b.speed_x_mps + e_v;
+    }
+    let changing = match perceived_change(b, q).filter(|_| model.lane_change_cues) {
+        Some(-1) => LP_NEIGHBOR_CHANGING_LEFT,
+        Some(_) => LP_NEIGHBOR_CHANGING_RIGHT,
+        None => 0,
+    };
+    LpNeighbor {
+        flags: LP_NEIGHBOR_PRESENT | changing,
+        lane,
+        vehicle_id: j as u64,
+        gap_m: gap_p,
+        rel_x_m: rel_x_p,
+        rel_y_m: b.y_m - own.y_m,
+        speed_mps: speed_p,
+        accel_mps2: b.accel_mps2,
+        length_m: b.length_m,
+        width_m: b.width_m,
     }
 }
 
@@ -262,6 +344,7 @@ mod tests {
         visibility_m: 100.0,
         noise: false,
         boundary_recognition: true,
+        lane_change_cues: false,
     };
 
     fn observe(road: &Road, bodies: &[Body], me: usize, q: f64, model: &PerceptionModel) -> LpObservation {
@@ -412,6 +495,75 @@ mod tests {
         };
         assert_eq!(draw(3), draw(3));
         assert_ne!(draw(3), draw(4));
+    }
+
+    /// A neighbour's lane change is perceived once it has moved 0.2 m (q = 0) to 0.8 m (q = 1)
+    /// sideways; before that, or with the cues off, no flag is set.
+    #[test]
+    fn a_lane_change_is_perceived_sooner_by_the_attentive() {
+        let road = road(3);
+        let cues = PerceptionModel {
+            lane_change_cues: true,
+            ..EXACT
+        };
+        let flags = |changing: i8, changed_m: f64, q: f64, model: &PerceptionModel| {
+            let mut l = body(130.0, 2, &road);
+            l.changing = changing;
+            l.changed_m = changed_m;
+            l.y_m -= changed_m;
+            observe(&road, &[body(100.0, 2, &road), l], 0, q, model).neighbors[LP_SLOT_OWN_LEADER].flags
+        };
+        let right = LP_NEIGHBOR_PRESENT | LP_NEIGHBOR_CHANGING_RIGHT;
+        assert_eq!(flags(1, 0.5, 0.0, &cues), right);
+        assert_eq!(
+            flags(1, 0.5, 1.0, &cues),
+            LP_NEIGHBOR_PRESENT,
+            "q = 1 needs 0.8 m"
+        );
+        assert_eq!(flags(1, 0.9, 1.0, &cues), right);
+        assert_eq!(
+            flags(1, 0.1, 0.0, &cues),
+            LP_NEIGHBOR_PRESENT,
+            "q = 0 needs 0.2 m"
+        );
+        assert_eq!(flags(1, 2.0, 0.0, &EXACT), LP_NEIGHBOR_PRESENT, "cues off");
+        let left = LP_NEIGHBOR_PRESENT | LP_NEIGHBOR_CHANGING_LEFT;
+        assert_eq!(flags(-1, 0.5, 0.0, &cues), left);
+        assert_eq!(lane_change_cue_m(0.5), 0.5);
+    }
+
+    /// A driver in lane 1 sees a car in lane 3 changing left, towards lane 2, in its right merging
+    /// slot (the nearer of two); a car in lane 3 that keeps its lane, or changes right, is not
+    /// there, and neither is anything on the left of lane 1.
+    #[test]
+    fn a_merge_from_two_lanes_away_is_seen() {
+        let road = road(3);
+        let cues = PerceptionModel {
+            lane_change_cues: true,
+            ..EXACT
+        };
+        let merging = |x: f64, changing: i8| {
+            let mut b = body(x, 3, &road);
+            b.changing = changing;
+            b.changed_m = 1.0;
+            b
+        };
+        let bodies = vec![
+            body(100.0, 1, &road),
+            merging(140.0, -1),
+            merging(110.0, -1),
+            merging(101.0, 1),
+            body(100.5, 3, &road),
+            merging(250.0, -1),
+        ];
+        let obs = observe(&road, &bodies, 0, 0.5, &cues);
+        let right = obs.merging[LP_MERGING_RIGHT];
+        assert!(right.is_present());
+        assert_eq!((right.vehicle_id, right.lane), (2, 3));
+        assert_eq!(right.flags, LP_NEIGHBOR_PRESENT | LP_NEIGHBOR_CHANGING_LEFT);
+        assert!((right.gap_m - 6.0).abs() < 1e-12);
+        assert!(!obs.merging[LP_MERGING_LEFT].is_present());
+        assert!(!observe(&road, &bodies, 0, 0.5, &EXACT).merging[LP_MERGING_RIGHT].is_present());
     }
 
     #[test]

@@ -177,26 +177,26 @@ fn flat_decisions(m: &pb::DecisionTick) -> Flat {
                 f.f("q", o.q);
                 f.f("desired_speed", o.desired_speed);
                 f.f("visibility", o.visibility);
-                f.list(
-                    "neighbors",
-                    &o.neighbors,
-                    |n| n.vehicle.clone(),
-                    false,
-                    |f, n| {
-                        f.i("slot", n.slot.into());
-                        f.s("vehicle", &n.vehicle);
-                        f.u("lane", n.lane.into());
-                        f.f("gap", n.gap);
-                        f.f("rel_x", n.rel_x);
-                        f.f("rel_y", n.rel_y);
-                        f.f("speed", n.speed);
-                        f.f("accel", n.accel);
-                    },
-                );
+                for (name, list) in [("neighbors", &o.neighbors), ("merging", &o.merging)] {
+                    f.list(name, list, |n| n.vehicle.clone(), false, flat_neighbor);
+                }
             });
         },
     );
     f
+}
+
+fn flat_neighbor(f: &mut Flat, n: &pb::Neighbor) {
+    f.i("slot", n.slot.into());
+    f.s("vehicle", &n.vehicle);
+    f.u("lane", n.lane.into());
+    f.f("gap", n.gap);
+    f.f("rel_x", n.rel_x);
+    f.f("rel_y", n.rel_y);
+    f.f("speed", n.speed);
+    f.f("accel", n.accel);
+    f.b("changing_left", n.changing_left);
+    f.b("changing_right", n.changing_right);
 }
 
 fn flat_collision(m: &pb::CollisionPairs) -> Flat {

@@ -316,12 +316,18 @@ impl LogFile {
 
     /// Every message in file order (laneplay writes each topic in log-time order). A file that
     /// ends early or is damaged ends the stream with an [`LogError::Incomplete`] that says how
-    /// much could be read.
+    /// much could be read. Each chunk's CRC is checked before any of its messages is given out,
+    /// so damage inside a compressed chunk is an error, not a stream of wrong messages.
     pub fn messages(&self) -> Result<Messages, LogError> {
         let file = open_file(&self.path)?;
+        let options =
+            mcap::sans_io::linear_reader::LinearReaderOptions::default().with_prevalidate_chunk_crcs(true);
         Ok(Messages {
             path: self.path.clone(),
-            reader: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, file)),
+            reader: mcap::io::MessageReader::new_with_options(
+                BufReader::with_capacity(1 << 16, file),
+                options,
+            ),
             count: 0,
             last_ns: 0,
         })

@@ -10,7 +10,10 @@ use std::path::{Path, PathBuf};
 
 use foxglove::Encode;
 use foxglove::messages as fg;
-use laneplay_abi::ffi::{LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision, LpObservation};
+use laneplay_abi::ffi::{
+    LP_LONG_SPEED, LP_NEIGHBOR_CHANGING_LEFT, LP_NEIGHBOR_CHANGING_RIGHT, LP_OBS_LANE_CHANGE_ACTIVE,
+    LpDecision, LpNeighbor, LpObservation,
+};
 
 use super::file::McapFile;
 use super::format::{self, schema_name, topic, vehicle_frame};
@@ -113,6 +116,28 @@ fn reroster<T: Default>(list: &mut Vec<T>, pool: &mut [T], old: &[u32], new: &[u
         pool[i as usize] = entry;
     }
     list.extend(new.iter().map(|&i| std::mem::take(&mut pool[i as usize])));
+}
+
+/// The present slots of `slots` as logged neighbours (slot number, vehicle id, what the driver
+/// perceives of it).
+fn neighbors(slots: &[LpNeighbor], ids: &[String]) -> Vec<pb::Neighbor> {
+    slots
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| n.is_present())
+        .map(|(slot, n)| pb::Neighbor {
+            slot: slot as i32,
+            vehicle: ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
+            lane: n.lane,
+            gap: n.gap_m,
+            rel_x: n.rel_x_m,
+            rel_y: n.rel_y_m,
+            speed: n.speed_mps,
+            accel: n.accel_mps2,
+            changing_left: n.flags & LP_NEIGHBOR_CHANGING_LEFT != 0,
+            changing_right: n.flags & LP_NEIGHBOR_CHANGING_RIGHT != 0,
+        })
+        .collect()
 }
 
 fn event_kind(kind: EventKind) -> pb::event::Kind {
@@ -451,22 +476,8 @@ impl<S: MessageSink> Recorder<S> {
                                 q: o.disposition_q,
                                 desired_speed: o.desired_speed_mps,
                                 visibility: o.visibility_m,
-                                neighbors: o
-                                    .neighbors
-                                    .iter()
-                                    .enumerate()
-                                    .filter(|(_, n)| n.is_present())
-                                    .map(|(slot, n)| pb::Neighbor {
-                                        slot: slot as i32,
-                                        vehicle: ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
-                                        lane: n.lane,
-                                        gap: n.gap_m,
-                                        rel_x: n.rel_x_m,
-                                        rel_y: n.rel_y_m,
-                                        speed: n.speed_mps,
-                                        accel: n.accel_mps2,
-                                    })
-                                    .collect(),
+                                neighbors: neighbors(&o.neighbors, ids),
+                                merging: neighbors(&o.merging, ids),
                             }),
                         }
                     }),

@@ -116,6 +116,7 @@ pub(super) struct RawPerception {
     pub(super) visibility: Option<Spanned<f64>>,
     pub(super) noise: Option<bool>,
     pub(super) boundary_recognition: Option<bool>,
+    pub(super) lane_change_cues: Option<bool>,
 }
 
 #[derive(Deserialize, Default)]

@@ -161,6 +161,10 @@ pub struct PerceptionSpec {
     /// The boundary-recognition rule of Figure 4 (a straddling vehicle is seen in the lane its
     /// recognition point has entered). Default on; off = a vehicle is in the lane of its centre.
     pub boundary_recognition: bool,
+    /// Lane-change cues: a neighbour's change is perceived from its lateral motion (how soon
+    /// depends on q), and so are vehicles two lanes away heading for the lane beside the driver
+    /// (ABI 1.2). Default off.
+    pub lane_change_cues: bool,
 }
 
 impl Default for PerceptionSpec {
@@ -169,6 +173,7 @@ impl Default for PerceptionSpec {
             visibility_m: 100.0,
             noise: true,
             boundary_recognition: true,
+            lane_change_cues: false,
         }
     }
 }

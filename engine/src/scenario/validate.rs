@@ -294,6 +294,9 @@ fn resolve_perception(ctx: &Ctx, raw: Option<&RawPerception>) -> Result<Percepti
         boundary_recognition: perception_raw
             .boundary_recognition
             .unwrap_or(perception_default.boundary_recognition),
+        lane_change_cues: perception_raw
+            .lane_change_cues
+            .unwrap_or(perception_default.lane_change_cues),
     };
     Ok(perception)
 }

@@ -218,12 +218,14 @@ impl Simulation {
                 self.slots[d.instance].remove(i as u32);
             }
             let t = &log.tracks[k];
+            let road = self.world.road;
             let v = &mut self.world.vehicles[i];
             v.driver = Driver::Replay(ReplayDriver {
                 track: k,
                 target_lane: v.lane,
                 lane_change_progress: None,
                 lane_change_from: v.lane,
+                lane_change_from_y_m: road.lane_center_y(v.lane),
             });
             v.label = t.plugin.clone();
             v.disposition = Disposition { q: t.q };
@@ -325,6 +327,7 @@ impl Simulation {
                         target_lane: first.lane,
                         lane_change_progress: None,
                         lane_change_from: first.lane,
+                        lane_change_from_y_m: self.world.road.lane_center_y(first.lane),
                     }),
                     icol: 0.0,
                     peak_icol: 0.0,
@@ -384,6 +387,7 @@ impl Simulation {
         let step = self.clock.step;
         let dt = self.clock.dt_s;
         let measure = self.measure;
+        let road = self.world.road;
         for (i, v) in self.world.vehicles.iter_mut().enumerate() {
             let vi = i as u32;
             let Driver::Replay(r) = &v.driver else { continue };
@@ -428,6 +432,7 @@ impl Simulation {
             if changing && !was_changing {
                 if let Driver::Replay(r) = &mut v.driver {
                     r.lane_change_from = lane_before;
+                    r.lane_change_from_y_m = road.lane_center_y(lane_before);
                 }
                 let start = step.saturating_sub(1);
                 let to = v.target_lane();

@@ -182,6 +182,7 @@ impl Simulation {
                 visibility_m: scenario.perception.visibility_m,
                 noise: scenario.perception.noise,
                 boundary_recognition: scenario.perception.boundary_recognition,
+                lane_change_cues: scenario.perception.lane_change_cues,
             },
             perception_rngs: (0..n).map(|i| seeds::perception_rng(seed, i)).collect(),
             lane_changes: Vec::new(),

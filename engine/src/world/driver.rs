@@ -77,6 +77,8 @@ pub struct ReplayDriver {
     pub lane_change_progress: Option<f64>,
     /// The lane that lane change started from (for its end event).
     pub lane_change_from: u32,
+    /// Where it started across the road, m (the origin lane's centre).
+    pub lane_change_from_y_m: f64,
 }
 
 /// The standing command of a plugin-driven vehicle between decision ticks.

@@ -72,6 +72,21 @@ impl Vehicle {
     pub fn body(&self) -> Body {
         let (vx, _) = self.state.world_velocity();
         let (sin_h, cos_h) = self.state.heading_rad.sin_cos();
+        let toward = |from: u32, to: u32| if to > from { 1 } else { -1 };
+        let (changing, changed_m) = match (&self.driver, &self.lane_change) {
+            (Driver::Replay(r), _) => match r.lane_change_progress {
+                Some(_) if r.target_lane != r.lane_change_from => (
+                    toward(r.lane_change_from, r.target_lane),
+                    (self.state.y_m - r.lane_change_from_y_m).abs(),
+                ),
+                _ => (0, 0.0),
+            },
+            (_, Some(lc)) => (
+                toward(lc.from_lane, lc.to_lane),
+                (self.state.y_m - lc.y_from_m).abs(),
+            ),
+            (_, None) => (0, 0.0),
+        };
         Body {
             x_m: self.state.x_m,
             y_m: self.state.y_m,
@@ -81,6 +96,8 @@ impl Vehicle {
             length_m: self.params.length_m,
             width_m: self.params.width_m,
             lane: self.lane,
+            changing,
+            changed_m,
             sin_h,
             cos_h,
             active: self.active,

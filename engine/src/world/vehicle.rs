@@ -135,6 +135,10 @@ pub struct Body {
     pub width_m: f64,
     /// lane containing the centre
     pub lane: u32,
+    /// The lane change under way: -1 to the left, +1 to the right, 0 none.
+    pub changing: i8,
+    /// How far it has moved sideways since that change began, m (0 when none is under way).
+    pub changed_m: f64,
     /// sin and cos of the heading, computed once per step for every test that needs corners.
     pub sin_h: f64,
     pub cos_h: f64,

@@ -43,7 +43,8 @@ extern "C" {
 typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 
 #define LP_ABI_MAJOR 1
-#define LP_ABI_MINOR 1 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace/vehicle_name, lp_plugin_v1.trace_* */
+#define LP_ABI_MINOR 2 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace/vehicle_name, lp_plugin_v1.trace_*;
+                        * 1.2 added lane-change cues: LP_NEIGHBOR_CHANGING_*, lp_observation.merging */
 
 #if defined(_WIN32)
 #define LP_EXPORT __declspec(dllexport)
@@ -101,6 +102,18 @@ typedef struct lp_create_info {
 
 /* lp_neighbor.flags */
 #define LP_NEIGHBOR_PRESENT 1u /* the slot holds a vehicle; when clear every other field is 0 */
+/* 1.2: the driver perceives the vehicle changing to the lane on its left / right (its lateral
+ * motion gives it away; how soon depends on the driver's disposition). A host that does not
+ * perceive lane changes, or a 1.1 host, never sets them. */
+#define LP_NEIGHBOR_CHANGING_LEFT 2u
+#define LP_NEIGHBOR_CHANGING_RIGHT 4u
+
+/* 1.2: lp_observation.merging slots: the nearest vehicle two lanes to the left that the driver
+ * perceives changing right, and two lanes to the right changing left: each is heading for the
+ * lane beside the driver, the lane the driver would change into. */
+#define LP_MERGING_LEFT 0
+#define LP_MERGING_RIGHT 1
+#define LP_MERGING_SLOTS 2
 
 /* A perceived neighbour. Values are what the driver perceives (the engine's perception model may
  * add noise and decides in which lane a vehicle that straddles a boundary is seen), not ground
@@ -145,6 +158,8 @@ typedef struct lp_observation {
     double lane_center_y_m;     /* centre line of `lane` */
     double visibility_m;        /* the perception range used for the neighbour slots */
     lp_neighbor neighbors[LP_NEIGHBOR_SLOTS];
+    /* 1.2 */
+    lp_neighbor merging[LP_MERGING_SLOTS]; /* LP_MERGING_*; zero from a 1.1 host */
 } lp_observation;
 
 /* ---- decision: what one driver wants ------------------------------------------------------ */

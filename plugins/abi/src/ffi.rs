@@ -6,7 +6,7 @@
 use std::ffi::{c_char, c_void};
 
 pub const LP_ABI_MAJOR: u32 = 1;
-pub const LP_ABI_MINOR: u32 = 1;
+pub const LP_ABI_MINOR: u32 = 2;
 
 /// Sizes of the ABI 1.0 structs: the smallest struct_size (and stride) a reader accepts.
 pub const LP_CREATE_INFO_V1_0_SIZE: usize = 56;
@@ -34,6 +34,12 @@ pub const LP_SLOT_RIGHT_FOLLOWER: usize = 5;
 pub const LP_NEIGHBOR_SLOTS: usize = 6;
 
 pub const LP_NEIGHBOR_PRESENT: u32 = 1;
+pub const LP_NEIGHBOR_CHANGING_LEFT: u32 = 2;
+pub const LP_NEIGHBOR_CHANGING_RIGHT: u32 = 4;
+
+pub const LP_MERGING_LEFT: usize = 0;
+pub const LP_MERGING_RIGHT: usize = 1;
+pub const LP_MERGING_SLOTS: usize = 2;
 pub const LP_OBS_LANE_CHANGE_ACTIVE: u32 = 1;
 
 pub const LP_LONG_ACCEL: u32 = 0;
@@ -107,6 +113,8 @@ pub struct LpObservation {
     pub lane_center_y_m: f64,
     pub visibility_m: f64,
     pub neighbors: [LpNeighbor; LP_NEIGHBOR_SLOTS],
+    /// 1.2: vehicles two lanes away heading for the lane beside the driver (`LP_MERGING_*`).
+    pub merging: [LpNeighbor; LP_MERGING_SLOTS],
 }
 
 #[repr(C)]

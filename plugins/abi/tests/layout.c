@@ -103,6 +103,7 @@ int main(void) {
     FIELD(lp_observation, lane_center_y_m);
     FIELD(lp_observation, visibility_m);
     ARRAY_FIELD(lp_observation, neighbors, lp_neighbor);
+    ARRAY_FIELD(lp_observation, merging, lp_neighbor);
 
     SIZE(lp_decision);
     FIELD(lp_decision, struct_size);
@@ -171,6 +172,11 @@ int main(void) {
     CONST(LP_SLOT_RIGHT_FOLLOWER);
     CONST(LP_NEIGHBOR_SLOTS);
     CONST(LP_NEIGHBOR_PRESENT);
+    CONST(LP_NEIGHBOR_CHANGING_LEFT);
+    CONST(LP_NEIGHBOR_CHANGING_RIGHT);
+    CONST(LP_MERGING_LEFT);
+    CONST(LP_MERGING_RIGHT);
+    CONST(LP_MERGING_SLOTS);
     CONST(LP_OBS_LANE_CHANGE_ACTIVE);
     CONST(LP_LONG_ACCEL);
     CONST(LP_LONG_SPEED);

@@ -129,6 +129,7 @@ fn rust_facts() -> Vec<String> {
             lane_center_y_m,
             visibility_m,
             neighbors,
+            merging,
         ]
     );
     layout!(
@@ -200,7 +201,7 @@ fn rust_facts() -> Vec<String> {
         ]
     );
 
-    let constants: [(&str, i64); 22] = [
+    let constants: [(&str, i64); 27] = [
         ("LP_ABI_MAJOR", LP_ABI_MAJOR.into()),
         ("LP_ABI_MINOR", LP_ABI_MINOR.into()),
         ("LP_CREATE_INFO_V1_0_SIZE", LP_CREATE_INFO_V1_0_SIZE as i64),
@@ -220,6 +221,11 @@ fn rust_facts() -> Vec<String> {
         ("LP_SLOT_RIGHT_FOLLOWER", LP_SLOT_RIGHT_FOLLOWER as i64),
         ("LP_NEIGHBOR_SLOTS", LP_NEIGHBOR_SLOTS as i64),
         ("LP_NEIGHBOR_PRESENT", LP_NEIGHBOR_PRESENT.into()),
+        ("LP_NEIGHBOR_CHANGING_LEFT", LP_NEIGHBOR_CHANGING_LEFT.into()),
+        ("LP_NEIGHBOR_CHANGING_RIGHT", LP_NEIGHBOR_CHANGING_RIGHT.into()),
+        ("LP_MERGING_LEFT", LP_MERGING_LEFT as i64),
+        ("LP_MERGING_RIGHT", LP_MERGING_RIGHT as i64),
+        ("LP_MERGING_SLOTS", LP_MERGING_SLOTS as i64),
         ("LP_OBS_LANE_CHANGE_ACTIVE", LP_OBS_LANE_CHANGE_ACTIVE.into()),
         ("LP_LONG_ACCEL", LP_LONG_ACCEL.into()),
         ("LP_LONG_SPEED", LP_LONG_SPEED.into()),

@@ -28,7 +28,8 @@ fn perception_table_defaults_and_overrides() {
         PerceptionSpec {
             visibility_m: 80.0,
             noise: false,
-            boundary_recognition: false
+            boundary_recognition: false,
+            lane_change_cues: false
         }
     );
     let e = Scenario::from_str("[perception]\nvisibility = -1.0\n", None).unwrap_err();
