@@ -148,7 +148,7 @@ fn merged_shards_are_byte_identical_to_one_sweep() {
     let header = full_csv.lines().next().unwrap();
     assert_eq!(
         header,
-        "case,run,seed,vehicle.v1.x,vehicle.v2.speed,vehicle.v2.q,crashes,near_crashes,max_icol,lane_changes,vehicles,vehicle_miles,cumulative_collision_possibility,pair_peak_icol.v1-v2"
+        "case,run,seed,vehicle.v1.x,vehicle.v2.speed,vehicle.v2.q,crashes,near_crashes,max_icol,lane_changes,lane_change_aborts,vehicles,vehicle_miles,cumulative_collision_possibility,pair_peak_icol.v1-v2"
     );
     for row in full_csv.lines().skip(1) {
         let cells: Vec<&str> = row.split(',').collect();

@@ -28,6 +28,8 @@ pub struct VehicleStats {
     pub jerk_samples: u64,
     pub min_ttc_s: f64,
     pub lane_changes: u32,
+    /// Lane changes given up (started ones, counted in `lane_changes` too).
+    pub lane_change_aborts: u32,
     pub crashes: u32,
     pub near_crashes: u32,
     /// Highest I_col with any other vehicle where and when the run measures.
@@ -44,6 +46,7 @@ impl Default for VehicleStats {
             jerk_samples: 0,
             min_ttc_s: f64::INFINITY,
             lane_changes: 0,
+            lane_change_aborts: 0,
             crashes: 0,
             near_crashes: 0,
             peak_icol: 0.0,
@@ -95,6 +98,8 @@ pub struct PluginStats {
     pub mean_speed_mps: f64,
     pub lane_changes: u64,
     pub lane_changes_per_km: f64,
+    /// Of `lane_changes`, those given up.
+    pub lane_change_aborts: u64,
     /// None when no vehicle of the plugin ever closed in on a leader.
     pub min_ttc_s: Option<f64>,
     pub rms_jerk_mps3: f64,
@@ -121,6 +126,7 @@ pub fn league<'a>(
         crashes: u64,
         near: u64,
         lane_changes: u64,
+        aborts: u64,
         min_ttc_s: f64,
         jerk_sq: f64,
         jerk_n: u64,
@@ -137,6 +143,7 @@ pub fn league<'a>(
         a.crashes += r.stats.crashes as u64;
         a.near += r.stats.near_crashes as u64;
         a.lane_changes += r.stats.lane_changes as u64;
+        a.aborts += r.stats.lane_change_aborts as u64;
         a.min_ttc_s = a.min_ttc_s.min(r.stats.min_ttc_s);
         a.jerk_sq += r.stats.jerk_sq_sum;
         a.jerk_n += r.stats.jerk_samples;
@@ -167,6 +174,7 @@ pub fn league<'a>(
                 } else {
                     0.0
                 },
+                lane_change_aborts: a.aborts,
                 min_ttc_s: a.min_ttc_s.is_finite().then_some(a.min_ttc_s),
                 rms_jerk_mps3: if a.jerk_n > 0 {
                     (a.jerk_sq / a.jerk_n as f64).sqrt()

@@ -52,13 +52,19 @@ struct SummaryView {
     crashes: u64,
     near_crashes: u64,
     max_icol: f64,
-    lane_changes: Vec<serde::de::IgnoredAny>,
+    lane_changes: Vec<LaneChangeView>,
     vehicle_miles: f64,
     cumulative_collision_possibility: f64,
     #[serde(default)]
     pair_peak_icol: BTreeMap<String, f64>,
     #[serde(default)]
     plugins: Vec<PluginRow>,
+}
+
+#[derive(Debug, Deserialize)]
+struct LaneChangeView {
+    #[serde(default)]
+    aborted: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -85,6 +91,8 @@ pub(crate) struct Run {
     pub near_crashes: u64,
     pub max_icol: f64,
     pub lane_changes: u64,
+    /// Of `lane_changes`, those given up.
+    pub lane_change_aborts: u64,
     pub vehicle_miles: f64,
     pub ccp: f64,
     pub pair_peak_icol: BTreeMap<String, f64>,
@@ -111,6 +119,7 @@ pub(crate) fn parse_line(meta: &SweepMeta, text: &str, at: &str) -> Result<Run, 
         near_crashes: s.near_crashes,
         max_icol: s.max_icol,
         lane_changes: s.lane_changes.len() as u64,
+        lane_change_aborts: s.lane_changes.iter().filter(|c| c.aborted).count() as u64,
         vehicle_miles: s.vehicle_miles,
         ccp: s.cumulative_collision_possibility,
         pair_peak_icol: s.pair_peak_icol,

@@ -165,10 +165,12 @@ fn flat_decisions(m: &pb::DecisionTick) -> Flat {
             f.i("long_mode", d.long_mode.into());
             f.f("long_value", d.long_value);
             f.f("lane_change_duration", d.lane_change_duration);
+            f.b("abort_lane_change", d.abort_lane_change);
             f.nested("observation", d.observation.as_ref(), |f, o| {
                 f.u("lane", o.lane.into());
                 f.u("target_lane", o.target_lane.into());
                 f.b("lane_change_active", o.lane_change_active);
+                f.b("returning", o.returning);
                 f.f("x", o.x);
                 f.f("y", o.y);
                 f.f("heading", o.heading);

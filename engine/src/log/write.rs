@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use foxglove::Encode;
 use foxglove::messages as fg;
 use laneplay_abi::ffi::{
-    LP_LONG_SPEED, LP_NEIGHBOR_CHANGING_LEFT, LP_NEIGHBOR_CHANGING_RIGHT, LP_OBS_LANE_CHANGE_ACTIVE,
-    LpDecision, LpNeighbor, LpObservation,
+    LP_DECISION_ABORT_LANE_CHANGE, LP_LONG_SPEED, LP_NEIGHBOR_CHANGING_LEFT, LP_NEIGHBOR_CHANGING_RIGHT,
+    LP_OBS_LANE_CHANGE_ACTIVE, LP_OBS_RETURNING, LpDecision, LpNeighbor, LpObservation,
 };
 
 use super::file::McapFile;
@@ -144,6 +144,7 @@ fn event_kind(kind: EventKind) -> pb::event::Kind {
     match kind {
         EventKind::LaneChangeStart => pb::event::Kind::LaneChangeStart,
         EventKind::LaneChangeEnd => pb::event::Kind::LaneChangeEnd,
+        EventKind::LaneChangeAbort => pb::event::Kind::LaneChangeAbort,
         EventKind::NearCrash => pb::event::Kind::NearCrash,
         EventKind::Crash => pb::event::Kind::Crash,
         EventKind::VehicleEnter => pb::event::Kind::VehicleEnter,
@@ -464,10 +465,12 @@ impl<S: MessageSink> Recorder<S> {
                             },
                             long_value: d.long_value,
                             lane_change_duration: d.lane_change_duration_s,
+                            abort_lane_change: d.flags & LP_DECISION_ABORT_LANE_CHANGE != 0,
                             observation: Some(pb::Observation {
                                 lane: o.lane,
                                 target_lane: o.target_lane,
                                 lane_change_active: o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0,
+                                returning: o.flags & LP_OBS_RETURNING != 0,
                                 x: o.x_m,
                                 y: o.y_m,
                                 heading: o.heading_rad,
@@ -527,6 +530,13 @@ impl<S: MessageSink> Recorder<S> {
             EventKind::LaneChangeEnd => (
                 fg::log::Level::Info,
                 format!("{id}: lane change {} -> {} completed", e.from_lane, e.to_lane),
+            ),
+            EventKind::LaneChangeAbort => (
+                fg::log::Level::Info,
+                format!(
+                    "{id}: lane change {} -> {} given up, returning",
+                    e.from_lane, e.to_lane
+                ),
             ),
             EventKind::NearCrash => (
                 fg::log::Level::Warning,

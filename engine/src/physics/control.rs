@@ -17,9 +17,12 @@ use crate::world::vehicle::{VehicleParams, VehicleState};
 
 const G: f64 = 9.81;
 
-/// The quintic lateral reference (y, ẏ, ÿ) of lane change `lc` at time `t_s`: zero lateral
-/// speed and acceleration at both ends.
+/// The quintic lateral reference (y, ẏ, ÿ) of lane change `lc` at time `t_s`: from the change's
+/// initial lateral state to rest at the target centre.
 pub fn lane_change_reference(lc: &LaneChange, t_s: f64) -> (f64, f64, f64) {
+    if lc.y_dot_from_mps != 0.0 || lc.y_ddot_from_mps2 != 0.0 {
+        return moving_start_reference(lc, t_s);
+    }
     let tau = lc.progress(t_s);
     let d = lc.y_to_m - lc.y_from_m;
     let big_t = lc.duration_s;
@@ -30,6 +33,26 @@ pub fn lane_change_reference(lc: &LaneChange, t_s: f64) -> (f64, f64, f64) {
         return (lc.y_to_m, 0.0, 0.0);
     }
     (lc.y_from_m + d * s, d * ds, d * dds)
+}
+
+/// The quintic from (y0, v0, a0) to (y1, 0, 0) over T: y(s) = Σ c_k s^k, s = t - t_start, with
+/// c0..c2 = y0, v0, a0/2 and c3..c5 from the end conditions (the minimum-jerk boundary-value
+/// solution; with v0 = a0 = 0 it is the rest-to-rest profile above).
+fn moving_start_reference(lc: &LaneChange, t_s: f64) -> (f64, f64, f64) {
+    let big_t = lc.duration_s;
+    if t_s - lc.t_start_s >= big_t {
+        return (lc.y_to_m, 0.0, 0.0);
+    }
+    let s = (t_s - lc.t_start_s).max(0.0);
+    let (d, v0, a0) = (lc.y_to_m - lc.y_from_m, lc.y_dot_from_mps, lc.y_ddot_from_mps2);
+    let (t2, t3) = (big_t * big_t, big_t * big_t * big_t);
+    let c3 = (20.0 * d - 12.0 * v0 * big_t - 3.0 * a0 * t2) / (2.0 * t3);
+    let c4 = (-30.0 * d + 16.0 * v0 * big_t + 3.0 * a0 * t2) / (2.0 * t3 * big_t);
+    let c5 = (12.0 * d - 6.0 * v0 * big_t - a0 * t2) / (2.0 * t3 * t2);
+    let y = lc.y_from_m + s * (v0 + s * (a0 / 2.0 + s * (c3 + s * (c4 + s * c5))));
+    let y_dot = v0 + s * (a0 + s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5)));
+    let y_ddot = a0 + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5));
+    (y, y_dot, y_ddot)
 }
 
 /// Lateral controller gains (see the module doc).
@@ -182,23 +205,52 @@ pub fn physical_accel(p: &VehicleParams, a: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::physics::dynamics::integrate;
+    use crate::world::driver::ABORT_WINDOW;
 
     #[test]
     fn quintic_reference_is_smooth_at_both_ends() {
-        let lc = LaneChange {
-            from_lane: 2,
-            to_lane: 3,
-            t_start_s: 1.0,
-            duration_s: 4.5,
-            y_from_m: -3.3,
-            y_to_m: -6.6,
-        };
+        let lc = LaneChange::new(2, 3, 1.0, 4.5, -3.3, -6.6);
         assert_eq!(lane_change_reference(&lc, 1.0), (-3.3, 0.0, 0.0));
         let (y, dy, ddy) = lane_change_reference(&lc, 5.5);
         assert_eq!((y, dy, ddy), (-6.6, 0.0, 0.0));
         let (ym, _, ddym) = lane_change_reference(&lc, 3.25);
         assert!((ym + 4.95).abs() < 1e-12);
         assert!(ddym.abs() < 1e-12);
+    }
+
+    /// A return planned mid-change starts exactly where the change was (position, lateral speed
+    /// and acceleration: the reference stays smooth) and ends at rest on the origin centre; an
+    /// abort at the end of the window never takes the reference past the lane line.
+    #[test]
+    fn a_return_continues_the_change_smoothly_and_stays_in_the_lane() {
+        let lc = LaneChange::new(2, 3, 1.0, 4.5, -3.3, -6.6);
+        let t = 1.0 + ABORT_WINDOW * 4.5 - 1e-9;
+        let at_abort = lane_change_reference(&lc, t);
+        let back = lc.abort(t, at_abort, -3.3);
+        assert!(back.is_return() && !back.can_abort(t));
+        assert_eq!(back.duration_s, 2.25);
+        let start = lane_change_reference(&back, t);
+        for (a, b) in [
+            (start.0, at_abort.0),
+            (start.1, at_abort.1),
+            (start.2, at_abort.2),
+        ] {
+            assert!((a - b).abs() < 1e-12, "{start:?} vs {at_abort:?}");
+        }
+        assert!(at_abort.1 < -1.0, "it was moving right, {} m/s", at_abort.1);
+        assert_eq!(lane_change_reference(&back, t + 2.25), (-3.3, 0.0, 0.0));
+        let widest = (0..=2250)
+            .map(|k| lane_change_reference(&back, t + k as f64 * 1e-3).0)
+            .fold(f64::INFINITY, f64::min);
+        let line = -3.3 - 1.65;
+        assert!(
+            widest > line,
+            "the centre stays in lane 2: {widest} vs the line at {line}"
+        );
+        assert!(-(widest + 3.3) / 3.3 > 0.44, "it first carries on: {widest}");
+        // The end is smooth too: just before it, nearly at rest.
+        let (y, dy, _) = lane_change_reference(&back, t + 2.25 - 1e-3);
+        assert!((y + 3.3).abs() < 1e-6 && dy.abs() < 1e-4);
     }
 
     /// A 3.3 m lateral step (the reference jumps to the next lane centre): the PD must settle
@@ -230,14 +282,7 @@ mod tests {
     fn lane_change_tracks_the_quintic() {
         let p = VehicleParams::default();
         let d = Disposition { q: 0.5 };
-        let lc = LaneChange {
-            from_lane: 2,
-            to_lane: 3,
-            t_start_s: 0.0,
-            duration_s: d.lane_change_time_s(),
-            y_from_m: -3.3,
-            y_to_m: -6.6,
-        };
+        let lc = LaneChange::new(2, 3, 0.0, d.lane_change_time_s(), -3.3, -6.6);
         let mut s = VehicleState {
             y_m: -3.3,
             speed_mps: 27.78,

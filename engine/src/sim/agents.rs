@@ -443,7 +443,16 @@ impl Simulation {
                     lane_before,
                     to,
                 ));
-            } else if was_changing && !changing {
+            } else if changing && to_lane != from_lane && v.target_lane() == from_lane {
+                // Given up: the logged target went back to the origin lane (a return).
+                self.events.push(EventRecord::vehicle(
+                    step.saturating_sub(1),
+                    EventKind::LaneChangeAbort,
+                    vi,
+                    from_lane,
+                    to_lane,
+                ));
+            } else if was_changing && !changing && to_lane != from_lane {
                 agents.ends.push(EventRecord::vehicle(
                     step,
                     EventKind::LaneChangeEnd,

@@ -7,6 +7,7 @@ use laneplay_abi::ffi::*;
 
 use super::{DecisionBatch, EventKind, EventRecord, LaneChangeSummary, Observer, SimError, Simulation};
 use crate::perception;
+use crate::physics::control;
 use crate::plugin;
 use crate::world::Vehicle;
 use crate::world::driver::{Driver, LaneChange};
@@ -93,10 +94,10 @@ impl Simulation {
 fn fill_own_state(obs: &mut LpObservation, v: &Vehicle, vi: u32, road: &Road, t: f64, visibility: f64) {
     let s = &v.state;
     obs.struct_size = std::mem::size_of::<LpObservation>() as u32;
-    obs.flags = if v.lane_change.is_some() {
-        LP_OBS_LANE_CHANGE_ACTIVE
-    } else {
-        0
+    obs.flags = match v.lane_change {
+        Some(lc) if lc.is_return() => LP_OBS_LANE_CHANGE_ACTIVE | LP_OBS_RETURNING,
+        Some(_) => LP_OBS_LANE_CHANGE_ACTIVE,
+        None => 0,
     };
     obs.vehicle_id = vi as u64;
     obs.lane = v.lane;
@@ -152,14 +153,14 @@ fn apply_decision(
         } else {
             v.disposition.lane_change_time_s()
         };
-        v.lane_change = Some(LaneChange {
-            from_lane: v.lane,
-            to_lane: to,
-            t_start_s: t,
-            duration_s: duration,
-            y_from_m: v.state.y_m,
-            y_to_m: road.lane_center_y(to),
-        });
+        v.lane_change = Some(LaneChange::new(
+            v.lane,
+            to,
+            t,
+            duration,
+            v.state.y_m,
+            road.lane_center_y(to),
+        ));
         events.push(EventRecord::vehicle(
             step,
             EventKind::LaneChangeStart,
@@ -176,7 +177,35 @@ fn apply_decision(
             to,
             t_start: t,
             t_end: None,
+            aborted: false,
         });
+    }
+    // Giving up: back to the origin lane while the change is in its first part (docs/model.md,
+    // "Driver's manipulation"). Later, or during the return, the change runs to completion.
+    if let Some(lc) = v.lane_change
+        && d.flags & LP_DECISION_ABORT_LANE_CHANGE != 0
+        && lc.can_abort(t)
+    {
+        let state = control::lane_change_reference(&lc, t);
+        v.lane_change = Some(lc.abort(t, state, road.lane_center_y(lc.from_lane)));
+        events.push(EventRecord::vehicle(
+            step,
+            EventKind::LaneChangeAbort,
+            vi,
+            lc.from_lane,
+            lc.to_lane,
+        ));
+        if counted {
+            v.stats.lane_change_aborts += 1;
+        }
+        if let Some(s) = lane_changes
+            .iter_mut()
+            .rev()
+            .find(|s| s.vehicle == v.id && s.t_end.is_none())
+        {
+            s.t_end = Some(t);
+            s.aborted = true;
+        }
     }
     // The headway loop follows the perceived own-lane leader; during a lane change the nearer
     // of the leaders in the current and target lanes (docs/model.md, "Driver's manipulation").
@@ -314,6 +343,140 @@ mod tests {
             w.lane_change.map(|lc| (lc.to_lane, lc.duration_s)),
             Some((1, 2.0))
         );
+    }
+
+    /// A plugin gives a change up with LP_DECISION_ABORT_LANE_CHANGE while it is in its first
+    /// 40 %: the engine returns the vehicle to its origin lane, says so in an event, the
+    /// observation and the summary; later, or during the return, the flag is ignored.
+    #[test]
+    fn a_change_is_given_up_only_in_its_first_part() {
+        let road = road();
+        let start = |lane| {
+            let mut v = plugin_vehicle(
+                "v".into(),
+                "p".into(),
+                VehicleParams::default(),
+                &road,
+                lane,
+                100.0,
+                25.0,
+                25.0,
+                0.5,
+                0,
+            );
+            let (mut events, mut changes) = (Vec::new(), Vec::new());
+            let obs = LpObservation::default();
+            apply_decision(
+                &mut v,
+                0,
+                &obs,
+                &decision(lane + 1, 0.0),
+                &road,
+                0.0,
+                0,
+                true,
+                &mut events,
+                &mut changes,
+            );
+            (v, events, changes)
+        };
+        let abort = |target| LpDecision {
+            flags: LP_DECISION_ABORT_LANE_CHANGE,
+            ..decision(target, 0.0)
+        };
+        let obs = LpObservation::default();
+        // 1.7 s into a 4.5 s change (38 %): given up.
+        let (mut v, mut events, mut changes) = start(1);
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &abort(1),
+            &road,
+            1.7,
+            170,
+            true,
+            &mut events,
+            &mut changes,
+        );
+        let back = v.lane_change.expect("a return is under way");
+        assert!(back.is_return());
+        assert_eq!(
+            (back.from_lane, back.to_lane, back.t_start_s, back.duration_s),
+            (1, 1, 1.7, 2.25)
+        );
+        assert_eq!(back.y_to_m, road.lane_center_y(1));
+        assert!(back.y_dot_from_mps < 0.0, "it was still moving right");
+        assert_eq!(
+            events[1],
+            EventRecord::vehicle(170, EventKind::LaneChangeAbort, 0, 1, 2)
+        );
+        assert_eq!((changes[0].t_end, changes[0].aborted), (Some(1.7), true));
+        assert_eq!((v.stats.lane_changes, v.stats.lane_change_aborts), (1, 1));
+        assert_eq!(v.target_lane(), 1);
+        let mut seen = LpObservation::default();
+        fill_own_state(&mut seen, &v, 0, &road, 1.8, 100.0);
+        assert_eq!(seen.flags, LP_OBS_LANE_CHANGE_ACTIVE | LP_OBS_RETURNING);
+        // The return itself cannot be given up, nor can it be turned round again.
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &abort(2),
+            &road,
+            1.8,
+            180,
+            true,
+            &mut events,
+            &mut changes,
+        );
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(2, 0.0),
+            &road,
+            1.9,
+            190,
+            true,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!((v.lane_change, events.len()), (Some(back), 2));
+        // 1.9 s in (42 %): too late, the change runs to completion.
+        let (mut v, mut events, mut changes) = start(2);
+        let change = v.lane_change;
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &abort(2),
+            &road,
+            1.9,
+            190,
+            true,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!(
+            (v.lane_change, events.len(), changes[0].aborted),
+            (change, 1, false)
+        );
+        // Without the flag, writing the origin lane is "carry on" (what 1.1 plugins do).
+        let (mut v, mut events, mut changes) = start(2);
+        apply_decision(
+            &mut v,
+            0,
+            &obs,
+            &decision(2, 0.0),
+            &road,
+            0.5,
+            50,
+            true,
+            &mut events,
+            &mut changes,
+        );
+        assert_eq!((v.lane_change, v.stats.lane_change_aborts), (change, 0));
     }
 
     /// The headway loop follows the own-lane leader, and during a change the nearer of it and

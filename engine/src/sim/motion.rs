@@ -111,6 +111,10 @@ impl Simulation {
             {
                 v.lane_change = None;
                 v.lane = lc.to_lane;
+                // A return ends where it began; its abort event already closed the change.
+                if lc.is_return() {
+                    continue;
+                }
                 let end = EventRecord::vehicle(step, EventKind::LaneChangeEnd, i, lc.from_lane, lc.to_lane);
                 self.events.push(end);
                 if let Some(s) = self
@@ -145,14 +149,14 @@ fn advance_prop(
     {
         started = true;
         path.next += 1;
-        *lane_change = Some(LaneChange {
-            from_lane: lane,
-            to_lane: change.to_lane,
-            t_start_s: t_s,
-            duration_s: change.duration_s,
-            y_from_m: state.y_m,
-            y_to_m: road.lane_center_y(change.to_lane),
-        });
+        *lane_change = Some(LaneChange::new(
+            lane,
+            change.to_lane,
+            t_s,
+            change.duration_s,
+            state.y_m,
+            road.lane_center_y(change.to_lane),
+        ));
     }
     let t1 = t_s + dt_s;
     state.x_m += path.speed_mps * dt_s;

@@ -74,6 +74,8 @@ pub struct PairRecord {
 pub enum EventKind {
     LaneChangeStart,
     LaneChangeEnd,
+    /// A lane change given up (from_lane, to_lane: the change abandoned); the return follows.
+    LaneChangeAbort,
     NearCrash,
     Crash,
     VehicleEnter,

@@ -16,8 +16,11 @@ pub struct LaneChangeSummary {
     pub from: u32,
     pub to: u32,
     pub t_start: f64,
-    /// None when the run ended mid-change.
+    /// None when the run ended mid-change; when `aborted`, the time it was given up.
     pub t_end: Option<f64>,
+    /// Given up (the vehicle returned to `from`); left out of the JSON when false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub aborted: bool,
 }
 
 /// What `laneplay run` prints and writes with `--summary-json`.

@@ -31,8 +31,9 @@ impl Disposition {
     }
 }
 
-/// A lane change in progress: a quintic lateral reference (zero lateral speed and acceleration
-/// at both ends).
+/// A lane change in progress: a quintic lateral reference from (y, ẏ, ÿ) at the start to the
+/// target lane's centre at rest laterally. A change from a settled lane starts at rest too; a
+/// return (an aborted change, `from_lane == to_lane`) starts from the abandoned change's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LaneChange {
     pub from_lane: u32,
@@ -41,9 +42,63 @@ pub struct LaneChange {
     pub duration_s: f64,
     pub y_from_m: f64,
     pub y_to_m: f64,
+    /// Lateral speed and acceleration of the reference at the start (0 from a settled lane).
+    pub y_dot_from_mps: f64,
+    pub y_ddot_from_mps2: f64,
 }
 
+/// A change may be given up during this first part of its duration: the return (over half the
+/// change's duration) then never takes the centre across the lane line (its widest excursion
+/// is 45 % of a lane width, at the end of the window). docs/model.md, "Driver's manipulation".
+pub const ABORT_WINDOW: f64 = 0.4;
+
 impl LaneChange {
+    /// A change from a settled lane, at rest laterally.
+    pub fn new(
+        from_lane: u32,
+        to_lane: u32,
+        t_start_s: f64,
+        duration_s: f64,
+        y_from_m: f64,
+        y_to_m: f64,
+    ) -> LaneChange {
+        LaneChange {
+            from_lane,
+            to_lane,
+            t_start_s,
+            duration_s,
+            y_from_m,
+            y_to_m,
+            y_dot_from_mps: 0.0,
+            y_ddot_from_mps2: 0.0,
+        }
+    }
+
+    /// Back to the origin lane.
+    pub fn is_return(&self) -> bool {
+        self.from_lane == self.to_lane
+    }
+
+    /// Can the change still be given up at `t_s`?
+    pub fn can_abort(&self, t_s: f64) -> bool {
+        !self.is_return() && self.progress(t_s) < ABORT_WINDOW
+    }
+
+    /// The return to the origin lane's centre `y_origin_m` planned at `t_s` from the reference
+    /// state `(y, ẏ, ÿ)` of this change then, over half this change's duration.
+    pub fn abort(&self, t_s: f64, (y, y_dot, y_ddot): (f64, f64, f64), y_origin_m: f64) -> LaneChange {
+        LaneChange {
+            from_lane: self.from_lane,
+            to_lane: self.from_lane,
+            t_start_s: t_s,
+            duration_s: self.duration_s / 2.0,
+            y_from_m: y,
+            y_to_m: y_origin_m,
+            y_dot_from_mps: y_dot,
+            y_ddot_from_mps2: y_ddot,
+        }
+    }
+
     /// Progress in [0, 1].
     pub fn progress(&self, t_s: f64) -> f64 {
         ((t_s - self.t_start_s) / self.duration_s).clamp(0.0, 1.0)

@@ -81,10 +81,12 @@ impl Vehicle {
                 ),
                 _ => (0, 0.0),
             },
-            (_, Some(lc)) => (
+            // A return is no lane change to the cars around: it stays in its lane.
+            (_, Some(lc)) if !lc.is_return() => (
                 toward(lc.from_lane, lc.to_lane),
                 (self.state.y_m - lc.y_from_m).abs(),
             ),
+            (_, Some(_)) => (0, 0.0),
             (_, None) => (0, 0.0),
         };
         Body {

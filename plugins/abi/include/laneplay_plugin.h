@@ -44,7 +44,8 @@ typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 
 #define LP_ABI_MAJOR 1
 #define LP_ABI_MINOR 2 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace/vehicle_name, lp_plugin_v1.trace_*;
-                        * 1.2 added lane-change cues: LP_NEIGHBOR_CHANGING_*, lp_observation.merging */
+                        * 1.2 added lane-change cues (LP_NEIGHBOR_CHANGING_*, lp_observation.merging)
+                        * and giving a change up (lp_decision.flags, LP_OBS_RETURNING) */
 
 #if defined(_WIN32)
 #define LP_EXPORT __declspec(dllexport)
@@ -133,6 +134,8 @@ typedef struct lp_neighbor {
 
 /* lp_observation.flags */
 #define LP_OBS_LANE_CHANGE_ACTIVE 1u /* a lane change is under way towards target_lane */
+#define LP_OBS_RETURNING 2u          /* 1.2: with LANE_CHANGE_ACTIVE: the change was given up and the
+                                      * vehicle is returning to `lane` (== target_lane) */
 
 typedef struct lp_observation {
     uint32_t struct_size;
@@ -168,15 +171,28 @@ typedef struct lp_observation {
 #define LP_LONG_SPEED 1u /* long_value is a desired speed (m/s); the engine's PD controller tracks it
                           * and keeps a headway to the perceived leader (paper eq. 3) */
 
+/* lp_decision.flags (1.2) */
+#define LP_DECISION_ABORT_LANE_CHANGE 1u /* give up the lane change under way: the engine plans a
+                                          * return to the origin lane from the current lateral
+                                          * state. Honoured in the first 40 % of the change's
+                                          * duration; later (or with no change under way) ignored.
+                                          * target_lane alone cannot ask this: 1.0/1.1 plugins
+                                          * write their current lane during a change and mean
+                                          * "carry on" */
+
 typedef struct lp_decision {
     uint32_t struct_size;
     uint32_t target_lane;          /* 1..lane_count; the current lane to keep it. A change starts only
-                                    * when none is under way and runs to completion */
+                                    * when none is under way and runs to completion unless given up
+                                    * (LP_DECISION_ABORT_LANE_CHANGE) */
     uint64_t vehicle_id;           /* must echo lp_observation.vehicle_id of the same index */
     uint32_t long_mode;
     uint32_t _pad;
     double long_value;
     double lane_change_duration_s; /* 0 = the engine's default for the driver's disposition */
+    /* 1.2 */
+    uint32_t flags;                /* LP_DECISION_*; zero (and ignored) from a 1.1 plugin */
+    uint32_t _pad2;
 } lp_decision;
 
 /* ---- one decide call: every vehicle of the instance at this tick --------------------------- */

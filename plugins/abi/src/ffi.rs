@@ -41,6 +41,9 @@ pub const LP_MERGING_LEFT: usize = 0;
 pub const LP_MERGING_RIGHT: usize = 1;
 pub const LP_MERGING_SLOTS: usize = 2;
 pub const LP_OBS_LANE_CHANGE_ACTIVE: u32 = 1;
+pub const LP_OBS_RETURNING: u32 = 2;
+
+pub const LP_DECISION_ABORT_LANE_CHANGE: u32 = 1;
 
 pub const LP_LONG_ACCEL: u32 = 0;
 pub const LP_LONG_SPEED: u32 = 1;
@@ -127,6 +130,9 @@ pub struct LpDecision {
     pub _pad: u32,
     pub long_value: f64,
     pub lane_change_duration_s: f64,
+    /// 1.2: `LP_DECISION_*`.
+    pub flags: u32,
+    pub _pad2: u32,
 }
 
 #[repr(C)]

@@ -733,10 +733,10 @@ mod tests {
     #[test]
     fn v1_0_sizes_are_todays_sizes() {
         // 1.1 appended fields to lp_batch_in, lp_batch_out and lp_plugin_v1; 1.2 the two
-        // merging slots to lp_observation.
+        // merging slots to lp_observation and flags to lp_decision.
         assert_eq!(CREATE_INFO_V1_0_SIZE, size_of::<LpCreateInfo>());
         assert_eq!(OBSERVATION_V1_0_SIZE + 2 * 72, size_of::<LpObservation>());
-        assert_eq!(DECISION_V1_0_SIZE, size_of::<LpDecision>());
+        assert_eq!(DECISION_V1_0_SIZE + 8, size_of::<LpDecision>());
         assert_eq!(BATCH_IN_V1_0_SIZE + 8, size_of::<LpBatchIn>());
         assert_eq!(BATCH_OUT_V1_0_SIZE + 24, size_of::<LpBatchOut>());
         assert_eq!(crate::ffi::LP_PLUGIN_V1_0_SIZE + 48, size_of::<LpPluginV1>());

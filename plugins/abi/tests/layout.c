@@ -113,6 +113,8 @@ int main(void) {
     FIELD(lp_decision, _pad);
     FIELD(lp_decision, long_value);
     FIELD(lp_decision, lane_change_duration_s);
+    FIELD(lp_decision, flags);
+    FIELD(lp_decision, _pad2);
 
     SIZE(lp_batch_in);
     FIELD(lp_batch_in, struct_size);
@@ -178,6 +180,8 @@ int main(void) {
     CONST(LP_MERGING_RIGHT);
     CONST(LP_MERGING_SLOTS);
     CONST(LP_OBS_LANE_CHANGE_ACTIVE);
+    CONST(LP_OBS_RETURNING);
+    CONST(LP_DECISION_ABORT_LANE_CHANGE);
     CONST(LP_LONG_ACCEL);
     CONST(LP_LONG_SPEED);
     STRING(LP_ENTRY_SYMBOL_V1);

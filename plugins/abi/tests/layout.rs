@@ -144,6 +144,8 @@ fn rust_facts() -> Vec<String> {
             _pad,
             long_value,
             lane_change_duration_s,
+            flags,
+            _pad2,
         ]
     );
     layout!(
@@ -201,7 +203,7 @@ fn rust_facts() -> Vec<String> {
         ]
     );
 
-    let constants: [(&str, i64); 27] = [
+    let constants: [(&str, i64); 29] = [
         ("LP_ABI_MAJOR", LP_ABI_MAJOR.into()),
         ("LP_ABI_MINOR", LP_ABI_MINOR.into()),
         ("LP_CREATE_INFO_V1_0_SIZE", LP_CREATE_INFO_V1_0_SIZE as i64),
@@ -227,6 +229,11 @@ fn rust_facts() -> Vec<String> {
         ("LP_MERGING_RIGHT", LP_MERGING_RIGHT as i64),
         ("LP_MERGING_SLOTS", LP_MERGING_SLOTS as i64),
         ("LP_OBS_LANE_CHANGE_ACTIVE", LP_OBS_LANE_CHANGE_ACTIVE.into()),
+        ("LP_OBS_RETURNING", LP_OBS_RETURNING.into()),
+        (
+            "LP_DECISION_ABORT_LANE_CHANGE",
+            LP_DECISION_ABORT_LANE_CHANGE.into(),
+        ),
         ("LP_LONG_ACCEL", LP_LONG_ACCEL.into()),
         ("LP_LONG_SPEED", LP_LONG_SPEED.into()),
     ];

@@ -71,6 +71,20 @@ pub struct Config {
     /// stated, which charges such a cut-in only its (small) margin deficit. Not in the paper;
     /// see docs/model.md, "Deviations and open choices".
     pub occupied_infeasible: bool,
+    /// The lane-change duration T_lc this driver asks the engine for, s. `None`: the engine's
+    /// default for the driver's disposition, T_lc(q) = 6 - 3q (docs/model.md).
+    pub lane_change_duration: Option<f64>,
+    /// true: the prediction time of eq. 10 is at least the lane change's own duration,
+    /// T = max(T(q), T_lc(q)): a gap must stay safe for as long as the change takes. Not in
+    /// the paper (its T(q) = 3 - 2.5q is shorter than any change); docs/model.md.
+    pub prediction_covers_change: bool,
+    /// true: eq. 10 judges a change against the target lane's cars where they are now, not
+    /// where the game predicts they will go (no counting on a car moving out of the way).
+    pub gaps_now: bool,
+    /// true: during a lane change the game is re-played every tick, and the change is given up
+    /// (LP_DECISION_ABORT_LANE_CHANGE, honoured in its first 40 %) when going on has become
+    /// infeasible: a car beside in the target lane, or one that would close the gap within T.
+    pub abort_changes: bool,
 }
 
 impl Default for Config {
@@ -85,6 +99,10 @@ impl Default for Config {
             literal_ul: false,
             assumed_q: 0.5,
             occupied_infeasible: true,
+            lane_change_duration: None,
+            prediction_covers_change: false,
+            gaps_now: false,
+            abort_changes: false,
         }
     }
 }
@@ -147,6 +165,17 @@ impl Config {
                 self.t1,
             );
         }
+        match self.lane_change_duration {
+            Some(t) if !(t > 0.0 && t.is_finite()) => {
+                return bad(
+                    "lane_change_duration",
+                    "a positive number",
+                    "s, how long a lane change takes; or leave it out for the engine's 6 - 3q",
+                    t,
+                );
+            }
+            _ => {}
+        }
         if !(0.0..=1.0).contains(&self.assumed_q) {
             return bad(
                 "assumed_q",
@@ -158,9 +187,21 @@ impl Config {
         Ok(())
     }
 
-    /// T(q) = T0 - T1 q (eq. 10), monotonically decreasing in q as the paper asks.
+    /// T(q) = T0 - T1 q (eq. 10), monotonically decreasing in q as the paper asks; with
+    /// `prediction_covers_change`, no shorter than the lane change T_lc(q).
     pub fn prediction_time(&self, q: f64) -> f64 {
-        self.t0 - self.t1 * q
+        let t = self.t0 - self.t1 * q;
+        if self.prediction_covers_change {
+            t.max(self.lane_change_time(q))
+        } else {
+            t
+        }
+    }
+
+    /// T_lc(q): `lane_change_duration`, or the engine's default 6 - 3q (docs/model.md,
+    /// "Driver's manipulation"; the engine applies it when the decision leaves the duration 0).
+    pub fn lane_change_time(&self, q: f64) -> f64 {
+        self.lane_change_duration.unwrap_or(6.0 - 3.0 * q)
     }
 
     /// c_lc(q) = (1 - q) c0 (docs/model.md's lane-change effort).
@@ -186,13 +227,17 @@ mod tests {
         assert!(!c.literal_ul);
         assert_eq!(c.assumed_q, 0.5);
         assert!(c.occupied_infeasible);
+        assert_eq!(c.lane_change_duration, None);
+        assert!(!c.prediction_covers_change && !c.gaps_now && !c.abort_changes);
     }
 
     #[test]
     fn every_key_parses() {
         let c = Config::from_json(
             r#"{"d_v": 80, "alpha": "decreasing", "T0": 5, "T1": 4, "d_suf_diagonals": 4,
-                "c0": 0, "literal_ul": true, "assumed_q": 0.75, "occupied_infeasible": false}"#,
+                "c0": 0, "literal_ul": true, "assumed_q": 0.75, "occupied_infeasible": false,
+                "lane_change_duration": 4, "prediction_covers_change": true, "gaps_now": true,
+                "abort_changes": true}"#,
         )
         .unwrap();
         assert_eq!(c.d_v, Some(80.0));
@@ -201,6 +246,8 @@ mod tests {
         assert!(c.literal_ul);
         assert_eq!(c.assumed_q, 0.75);
         assert!(!c.occupied_infeasible);
+        assert_eq!(c.lane_change_duration, Some(4.0));
+        assert!(c.prediction_covers_change && c.gaps_now && c.abort_changes);
     }
 
     #[test]
@@ -223,6 +270,23 @@ mod tests {
         assert_eq!(c.lane_change_cost(0.0), 40.0);
         assert_eq!(c.lane_change_cost(0.5), 20.0);
         assert_eq!(c.lane_change_cost(1.0), 0.0);
+        // Covering the change: T = max(3 - 2.5q, T_lc(q)), T_lc = 6 - 3q or the config's.
+        let covers = Config {
+            prediction_covers_change: true,
+            ..c
+        };
+        assert_eq!(covers.prediction_time(0.0), 6.0);
+        assert_eq!(covers.prediction_time(1.0), 3.0);
+        let short = Config {
+            lane_change_duration: Some(2.0),
+            ..covers
+        };
+        assert_eq!(
+            short.prediction_time(0.0),
+            3.0,
+            "T(0) = 3 s is longer than a 2 s change"
+        );
+        assert_eq!(short.prediction_time(1.0), 2.0);
     }
 
     #[test]
@@ -241,6 +305,8 @@ mod tests {
             (r#"{"literal_ul": "yes"}"#, "`literal_ul`"),
             (r#"{"occupied_infeasible": 1}"#, "`occupied_infeasible`"),
             (r#"{"assumed_q": 1.5}"#, "`assumed_q`"),
+            (r#"{"lane_change_duration": 0}"#, "`lane_change_duration`"),
+            (r#"{"gaps_now": 1}"#, "`gaps_now`"),
             (r#"{"assumed_q": -0.1}"#, "`assumed_q`"),
             (r#"{"t0": 3}"#, "`t0`"),
             (r#"{"c0": 1,"#, "line 1, column"),

@@ -18,10 +18,11 @@
 //!
 //! Per vehicle and tick: [`Scene::new`] reads the observation (players, positions, gaps),
 //! [`Scene::payoff_table`] evaluates the utilities of eq. 9-11 for every joint action (at most
-//! 27), and [`solve`] runs the backward induction of III.E. The answer is the target lane (the
-//! engine runs the lane change to completion; no new decision is taken while one is under way)
-//! and `LP_LONG_SPEED` at the driver's desired speed, which the engine's PD controller tracks
-//! while keeping a headway. When the run is logged, every game goes to the `/game` trace
+//! 27), and [`solve`] runs the backward induction of III.E. The answer is the target lane and
+//! `LP_LONG_SPEED` at the driver's desired speed, which the engine's PD controller tracks
+//! while keeping a headway. While a lane change is under way no new one is decided; with
+//! `abort_changes` the game is re-played and the change given up when going on has become
+//! infeasible ([`Scene::change_is_infeasible`]). When the run is logged, every game goes to the `/game` trace
 //! ([`trace`]) with its whole payoff table.
 //!
 //! Where docs/model.md fixes what the paper leaves open, the code follows it and says so;
@@ -30,17 +31,19 @@
 
 pub mod config;
 pub mod game;
+pub mod hold;
 pub mod scene;
 pub mod trace;
 pub mod utility;
 
 use laneplay_abi::{
-    CreateContext, DriverModel, LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision, LpObservation, Tick,
+    CreateContext, DriverModel, LP_DECISION_ABORT_LANE_CHANGE, LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE,
+    LP_OBS_RETURNING, LpDecision, LpObservation, Tick,
 };
 
 pub use config::{AlphaShape, Config};
 pub use game::{Action, ActionSet, PayoffTable, Response, Solution, solve};
-pub use scene::Scene;
+pub use scene::{Infeasible, Scene};
 
 /// A game P1 played: its setting, payoffs and solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,17 +63,46 @@ pub struct Choice {
     pub target_lane: u32,
     /// The game behind it; `None` when a lane change is under way and was not re-decided.
     pub game: Option<Played>,
+    /// Give up the change under way, and why (`abort_changes`).
+    pub abort: Option<Infeasible>,
 }
 
 /// Decide for one observation: the game, or the lane change already under way.
 pub fn choose(config: &Config, obs: &LpObservation) -> Result<Choice, String> {
-    // A lane change runs to completion (docs/model.md): re-deciding halfway would let a driver
-    // swerve back and forth across the boundary.
+    // A lane change is not re-decided (docs/model.md): a new game halfway would let a driver
+    // swerve back and forth across the boundary. It may only be given up, in its first part
+    // (while the centre is still in the origin lane), when going on has become infeasible.
     if obs.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0 {
         let on_road = (1..=obs.lane_count).contains(&obs.target_lane);
+        let carry_on = if on_road { obs.target_lane } else { obs.lane };
+        let replay = config.abort_changes
+            && on_road
+            && obs.flags & LP_OBS_RETURNING == 0
+            && obs.target_lane.abs_diff(obs.lane) == 1;
+        if !replay {
+            return Ok(Choice {
+                target_lane: carry_on,
+                game: None,
+                abort: None,
+            });
+        }
+        let scene = Scene::new(config, obs)?;
+        let table = scene.payoff_table();
+        let solution = solve(&table);
+        let going = if obs.target_lane < obs.lane {
+            Action::L
+        } else {
+            Action::R
+        };
+        let abort = scene.change_is_infeasible(going);
         return Ok(Choice {
-            target_lane: if on_road { obs.target_lane } else { obs.lane },
-            game: None,
+            target_lane: if abort.is_some() { obs.lane } else { carry_on },
+            game: Some(Played {
+                scene,
+                table,
+                solution,
+            }),
+            abort,
         });
     }
     let scene = Scene::new(config, obs)?;
@@ -85,6 +117,7 @@ pub fn choose(config: &Config, obs: &LpObservation) -> Result<Choice, String> {
             table,
             solution,
         }),
+        abort: None,
     })
 }
 
@@ -94,6 +127,8 @@ pub struct Stackelberg {
     config: Config,
     /// For a host that leaves `lp_observation.lane_count` at 0.
     lane_count: u32,
+    /// Drivers holding off after giving up a change.
+    holds: hold::HoldOffs,
 }
 
 impl DriverModel for Stackelberg {
@@ -103,6 +138,7 @@ impl DriverModel for Stackelberg {
         Ok(Stackelberg {
             config,
             lane_count: ctx.lane_count,
+            holds: hold::HoldOffs::default(),
         })
     }
 
@@ -130,16 +166,56 @@ impl DriverModel for Stackelberg {
                     name(o.vehicle_id)
                 ));
             }
-            let choice =
+            let mut choice =
                 choose(&self.config, &o).map_err(|e| format!("vehicle {}: {e}", name(o.vehicle_id)))?;
+            if choice.abort.is_some() {
+                let change_s = self.config.lane_change_time(o.disposition_q);
+                self.holds.gave_up(
+                    o.vehicle_id,
+                    o.target_lane,
+                    o.t_s,
+                    tick.step,
+                    change_s / 2.0,
+                    change_s,
+                );
+            }
+            let settled = o.flags & LP_OBS_LANE_CHANGE_ACTIVE == 0;
+            let hold = self
+                .holds
+                .at(o.vehicle_id, o.t_s)
+                .filter(|h| settled && choice.target_lane == h.lane);
+            if hold.is_some() {
+                choice.target_lane = o.lane;
+            }
             d.target_lane = choice.target_lane;
             d.long_mode = LP_LONG_SPEED;
             d.long_value = desired;
-            d.lane_change_duration_s = 0.0; // the engine's T_lc(q) = 6 - 3q
+            // 0: the engine's T_lc(q) = 6 - 3q, which `Config::lane_change_time` mirrors.
+            d.lane_change_duration_s = self.config.lane_change_duration.unwrap_or(0.0);
+            if choice.abort.is_some() {
+                d.flags |= LP_DECISION_ABORT_LANE_CHANGE;
+            }
             if tracing {
                 games.push(match &choice.game {
+                    Some(g) if o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0 => trace::replayed(
+                        o.t_s,
+                        &g.scene,
+                        &g.table,
+                        &g.solution,
+                        choice.target_lane,
+                        choice.abort,
+                        &name,
+                    ),
                     Some(g) => {
-                        trace::played(o.t_s, &g.scene, &g.table, &g.solution, choice.target_lane, &name)
+                        let mut game =
+                            trace::played(o.t_s, &g.scene, &g.table, &g.solution, choice.target_lane, &name);
+                        if let Some(h) = hold {
+                            game.decision += &format!(
+                                "; holding off lane {} after giving a change to it up, until t = {:.2} s",
+                                h.lane, h.until_s
+                            );
+                        }
+                        game
                     }
                     None => trace::skipped(o.t_s, name(o.vehicle_id), o.lane, choice.target_lane),
                 });
@@ -227,6 +303,50 @@ mod tests {
         assert_eq!((dec[0].long_mode, dec[0].long_value), (LP_LONG_SPEED, 27.0));
         assert_eq!(dec[1].target_lane, 1);
         assert_eq!(dec[1].long_value, 27.0);
+    }
+
+    /// With `abort_changes`, a change whose target lane has a car beside P1 is given up (the
+    /// decision carries LP_DECISION_ABORT_LANE_CHANGE and the origin lane), and once back the
+    /// driver holds off that lane; without the key the change goes on.
+    #[test]
+    fn a_change_with_a_car_beside_in_the_target_lane_is_given_up() {
+        let mut busy = observation();
+        busy.flags = LP_OBS_LANE_CHANGE_ACTIVE;
+        busy.target_lane = 3;
+        busy.neighbors[LP_SLOT_RIGHT_FOLLOWER].gap_m = -1.0;
+        busy.neighbors[LP_SLOT_RIGHT_FOLLOWER].rel_x_m = -3.0;
+        let mut dec = [LpDecision::default()];
+        let mut keep_on = Stackelberg::create(&CreateContext::new("{}")).unwrap();
+        keep_on.decide(&Tick::new(10, 1.0), &[busy], &mut dec).unwrap();
+        assert_eq!((dec[0].target_lane, dec[0].flags), (3, 0));
+        let mut model = Stackelberg::create(&CreateContext::new(r#"{"abort_changes": true}"#)).unwrap();
+        model.decide(&Tick::new(10, 1.0), &[busy], &mut dec).unwrap();
+        assert_eq!(
+            (dec[0].target_lane, dec[0].flags),
+            (2, LP_DECISION_ABORT_LANE_CHANGE)
+        );
+        let choice = choose(&model.config, &busy).unwrap();
+        assert_eq!(choice.abort, Some(Infeasible::Beside(1)));
+        // Back in lane 2, the right lane free again and a car close ahead in lane 1: the game
+        // wants lane 3, which is held off until the return and the drawn wait are over.
+        let mut settled = observation();
+        settled.neighbors[LP_SLOT_RIGHT_FOLLOWER] = LpNeighbor::default();
+        settled.neighbors[laneplay_abi::LP_SLOT_LEFT_LEADER] = LpNeighbor {
+            lane: 1,
+            gap_m: 5.0,
+            rel_x_m: 9.5,
+            ..settled.neighbors[LP_SLOT_OWN_LEADER]
+        };
+        settled.t_s = 3.3;
+        let wants = choose(&model.config, &settled).unwrap().target_lane;
+        assert_eq!(wants, 3);
+        model.decide(&Tick::new(33, 3.3), &[settled], &mut dec).unwrap();
+        assert_eq!(dec[0].target_lane, 2, "held off lane 3");
+        settled.t_s = busy.t_s + 2.25 + 4.5;
+        model
+            .decide(&Tick::new(83, settled.t_s), &[settled], &mut dec)
+            .unwrap();
+        assert_eq!(dec[0].target_lane, wants, "the hold is over");
     }
 
     #[test]

@@ -9,40 +9,53 @@
 //! - Gaps: to P1, the perceived `gap_m` of the neighbour slot; between two other vehicles,
 //!   from their `rel_x_m` and lengths. Which of two vehicles is ahead: for P1, the slot (a
 //!   leader slot is ahead); for the others, `rel_x_m` (ties by slot order).
-//! - P1 knows nothing of lanes it cannot see (two lanes away): a follower that moves there
-//!   finds an empty lane. That is all P1 can model, and it is how a driver reasons too.
+//! - P1 knows nothing of lanes it cannot see (two lanes away), except, with the engine's
+//!   lane-change cues (ABI 1.2), the vehicles there perceived heading for the lane beside it
+//!   (`merging`): a follower that moves two lanes away finds an empty lane.
+//! - A vehicle perceived changing lanes (cues) occupies both its lane and the one it heads for:
+//!   for the headways and gaps of the game it is in each of them (docs/model.md, "The
+//!   Stackelberg game").
+//! - Eq. 10 judges a lane change against the lane's cars of the joint placement (the paper's
+//!   game), or, with `gaps_now`, against the cars in that lane now, whatever the game predicts
+//!   they will do: P1 cannot count on a car moving out of its way.
 
 use laneplay_abi::{
-    LP_NEIGHBOR_SLOTS, LP_SLOT_LEFT_FOLLOWER, LP_SLOT_LEFT_LEADER, LP_SLOT_OWN_FOLLOWER, LP_SLOT_OWN_LEADER,
-    LP_SLOT_RIGHT_FOLLOWER, LP_SLOT_RIGHT_LEADER, LpObservation,
+    LP_MERGING_SLOTS, LP_NEIGHBOR_CHANGING_LEFT, LP_NEIGHBOR_CHANGING_RIGHT, LP_NEIGHBOR_SLOTS,
+    LP_SLOT_LEFT_FOLLOWER, LP_SLOT_LEFT_LEADER, LP_SLOT_OWN_FOLLOWER, LP_SLOT_OWN_LEADER,
+    LP_SLOT_RIGHT_FOLLOWER, LP_SLOT_RIGHT_LEADER, LpNeighbor, LpObservation,
 };
 
 use crate::config::Config;
 use crate::game::{Action, PayoffTable};
-use crate::utility::{Competitor, PlayerModel, Terms, utility};
+use crate::utility::{Competitor, PlayerModel, Terms, lane_change_utility, utility};
 
-/// P1 and its six neighbour slots.
-pub const MAX_VEHICLES: usize = 1 + LP_NEIGHBOR_SLOTS;
+/// P1, its six neighbour slots and the two merging slots.
+pub const MAX_VEHICLES: usize = 1 + LP_NEIGHBOR_SLOTS + LP_MERGING_SLOTS;
 
-/// The slot names of the ABI, for traces and errors.
-pub const SLOT_NAMES: [&str; LP_NEIGHBOR_SLOTS] = [
+/// The slot names of the ABI (neighbour slots, then the merging slots), for traces and errors.
+pub const SLOT_NAMES: [&str; LP_NEIGHBOR_SLOTS + LP_MERGING_SLOTS] = [
     "left leader",
     "left follower",
     "own leader",
     "own follower",
     "right leader",
     "right follower",
+    "merging from the left",
+    "merging from the right",
 ];
 
 /// A vehicle P1 knows about, in P1's frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Body {
-    /// The neighbour slot it was perceived in; `None` for P1 itself.
+    /// The slot it was perceived in (`LP_NEIGHBOR_SLOTS + LP_MERGING_*` for a merging one);
+    /// `None` for P1 itself.
     pub slot: Option<usize>,
     /// The host's vehicle id.
     pub vehicle_id: u64,
     /// Lane now.
     pub lane: i32,
+    /// The lane it is perceived changing to (ABI 1.2 cues), if any.
+    pub heading_to: Option<i32>,
     /// Centre minus P1's centre along x, m.
     pub rel_x: f64,
     /// Perceived bumper-to-bumper gap to P1, m (0 for P1).
@@ -84,6 +97,22 @@ pub struct Scene {
     /// p ends in with action a. They never move, so only the other players are left to check
     /// per joint action: that keeps a full decision well inside its time budget.
     fixed: [[Nearest; 3]; 3],
+    /// `now[p][a]`: the nearest (leader, follower) among all bodies but p in that lane now,
+    /// players where they are: what eq. 10 judges with `gaps_now`.
+    now: [[Nearest; 3]; 3],
+}
+
+/// Why a lane change under way cannot go on (bodies by index in the scene).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Infeasible {
+    OffRoad,
+    /// Body j is beside P1 in the target lane.
+    Beside(usize),
+    /// Body `body` in the target lane would close the gap within T(q): the gap it would leave.
+    Closing {
+        body: usize,
+        predicted_gap: f64,
+    },
 }
 
 /// Indices of the nearest body ahead and behind.
@@ -93,11 +122,26 @@ struct Nearest {
     follower: Option<usize>,
 }
 
-fn is_leader_slot(slot: usize) -> bool {
-    matches!(
-        slot,
-        LP_SLOT_LEFT_LEADER | LP_SLOT_OWN_LEADER | LP_SLOT_RIGHT_LEADER
-    )
+/// Is a vehicle perceived in `slot` at `rel_x` ahead of P1? The slot says so for a neighbour
+/// (a straddler beside P1 is its leader or follower by the slot); a merging one, by position.
+fn ahead_of_p1(slot: usize, rel_x: f64) -> bool {
+    match slot {
+        LP_SLOT_LEFT_LEADER | LP_SLOT_OWN_LEADER | LP_SLOT_RIGHT_LEADER => true,
+        s if s < LP_NEIGHBOR_SLOTS => false,
+        _ => rel_x > 0.0,
+    }
+}
+
+/// The lane a perceived neighbour in `lane` is changing to, from the cue flags.
+fn heading_to(n: &LpNeighbor) -> Option<i32> {
+    let lane = n.lane as i32;
+    if n.flags & LP_NEIGHBOR_CHANGING_LEFT != 0 {
+        Some(lane - 1)
+    } else if n.flags & LP_NEIGHBOR_CHANGING_RIGHT != 0 {
+        Some(lane + 1)
+    } else {
+        None
+    }
 }
 
 impl Scene {
@@ -125,24 +169,24 @@ impl Scene {
             ));
         }
         let present = |slot: usize| obs.neighbors[slot].is_present().then_some(slot);
-        let neighbor = |slot: usize| {
-            let n = &obs.neighbors[slot];
-            Body {
-                slot: Some(slot),
-                vehicle_id: n.vehicle_id,
-                lane: n.lane as i32,
-                rel_x: n.rel_x_m,
-                gap: n.gap_m,
-                speed: n.speed_mps,
-                length: n.length_m,
-                width: n.width_m,
-            }
+        let perceived = |slot: usize, n: &LpNeighbor| Body {
+            slot: Some(slot),
+            vehicle_id: n.vehicle_id,
+            lane: n.lane as i32,
+            heading_to: heading_to(n),
+            rel_x: n.rel_x_m,
+            gap: n.gap_m,
+            speed: n.speed_mps,
+            length: n.length_m,
+            width: n.width_m,
         };
+        let neighbor = |slot: usize| perceived(slot, &obs.neighbors[slot]);
         let mut bodies = [Body::default(); MAX_VEHICLES];
         bodies[0] = Body {
             slot: None,
             vehicle_id: obs.vehicle_id,
             lane: obs.lane as i32,
+            heading_to: None,
             rel_x: 0.0,
             gap: 0.0,
             speed: obs.speed_mps,
@@ -169,6 +213,10 @@ impl Scene {
             bodies[count] = neighbor(slot);
             count += 1;
         }
+        for (m, n) in obs.merging.iter().enumerate().filter(|(_, n)| n.is_present()) {
+            bodies[count] = perceived(LP_NEIGHBOR_SLOTS + m, n);
+            count += 1;
+        }
 
         let mut models = [PlayerModel::default(); 3];
         for (p, model) in models.iter_mut().enumerate().take(players) {
@@ -185,8 +233,8 @@ impl Scene {
                 }
                 let (a, b) = (&bodies[i], &bodies[j]);
                 (gap[i][j], ahead[i][j]) = match (a.slot, b.slot) {
-                    (None, Some(s)) => (b.gap, is_leader_slot(s)),
-                    (Some(s), None) => (a.gap, !is_leader_slot(s)),
+                    (None, Some(s)) => (b.gap, ahead_of_p1(s, b.rel_x)),
+                    (Some(s), None) => (a.gap, !ahead_of_p1(s, a.rel_x)),
                     (Some(sa), Some(sb)) => (
                         (b.rel_x - a.rel_x).abs() - (a.length + b.length) / 2.0,
                         (b.rel_x, sb) > (a.rel_x, sa),
@@ -204,18 +252,29 @@ impl Scene {
             gap,
             ahead,
             fixed: [[Nearest::default(); 3]; 3],
+            now: [[Nearest::default(); 3]; 3],
         };
-        for p in 0..players {
+        for (p, body) in bodies.iter().enumerate().take(players) {
             for a in Action::ALL {
-                let lane = bodies[p].lane + a.lane_delta();
-                let mut nearest = Nearest::default();
-                for j in (players..count).filter(|&j| bodies[j].lane == lane) {
-                    scene.consider(p, j, &mut nearest);
+                let lane = body.lane + a.lane_delta();
+                let (mut fixed, mut now) = (Nearest::default(), Nearest::default());
+                for j in (0..count).filter(|&j| j != p && scene.occupies(j, lane)) {
+                    if j >= players {
+                        scene.consider(p, j, &mut fixed);
+                    }
+                    scene.consider(p, j, &mut now);
                 }
-                scene.fixed[p][a.index()] = nearest;
+                scene.fixed[p][a.index()] = fixed;
+                scene.now[p][a.index()] = now;
             }
         }
         Ok(scene)
+    }
+
+    /// Is body j in `lane` now: centred there, or perceived changing into it?
+    fn occupies(&self, j: usize, lane: i32) -> bool {
+        let b = &self.bodies[j];
+        b.lane == lane || b.heading_to == Some(lane)
     }
 
     /// Let body j replace i's nearest leader or follower if it is nearer.
@@ -267,7 +326,7 @@ impl Scene {
             // "count on" a car alongside swapping lanes with it, and the two cross paths.
             let beside_now = joint[i] != Action::S
                 && self.models[i].occupied_infeasible
-                && (0..self.count).any(|j| j != i && self.bodies[j].lane == lane && self.gap[i][j] < 0.0);
+                && (0..self.count).any(|j| j != i && self.occupies(j, lane) && self.gap[i][j] < 0.0);
             if beside_now {
                 *terms = Terms {
                     headway: 0.0,
@@ -287,8 +346,53 @@ impl Scene {
                 nearest.leader.map(competitor),
                 nearest.follower.map(competitor),
             );
+            if self.models[i].gaps_now && joint[i] != Action::S {
+                let now = self.now[i][joint[i].index()];
+                terms.lane_change = lane_change_utility(
+                    &self.models[i],
+                    self.bodies[i].speed,
+                    now.follower.map(competitor),
+                    now.leader.map(competitor),
+                );
+            }
         }
         out
+    }
+
+    /// Has P1's lane change with action `a` become infeasible (docs/model.md, "The Stackelberg
+    /// game": giving up)? Judged against the cars in the target lane now, or perceived merging
+    /// into it: one beside P1 (bumper gap < 0), or one that at the present closing speed would
+    /// close the gap to nothing within T(q) (eq. 10's margin short by more than D_suf). Of two
+    /// cars changing into the same lane side by side, each gives way: neither can know whether
+    /// the other will, and "the one behind yields" ended in contact when the one behind was
+    /// too inattentive to notice in time (docs/model.md).
+    pub fn change_is_infeasible(&self, a: Action) -> Option<Infeasible> {
+        let lane = self.bodies[0].lane + a.lane_delta();
+        if lane < 1 || lane > self.lane_count {
+            return Some(Infeasible::OffRoad);
+        }
+        let (model, speed) = (&self.models[0], self.bodies[0].speed);
+        let mut nearest = Nearest::default();
+        for j in (1..self.count).filter(|&j| self.occupies(j, lane)) {
+            if self.gap[0][j] < 0.0 {
+                return Some(Infeasible::Beside(j));
+            }
+            self.consider(0, j, &mut nearest);
+        }
+        let closing = |j: usize, closing_speed: f64| {
+            let predicted = self.gap[0][j] - closing_speed * model.prediction_time;
+            (predicted < 0.0).then_some(Infeasible::Closing {
+                body: j,
+                predicted_gap: predicted,
+            })
+        };
+        let from_follower = nearest
+            .follower
+            .and_then(|f| closing(f, self.bodies[f].speed - speed));
+        let from_leader = nearest
+            .leader
+            .and_then(|l| closing(l, speed - self.bodies[l].speed));
+        from_follower.or(from_leader)
     }
 
     /// The game's payoff table: every joint action's (U1, U2, U3).
@@ -493,5 +597,87 @@ mod tests {
         assert_eq!(Scene::new(&config, &o).unwrap().models[0].d_v, 80.0);
         o.lane = 4;
         assert!(Scene::new(&config, &o).unwrap_err().contains("lane 4"));
+    }
+
+    /// A car two lanes away perceived heading for the lane beside P1 (ABI 1.2 merging slot) is
+    /// in that lane for the game: it is P1's leader there, so the change is worth its gap, not
+    /// an empty lane; a neighbour perceived changing into P1's lane is P1's leader too.
+    #[test]
+    fn a_merging_car_is_in_the_lane_it_heads_for() {
+        let mut o = observation(0.5);
+        o.lane = 1;
+        assert_eq!(
+            Scene::new(&Config::default(), &o).unwrap().utilities([R, S, S])[0].headway,
+            100.0
+        );
+        o.merging[laneplay_abi::LP_MERGING_RIGHT] = LpNeighbor {
+            flags: LP_NEIGHBOR_PRESENT | laneplay_abi::LP_NEIGHBOR_CHANGING_LEFT,
+            lane: 3,
+            vehicle_id: 9,
+            gap_m: 17.0,
+            rel_x_m: 20.0,
+            speed_mps: 25.0,
+            length_m: 3.0,
+            width_m: 4.0,
+            ..Default::default()
+        };
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!(scene.bodies[1].slot_name(), "merging from the right");
+        assert_eq!(scene.bodies[1].heading_to, Some(2));
+        assert_eq!(scene.utilities([R, S, S])[0].headway, 17.0);
+        // Beside P1 (gap < 0) it makes the change infeasible, like a car already there.
+        o.merging[laneplay_abi::LP_MERGING_RIGHT].gap_m = -1.0;
+        o.merging[laneplay_abi::LP_MERGING_RIGHT].rel_x_m = 2.0;
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!(scene.utilities([R, S, S])[0].lane_change, f64::NEG_INFINITY);
+        assert_eq!(scene.change_is_infeasible(R), Some(Infeasible::Beside(1)));
+        assert_eq!(scene.change_is_infeasible(S), None, "its own lane is free");
+        // A right leader perceived changing left, into lane 1: P1's leader at home too.
+        let mut o = observation(0.5);
+        put(&mut o, LP_SLOT_RIGHT_LEADER, 5, 13.0, 25.0);
+        o.neighbors[LP_SLOT_RIGHT_LEADER].flags |= laneplay_abi::LP_NEIGHBOR_CHANGING_LEFT;
+        let scene = Scene::new(&Config::default(), &o).unwrap();
+        assert_eq!(scene.utilities([S, S, S])[0].headway, 10.0);
+    }
+
+    /// With `gaps_now`, eq. 10 judges P1's change against the target lane's follower where it
+    /// is, although the game predicts it moves out of the way; the headway stays the game's.
+    #[test]
+    fn gaps_now_judges_eq_10_against_the_cars_where_they_are() {
+        let mut o = observation(0.5);
+        put(&mut o, LP_SLOT_OWN_LEADER, 2, 33.0, 25.0);
+        put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -13.0, 30.0);
+        let game = Scene::new(&Config::default(), &o).unwrap();
+        // P2 moving L into P1's old lane leaves lane 3 empty behind P1: no charge.
+        assert_eq!(game.utilities([R, L, S])[0].lane_change, 0.0);
+        let now = Config {
+            gaps_now: true,
+            ..Config::default()
+        };
+        let scene = Scene::new(&now, &o).unwrap();
+        // Gap 10, closing 5 m/s over T(0.5) = 1.75 s, D_suf 7.5: 10 - 8.75 - 7.5.
+        let [u1, _, _] = scene.utilities([R, L, S]);
+        assert_eq!(u1.lane_change, 10.0 - 8.75 - 7.5);
+        assert_eq!(u1.headway, game.utilities([R, L, S])[0].headway);
+        // Over the whole change (T_lc(0.5) = 4.5 s) the follower closes the gap: infeasible.
+        let covers = Config {
+            prediction_covers_change: true,
+            ..now
+        };
+        let scene = Scene::new(&covers, &o).unwrap();
+        assert_eq!(scene.models[0].prediction_time, 4.5);
+        assert_eq!(scene.utilities([R, L, S])[0].lane_change, 10.0 - 22.5 - 7.5);
+        assert_eq!(
+            scene.change_is_infeasible(R),
+            Some(Infeasible::Closing {
+                body: 1,
+                predicted_gap: 10.0 - 22.5
+            })
+        );
+        assert_eq!(
+            Scene::new(&now, &o).unwrap().change_is_infeasible(R),
+            None,
+            "10 - 8.75 > 0"
+        );
     }
 }

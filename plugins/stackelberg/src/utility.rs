@@ -27,6 +27,8 @@ pub struct PlayerModel {
     pub literal_ul: bool,
     /// A competitor beside the player (gap < 0) makes the change infeasible.
     pub occupied_infeasible: bool,
+    /// Eq. 10 against the cars in the target lane now (`Config::gaps_now`).
+    pub gaps_now: bool,
 }
 
 impl PlayerModel {
@@ -41,6 +43,7 @@ impl PlayerModel {
             lane_change_cost: config.lane_change_cost(q),
             literal_ul: config.literal_ul,
             occupied_infeasible: config.occupied_infeasible,
+            gaps_now: config.gaps_now,
         }
     }
 }
