@@ -187,6 +187,34 @@ fn merged_shards_are_byte_identical_to_one_sweep() {
     );
 }
 
+/// A case with `seeds = "other"` runs the other case's seeds: the same draws and simulation
+/// seed run by run, so variants of one scenario are compared on identical runs.
+#[test]
+fn a_case_can_reuse_another_cases_seeds() {
+    let dir = scratch("sweep-seeds");
+    let text = format!(
+        "name = \"seeds\"\nseed = 4\nruns = 3\n\
+         [[case]]\nname = \"a\"\nscenario = \"{nn}\"\nset = {{ duration = 2.0 }}\n\
+         [[case]]\nname = \"b\"\nscenario = \"{nn}\"\nset = {{ duration = 2.0 }}\n\
+         [[case]]\nname = \"a-again\"\nscenario = \"{nn}\"\nset = {{ duration = 2.0 }}\nseeds = \"a\"\n\
+         [[vary]]\nkey = \"vehicle.v1.x\"\nuniform = [100.0, 150.0]\n",
+        nn = paper("unit-normal-normal.toml")
+    );
+    std::fs::write(dir.join("seeds.toml"), text).unwrap();
+    sweep_ok(&dir, &["seeds.toml", "--out", "out"]);
+    let runs: Vec<Value> = std::fs::read_to_string(dir.join("out/runs.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let of = |case: &str| -> Vec<&Value> { runs.iter().filter(|r| r["case"] == case).collect() };
+    for (a, again) in of("a").iter().zip(of("a-again")) {
+        assert_eq!((&a["seed"], &a["vary"]), (&again["seed"], &again["vary"]));
+        assert_eq!(a["summary"]["max_icol"], again["summary"]["max_icol"]);
+    }
+    assert_ne!(of("a")[0]["seed"], of("b")[0]["seed"]);
+}
+
 #[test]
 fn results_do_not_depend_on_jobs_or_logging() {
     let dir = scratch("sweep-jobs");
@@ -282,6 +310,12 @@ fn bad_sweeps(nn: &str) -> Vec<(&'static str, String, &'static str, &'static str
             format!("{head}[[case]]\nname = \"nn\"\nscenario = \"{nn}\"\nset = {{ vehicle.v1.q = 0.5 }}\n"),
             ":6:9:",
             "vehicle.<id>.<field>",
+        ),
+        (
+            "seeds of no case",
+            format!("{head}{case}seeds = \"mm\"\n"),
+            ":6:9:",
+            "seeds = `mm` names no case; the cases are nn",
         ),
         (
             "bad trend",

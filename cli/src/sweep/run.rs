@@ -2,7 +2,8 @@
 //! and drawn values, the parallel pool, and one `runs.jsonl` line per run.
 //!
 //! A run is a pure function of the sweep file, the binaries and its (case, run) index: run k of
-//! case c gets the seed `derive_seed(derive_seed(sweep_seed, c + 1), k + 1)`, its `[[vary]]`
+//! case c gets the seed `derive_seed(derive_seed(sweep_seed, c + 1), k + 1)` (c: the case its
+//! `seeds` names, if it names one), its `[[vary]]`
 //! values come from a ChaCha8 stream seeded with that seed (in `[[vary]]` order), and the same
 //! seed is the simulation's. Nothing depends on which thread ran it or on what ran before, so
 //! `--jobs` and `--shard` cannot change a result. rayon's indexed `collect` keeps the (case, run)
@@ -132,7 +133,7 @@ pub(crate) fn execute(
 
 fn one(spec: &SweepSpec, p: Planned, logs: Option<&Path>) -> Result<String, SweepError> {
     let case = &spec.cases[p.case];
-    let seed = run_seed(spec.meta.seed, p.case, p.run);
+    let seed = run_seed(spec.meta.seed, case.seed_case, p.run);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let overrides: Vec<Override> = spec
         .vary

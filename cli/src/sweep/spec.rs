@@ -82,6 +82,9 @@ pub(crate) struct Case {
     pub scenario_path: PathBuf,
     /// The scenario's TOML document after `set`.
     pub doc: toml::Table,
+    /// Whose run seeds the case uses: its own index, or that of the case its `seeds` names
+    /// (an ablation compares variants on the same runs).
+    pub seed_case: usize,
 }
 
 #[derive(Debug)]
@@ -157,6 +160,7 @@ struct RawCase {
     scenario: Spanned<String>,
     #[serde(default)]
     set: BTreeMap<Spanned<String>, Spanned<Value>>,
+    seeds: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -456,6 +460,7 @@ impl SweepSpec {
                 name: cname.clone(),
                 scenario_path,
                 doc,
+                seed_case: cases.len(),
             };
             for v in &vary {
                 for probe in v.dist.probes() {
@@ -482,6 +487,22 @@ impl SweepSpec {
             }
             scenarios_for_plot.push(scenario);
             cases.push(case);
+        }
+        for (i, c) in raw.case.iter().enumerate() {
+            let Some(seeds) = &c.get_ref().seeds else { continue };
+            let Some(j) = cases.iter().position(|k: &Case| k.name == *seeds.get_ref()) else {
+                let known: Vec<&str> = cases.iter().map(|k| k.name.as_str()).collect();
+                return Err(ctx.err(
+                    seeds.span(),
+                    format!(
+                        "seeds = `{}` names no case; the cases are {}",
+                        seeds.get_ref(),
+                        known.join(", ")
+                    ),
+                    Some("seeds names the case whose run seeds this one reuses"),
+                ));
+            };
+            cases[i].seed_case = cases[j].seed_case;
         }
 
         let plot = match &raw.plot {
