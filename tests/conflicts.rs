@@ -402,7 +402,11 @@ fn a_change_into_a_short_gap_is_refused_when_eq_10_judges_it_as_it_is() {
     // As the paper has it: T(0.5) = 1.75 s, and the game counts on the follower moving over to
     // lane 2 out of v1's way, so eq. 10 charges nothing: v1 cuts in, and the prop, which never
     // brakes, runs into it.
-    let paper = run_logged(&dir, "paper", &short_gap(""));
+    let paper = run_logged(
+        &dir,
+        "paper",
+        &short_gap("gaps_now = false, prediction_covers_change = false, abort_changes = false"),
+    );
     let first = &paper.decisions[0];
     assert_eq!(
         (first.0, first.1.target_lane),

@@ -1,4 +1,5 @@
-//! Golden logs: small logs of bundled scenarios (6 s each, under 500 KB) kept in tests/golden/.
+//! Golden logs: small logs of bundled scenarios (6 s each, the 18-vehicle traffic run 3 s;
+//! under 500 KB) kept in tests/golden/.
 //! Each is replayed and must show no divergence, so any change to physics, perception, control or
 //! a bundled plugin that changes behaviour fails here with `laneplay replay`'s first-divergence
 //! report. When a change is meant, re-bless them (docs/replay.md, "Golden logs"):
@@ -10,35 +11,39 @@
 
 use laneplay_tests::*;
 
-/// (golden file, scenario relative to the repo root or "" for the bundled demo).
-const GOLDEN: &[(&str, &str)] = &[
-    ("demo.mcap", ""),
+/// (golden file, scenario relative to the repo root or "" for the bundled demo, seconds).
+const GOLDEN: &[(&str, &str, &str)] = &[
+    ("demo.mcap", "", "6"),
     (
         "unit-normal-normal.mcap",
         "scenarios/paper/unit-normal-normal.toml",
+        "6",
     ),
-    ("traffic-section.mcap", "scenarios/paper/traffic-section.toml"),
+    (
+        "traffic-section.mcap",
+        "scenarios/paper/traffic-section.toml",
+        "3",
+    ),
 ];
-const SECONDS: &str = "6";
 
 #[test]
 fn golden_logs_replay_without_divergence() {
     let root = repo_root();
     let dir = root.join("tests/golden");
     if std::env::var_os("LANEPLAY_BLESS").is_some() {
-        for (file, scenario) in GOLDEN {
+        for (file, scenario, seconds) in GOLDEN {
             let out = dir.join(file);
             let mut args = vec!["run"];
             if !scenario.is_empty() {
                 args.push(scenario);
             }
-            args.extend(["--duration", SECONDS, "-o", out.to_str().unwrap()]);
+            args.extend(["--duration", seconds, "-o", out.to_str().unwrap()]);
             let o = laneplay(&root, &args);
             assert!(o.status.success(), "blessing {file}: {}", stderr(&o));
             eprintln!("blessed tests/golden/{file}");
         }
     }
-    for (file, _) in GOLDEN {
+    for (file, _, _) in GOLDEN {
         let path = dir.join(file);
         let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         assert!(

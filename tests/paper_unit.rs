@@ -111,12 +111,13 @@ fn aggressive_pair_follows_the_same_pattern_sooner() {
 }
 
 /// The paper's Figure 9: the aggressive pair's collision possibility rises distinctly above the
-/// normal pair's. It does not come out with the defaults of docs/model.md (measured: peak I_col of v1-v2
-/// 0.010 for aggressive/aggressive against 0.939 for normal/normal, the latter from the second
-/// round of changes at 17.8-24.9 s; 0.182 in the first 12 s): the aggressive V2 perceives V1's
-/// change sooner and responds at 1.5 s instead of 2.6 s, when it is still 37 m behind, so the
-/// two never come close. docs/experiments.md ("The unit tests") has the analysis. Run with
-/// `cargo test -- --ignored` to see it fail.
+/// normal pair's. It does not come out with the defaults of docs/model.md (measured: peak I_col of
+/// v1-v2 0.010 for aggressive/aggressive against 0.222 for normal/normal over 25 s, 0.182 in the
+/// first 12 s; 0.939 before the conflict-resolution defaults, from a cut-back at 17.8 s that the
+/// normal V2 now gives up): the aggressive V2 perceives V1's change sooner and responds at 1.5 s
+/// instead of 2.6 s, when it is still 37 m behind, so the two never come close.
+/// docs/experiments.md ("The unit tests") has the analysis. Run with `cargo test -- --ignored`
+/// to see it fail.
 #[test]
 #[ignore = "does not hold with the defaults of docs/model.md; see docs/experiments.md"]
 fn aggressive_pair_has_the_higher_peak_icol() {

@@ -58,12 +58,13 @@ fn aggressive_populations_accumulate_more_collision_possibility() {
     }
 }
 
-/// Figure 14: normal-normal < aggressive-timid. It does not come out: the timid half (q = 0)
-/// keeps long headways and rarely changes lane, so its low peaks pull the mixed population's
-/// CCP per vehicle below the normal one's (density 6: 0.058 vs 0.060, intervals overlapping;
-/// density 8: 0.073 vs 0.087, significant). See docs/reproduction.md. Run with --ignored.
+/// Figure 14: normal-normal < aggressive-timid. With the paper's measurement and no conflict
+/// resolution it did not come out (density 6: 0.058 vs 0.060; density 8: 0.073 vs 0.087): the
+/// timid half's low peaks pulled the mixed population below the normal one. Measured in a
+/// section after a warm-up and with the conflict-resolution defaults it holds (2000-run figures
+/// in docs/reproduction.md): the normal drivers' conflicts are now resolved, the aggressive
+/// half's much less so.
 #[test]
-#[ignore = "does not hold with the defaults of docs/model.md; see docs/reproduction.md"]
 fn aggressive_timid_accumulates_more_than_normal_normal() {
     for d in [6, 8] {
         let s = sweep(d);
@@ -134,5 +135,56 @@ fn populations_carry_the_issue_fields() {
             assert!(!p[key].is_null(), "{} lacks {key}", p["name"]);
         }
         assert_eq!(p["runs"], 500);
+    }
+}
+
+/// The conflict-resolution ablation on its real sweep file (`scenarios/paper/ablation.toml`), at
+/// 300 runs per variant here (docs/reproduction.md has 2000): the effects large enough to be
+/// significant at that size, as trends. Every variant of a population runs the same seeds.
+fn ablation() -> &'static Value {
+    static A: OnceLock<Value> = OnceLock::new();
+    A.get_or_init(|| {
+        let dir = scratch("repro-ablation");
+        let file = repo_root().join("scenarios/paper/ablation.toml");
+        let out = laneplay(
+            &dir,
+            &["sweep", file.to_str().unwrap(), "--runs", "300", "--out", "out"],
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap()
+    })
+}
+
+fn crash_rate(s: &Value, case: &str) -> (f64, [f64; 2]) {
+    let p = pop(s, case);
+    let ci = &p["ci95"]["crashes_per_mvmt"];
+    (
+        p["crashes_per_mvmt"].as_f64().unwrap(),
+        [ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap()],
+    )
+}
+
+/// `a` has fewer crashes per MVMT than `b`, with disjoint 95 % intervals.
+fn significantly_fewer(s: &Value, a: &str, b: &str) {
+    let ((va, ca), (vb, cb)) = (crash_rate(s, a), crash_rate(s, b));
+    assert!(
+        va < vb && ca[1] < cb[0],
+        "{a}: {va:.0} {ca:?} against {b}: {vb:.0} {cb:?} crashes per MVMT"
+    );
+}
+
+#[test]
+fn all_five_changes_together_leave_fewer_crashes_than_the_measured_baseline() {
+    let s = ablation();
+    for p in ["attentive", "inattentive"] {
+        significantly_fewer(s, &format!("{p}-all"), &format!("{p}-measured"));
+    }
+}
+
+#[test]
+fn giving_a_change_up_alone_leaves_fewer_crashes() {
+    let s = ablation();
+    for p in ["attentive", "inattentive"] {
+        significantly_fewer(s, &format!("{p}-abort"), &format!("{p}-measured"));
     }
 }

@@ -104,9 +104,11 @@ fn print_summary(s: &Summary) {
     println!("steps         {} ({:.2} s simulated)", s.steps, s.simulated_s);
     println!("lane changes  {}", s.lane_changes.len());
     for lc in &s.lane_changes {
-        let end = lc
-            .t_end
-            .map_or("(running at end)".to_string(), |t| format!("{t:.2} s"));
+        let end = match lc.t_end {
+            None => "(running at end)".to_string(),
+            Some(t) if lc.aborted => format!("{t:.2} s given up"),
+            Some(t) => format!("{t:.2} s"),
+        };
         println!(
             "  {:<8} {} -> {}  {:.2} s .. {end}",
             lc.vehicle, lc.from, lc.to, lc.t_start

@@ -46,7 +46,7 @@ impl Default for PerceptionModel {
             visibility_m: DEFAULT_VISIBILITY_M,
             noise: true,
             boundary_recognition: true,
-            lane_change_cues: false,
+            lane_change_cues: true,
         }
     }
 }

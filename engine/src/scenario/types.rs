@@ -123,11 +123,19 @@ pub struct PopulationEntry {
 
 /// `[control]`: the engine's responses that the paper's controllers do not have (docs/model.md,
 /// "Deviations and open choices"), each a switch so that its effect can be measured alone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControlSpec {
     /// Brake beyond the driver's comfort limit, up to the physical limit, when the comfort limit
-    /// cannot avoid contact with the followed leader. Default off.
+    /// cannot avoid contact with the followed leader. Default on.
     pub emergency_braking: bool,
+}
+
+impl Default for ControlSpec {
+    fn default() -> Self {
+        ControlSpec {
+            emergency_braking: true,
+        }
+    }
 }
 
 /// `[measure]`: the part of the run the summary's figures count, as traffic engineers measure
@@ -163,7 +171,7 @@ pub struct PerceptionSpec {
     pub boundary_recognition: bool,
     /// Lane-change cues: a neighbour's change is perceived from its lateral motion (how soon
     /// depends on q), and so are vehicles two lanes away heading for the lane beside the driver
-    /// (ABI 1.2). Default off.
+    /// (ABI 1.2). Default on.
     pub lane_change_cues: bool,
 }
 
@@ -173,7 +181,7 @@ impl Default for PerceptionSpec {
             visibility_m: 100.0,
             noise: true,
             boundary_recognition: true,
-            lane_change_cues: false,
+            lane_change_cues: true,
         }
     }
 }

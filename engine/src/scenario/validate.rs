@@ -36,7 +36,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
             .control
             .as_ref()
             .and_then(|c| c.emergency_braking)
-            .unwrap_or(false),
+            .unwrap_or(ControlSpec::default().emergency_braking),
     };
     let types = VehicleTypes::resolve(ctx, &raw.vehicle_types)?;
     let vehicles = raw

@@ -94,7 +94,7 @@ pub enum SimError {
         message: String,
     },
     #[error(
-        "{file}: [traffic]: could not place {density} vehicles with safe gaps on a {length_m} m road (placed {placed} in {attempts} tries)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
+        "{file}: [traffic]: could not place {density} vehicles with safe gaps on a {length_m} m road (placed {placed} in {attempts} tries; at least half must fit, the rest enter upstream)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
     )]
     TrafficPlacement {
         file: String,

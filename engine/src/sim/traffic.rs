@@ -14,7 +14,12 @@ use crate::world::World;
 use crate::world::driver::Driver;
 
 impl Simulation {
-    /// Place a traffic run's first `density` vehicles at random with safe gaps.
+    /// Place a traffic run's first `density` vehicles at random with safe gaps. Random placement
+    /// jams near three quarters of what the road holds at the drawn speeds and gaps (Rényi's
+    /// parking constant, 0.748), so at a high density the last few may find no safe place:
+    /// those enter upstream instead, like every later vehicle, once their lane has a safe gap
+    /// (the warm-up of `[measure]` covers their arrival). Fewer than half placed is an error:
+    /// the density is more than the road can hold.
     pub(super) fn with_initial_traffic(mut self) -> Result<Simulation, SimError> {
         let Some(density) = self.traffic.as_ref().map(|t| t.spec.density) else {
             return Ok(self);
@@ -25,6 +30,9 @@ impl Simulation {
         let mut placed = 0;
         while placed < density {
             if attempts >= ATTEMPTS_PER_VEHICLE * density {
+                if 2 * placed >= density {
+                    break;
+                }
                 return Err(SimError::TrafficPlacement {
                     file: self.run_info.scenario_file_name.clone(),
                     density,

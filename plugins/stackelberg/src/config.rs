@@ -100,14 +100,26 @@ impl Default for Config {
             assumed_q: 0.5,
             occupied_infeasible: true,
             lane_change_duration: None,
-            prediction_covers_change: false,
-            gaps_now: false,
-            abort_changes: false,
+            prediction_covers_change: true,
+            gaps_now: true,
+            abort_changes: true,
         }
     }
 }
 
 impl Config {
+    /// The paper's model as docs/model.md first fixed it: the defaults without the
+    /// conflict-resolution keys (`prediction_covers_change`, `gaps_now`, `abort_changes` off),
+    /// so eq. 10 is the paper's, with T(q) = 3 - 2.5q over the joint placement.
+    pub fn paper() -> Config {
+        Config {
+            prediction_covers_change: false,
+            gaps_now: false,
+            abort_changes: false,
+            ..Config::default()
+        }
+    }
+
     /// Parse a config JSON object (`""` or `"{}"`: the defaults) and check it.
     pub fn from_json(json: &str) -> Result<Config, String> {
         let config: Config = laneplay_abi::CreateContext::new(json).config()?;
@@ -228,7 +240,7 @@ mod tests {
         assert_eq!(c.assumed_q, 0.5);
         assert!(c.occupied_infeasible);
         assert_eq!(c.lane_change_duration, None);
-        assert!(!c.prediction_covers_change && !c.gaps_now && !c.abort_changes);
+        assert!(c.prediction_covers_change && c.gaps_now && c.abort_changes);
     }
 
     #[test]
@@ -252,7 +264,8 @@ mod tests {
 
     #[test]
     fn alpha_t_and_c_lc_by_disposition() {
-        let c = Config::default();
+        // The paper's T(q), without the floor at the change's duration.
+        let c = Config::paper();
         // α increasing: 0.5 + q; decreasing: 1.5 - q. Both give 1 for the normal driver.
         assert_eq!(AlphaShape::Increasing.alpha(0.0), 0.5);
         assert_eq!(AlphaShape::Increasing.alpha(1.0), 1.5);
@@ -271,10 +284,7 @@ mod tests {
         assert_eq!(c.lane_change_cost(0.5), 20.0);
         assert_eq!(c.lane_change_cost(1.0), 0.0);
         // Covering the change: T = max(3 - 2.5q, T_lc(q)), T_lc = 6 - 3q or the config's.
-        let covers = Config {
-            prediction_covers_change: true,
-            ..c
-        };
+        let covers = Config::default();
         assert_eq!(covers.prediction_time(0.0), 6.0);
         assert_eq!(covers.prediction_time(1.0), 3.0);
         let short = Config {

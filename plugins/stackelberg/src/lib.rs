@@ -31,7 +31,7 @@
 
 pub mod config;
 pub mod game;
-pub mod hold;
+pub mod memory;
 pub mod scene;
 pub mod trace;
 pub mod utility;
@@ -67,8 +67,15 @@ pub struct Choice {
     pub abort: Option<Infeasible>,
 }
 
-/// Decide for one observation: the game, or the lane change already under way.
+/// Decide for one observation: the game, or the lane change already under way (judged, when it
+/// is, as if it had just begun: [`choose_at`] knows how long it has been under way).
 pub fn choose(config: &Config, obs: &LpObservation) -> Result<Choice, String> {
+    choose_at(config, obs, 0.0)
+}
+
+/// [`choose`] for a driver whose lane change under way began `change_age_s` ago: going on is
+/// judged over what is left of the prediction horizon.
+pub fn choose_at(config: &Config, obs: &LpObservation, change_age_s: f64) -> Result<Choice, String> {
     // A lane change is not re-decided (docs/model.md): a new game halfway would let a driver
     // swerve back and forth across the boundary. It may only be given up, in its first part
     // (while the centre is still in the origin lane), when going on has become infeasible.
@@ -94,7 +101,7 @@ pub fn choose(config: &Config, obs: &LpObservation) -> Result<Choice, String> {
         } else {
             Action::R
         };
-        let abort = scene.change_is_infeasible(going);
+        let abort = scene.change_is_infeasible(going, change_age_s);
         return Ok(Choice {
             target_lane: if abort.is_some() { obs.lane } else { carry_on },
             game: Some(Played {
@@ -127,8 +134,8 @@ pub struct Stackelberg {
     config: Config,
     /// For a host that leaves `lp_observation.lane_count` at 0.
     lane_count: u32,
-    /// Drivers holding off after giving up a change.
-    holds: hold::HoldOffs,
+    /// When each driver's change began; who holds off after giving one up.
+    memory: memory::Memory,
 }
 
 impl DriverModel for Stackelberg {
@@ -138,7 +145,7 @@ impl DriverModel for Stackelberg {
         Ok(Stackelberg {
             config,
             lane_count: ctx.lane_count,
-            holds: hold::HoldOffs::default(),
+            memory: memory::Memory::default(),
         })
     }
 
@@ -166,11 +173,16 @@ impl DriverModel for Stackelberg {
                     name(o.vehicle_id)
                 ));
             }
-            let mut choice =
-                choose(&self.config, &o).map_err(|e| format!("vehicle {}: {e}", name(o.vehicle_id)))?;
+            let settled = o.flags & LP_OBS_LANE_CHANGE_ACTIVE == 0;
+            if settled {
+                self.memory.settled(o.vehicle_id);
+            }
+            let age = self.memory.change_age(o.vehicle_id, o.t_s);
+            let mut choice = choose_at(&self.config, &o, age)
+                .map_err(|e| format!("vehicle {}: {e}", name(o.vehicle_id)))?;
             if choice.abort.is_some() {
                 let change_s = self.config.lane_change_time(o.disposition_q);
-                self.holds.gave_up(
+                self.memory.gave_up(
                     o.vehicle_id,
                     o.target_lane,
                     o.t_s,
@@ -179,13 +191,15 @@ impl DriverModel for Stackelberg {
                     change_s,
                 );
             }
-            let settled = o.flags & LP_OBS_LANE_CHANGE_ACTIVE == 0;
             let hold = self
-                .holds
+                .memory
                 .at(o.vehicle_id, o.t_s)
                 .filter(|h| settled && choice.target_lane == h.lane);
             if hold.is_some() {
                 choice.target_lane = o.lane;
+            }
+            if settled && choice.target_lane != o.lane {
+                self.memory.change_started(o.vehicle_id, o.t_s);
             }
             d.target_lane = choice.target_lane;
             d.long_mode = LP_LONG_SPEED;
@@ -305,7 +319,7 @@ mod tests {
         assert_eq!(dec[1].long_value, 27.0);
     }
 
-    /// With `abort_changes`, a change whose target lane has a car beside P1 is given up (the
+    /// With `abort_changes` (the default), a change whose target lane has a car beside P1 is given up (the
     /// decision carries LP_DECISION_ABORT_LANE_CHANGE and the origin lane), and once back the
     /// driver holds off that lane; without the key the change goes on.
     #[test]
@@ -316,10 +330,10 @@ mod tests {
         busy.neighbors[LP_SLOT_RIGHT_FOLLOWER].gap_m = -1.0;
         busy.neighbors[LP_SLOT_RIGHT_FOLLOWER].rel_x_m = -3.0;
         let mut dec = [LpDecision::default()];
-        let mut keep_on = Stackelberg::create(&CreateContext::new("{}")).unwrap();
+        let mut keep_on = Stackelberg::create(&CreateContext::new(r#"{"abort_changes": false}"#)).unwrap();
         keep_on.decide(&Tick::new(10, 1.0), &[busy], &mut dec).unwrap();
         assert_eq!((dec[0].target_lane, dec[0].flags), (3, 0));
-        let mut model = Stackelberg::create(&CreateContext::new(r#"{"abort_changes": true}"#)).unwrap();
+        let mut model = Stackelberg::create(&CreateContext::new("{}")).unwrap();
         model.decide(&Tick::new(10, 1.0), &[busy], &mut dec).unwrap();
         assert_eq!(
             (dec[0].target_lane, dec[0].flags),

@@ -359,14 +359,16 @@ impl Scene {
         out
     }
 
-    /// Has P1's lane change with action `a` become infeasible (docs/model.md, "The Stackelberg
-    /// game": giving up)? Judged against the cars in the target lane now, or perceived merging
-    /// into it: one beside P1 (bumper gap < 0), or one that at the present closing speed would
-    /// close the gap to nothing within T(q) (eq. 10's margin short by more than D_suf). Of two
+    /// Has P1's lane change with action `a`, under way for `age_s`, become infeasible
+    /// (docs/model.md, "The Stackelberg game": giving up)? Judged against the cars in the target
+    /// lane now, or perceived merging into it: one beside P1 (bumper gap < 0), or one that at
+    /// the present closing speed would close the gap to nothing within what is left of the
+    /// prediction horizon, T(q) - age (the horizon the change was accepted over, so a change
+    /// accepted with a gap that holds is not given up while the closing speed holds). Of two
     /// cars changing into the same lane side by side, each gives way: neither can know whether
     /// the other will, and "the one behind yields" ended in contact when the one behind was
     /// too inattentive to notice in time (docs/model.md).
-    pub fn change_is_infeasible(&self, a: Action) -> Option<Infeasible> {
+    pub fn change_is_infeasible(&self, a: Action, age_s: f64) -> Option<Infeasible> {
         let lane = self.bodies[0].lane + a.lane_delta();
         if lane < 1 || lane > self.lane_count {
             return Some(Infeasible::OffRoad);
@@ -379,8 +381,9 @@ impl Scene {
             }
             self.consider(0, j, &mut nearest);
         }
+        let horizon = (model.prediction_time - age_s).max(0.0);
         let closing = |j: usize, closing_speed: f64| {
-            let predicted = self.gap[0][j] - closing_speed * model.prediction_time;
+            let predicted = self.gap[0][j] - closing_speed * horizon;
             (predicted < 0.0).then_some(Infeasible::Closing {
                 body: j,
                 predicted_gap: predicted,
@@ -458,13 +461,13 @@ mod tests {
     #[test]
     fn players_are_the_adjacent_followers_nearer_first() {
         let mut o = observation(0.5);
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!((scene.players, scene.count), (1, 1));
         put(&mut o, LP_SLOT_LEFT_FOLLOWER, 11, -40.0, 25.0);
         put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 12, -20.0, 25.0);
         put(&mut o, LP_SLOT_OWN_FOLLOWER, 13, -10.0, 25.0);
         put(&mut o, LP_SLOT_OWN_LEADER, 14, 30.0, 25.0);
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!((scene.players, scene.count), (3, 5));
         let ids: Vec<u64> = scene.bodies[..5].iter().map(|b| b.vehicle_id).collect();
         assert_eq!(
@@ -473,14 +476,14 @@ mod tests {
             "P1, the nearer right follower, the left one, others"
         );
         // P2 and P3 are modelled with assumed_q = 0.5, P1 with its own q.
-        let scene = Scene::new(&Config::default(), &observation(0.0)).unwrap();
+        let scene = Scene::new(&Config::paper(), &observation(0.0)).unwrap();
         assert_eq!(scene.models[0].q, 0.0);
         let o0 = {
             let mut o0 = o;
             o0.disposition_q = 0.0;
             o0
         };
-        let scene = Scene::new(&Config::default(), &o0).unwrap();
+        let scene = Scene::new(&Config::paper(), &o0).unwrap();
         assert_eq!(scene.models.map(|m| m.q), [0.0, 0.5, 0.5]);
     }
 
@@ -492,7 +495,7 @@ mod tests {
         put(&mut o, LP_SLOT_OWN_LEADER, 2, 33.0, 25.0);
         put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -23.0, 30.0);
         put(&mut o, LP_SLOT_RIGHT_LEADER, 4, 63.0, 25.0);
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!(scene.players, 2);
 
         // (S, S): P1 behind its leader, U1 = 30. P2 behind the right leader: its gap is
@@ -546,7 +549,7 @@ mod tests {
         let mut o = observation(0.5);
         put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -0.1, 27.7);
         o.neighbors[LP_SLOT_RIGHT_FOLLOWER].gap_m = -2.9;
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!(scene.players, 2);
         for p2 in [L, S] {
             let [u1, u2, _] = scene.utilities([R, p2, S]);
@@ -558,7 +561,7 @@ mod tests {
         assert!(scene.utilities([S, S, S])[0].total().is_finite());
         let literal = Config {
             occupied_infeasible: false,
-            ..Config::default()
+            ..Config::paper()
         };
         let scene = Scene::new(&literal, &o).unwrap();
         // The literal form scores the swap as if the lanes were free: d_v - c_lc = 80.
@@ -573,26 +576,22 @@ mod tests {
         o.lane_count = 4;
         put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -23.0, 30.0);
         put(&mut o, LP_SLOT_RIGHT_LEADER, 4, 13.0, 25.0);
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!(scene.utilities([S, R, S])[1].total(), 100.0 - 20.0);
     }
 
     #[test]
     fn bad_observations_are_errors() {
         let mut o = observation(1.5);
-        assert!(
-            Scene::new(&Config::default(), &o)
-                .unwrap_err()
-                .contains("q = 1.5")
-        );
+        assert!(Scene::new(&Config::paper(), &o).unwrap_err().contains("q = 1.5"));
         o.disposition_q = 0.5;
         o.visibility_m = 0.0;
-        let e = Scene::new(&Config::default(), &o).unwrap_err();
+        let e = Scene::new(&Config::paper(), &o).unwrap_err();
         assert!(e.contains("visibility_m") && e.contains("`d_v`"), "{e}");
         // ... unless the config gives d_v.
         let config = Config {
             d_v: Some(80.0),
-            ..Config::default()
+            ..Config::paper()
         };
         assert_eq!(Scene::new(&config, &o).unwrap().models[0].d_v, 80.0);
         o.lane = 4;
@@ -607,7 +606,7 @@ mod tests {
         let mut o = observation(0.5);
         o.lane = 1;
         assert_eq!(
-            Scene::new(&Config::default(), &o).unwrap().utilities([R, S, S])[0].headway,
+            Scene::new(&Config::paper(), &o).unwrap().utilities([R, S, S])[0].headway,
             100.0
         );
         o.merging[laneplay_abi::LP_MERGING_RIGHT] = LpNeighbor {
@@ -621,22 +620,22 @@ mod tests {
             width_m: 4.0,
             ..Default::default()
         };
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!(scene.bodies[1].slot_name(), "merging from the right");
         assert_eq!(scene.bodies[1].heading_to, Some(2));
         assert_eq!(scene.utilities([R, S, S])[0].headway, 17.0);
         // Beside P1 (gap < 0) it makes the change infeasible, like a car already there.
         o.merging[laneplay_abi::LP_MERGING_RIGHT].gap_m = -1.0;
         o.merging[laneplay_abi::LP_MERGING_RIGHT].rel_x_m = 2.0;
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!(scene.utilities([R, S, S])[0].lane_change, f64::NEG_INFINITY);
-        assert_eq!(scene.change_is_infeasible(R), Some(Infeasible::Beside(1)));
-        assert_eq!(scene.change_is_infeasible(S), None, "its own lane is free");
+        assert_eq!(scene.change_is_infeasible(R, 0.0), Some(Infeasible::Beside(1)));
+        assert_eq!(scene.change_is_infeasible(S, 0.0), None, "its own lane is free");
         // A right leader perceived changing left, into lane 1: P1's leader at home too.
         let mut o = observation(0.5);
         put(&mut o, LP_SLOT_RIGHT_LEADER, 5, 13.0, 25.0);
         o.neighbors[LP_SLOT_RIGHT_LEADER].flags |= laneplay_abi::LP_NEIGHBOR_CHANGING_LEFT;
-        let scene = Scene::new(&Config::default(), &o).unwrap();
+        let scene = Scene::new(&Config::paper(), &o).unwrap();
         assert_eq!(scene.utilities([S, S, S])[0].headway, 10.0);
     }
 
@@ -647,12 +646,12 @@ mod tests {
         let mut o = observation(0.5);
         put(&mut o, LP_SLOT_OWN_LEADER, 2, 33.0, 25.0);
         put(&mut o, LP_SLOT_RIGHT_FOLLOWER, 3, -13.0, 30.0);
-        let game = Scene::new(&Config::default(), &o).unwrap();
+        let game = Scene::new(&Config::paper(), &o).unwrap();
         // P2 moving L into P1's old lane leaves lane 3 empty behind P1: no charge.
         assert_eq!(game.utilities([R, L, S])[0].lane_change, 0.0);
         let now = Config {
             gaps_now: true,
-            ..Config::default()
+            ..Config::paper()
         };
         let scene = Scene::new(&now, &o).unwrap();
         // Gap 10, closing 5 m/s over T(0.5) = 1.75 s, D_suf 7.5: 10 - 8.75 - 7.5.
@@ -668,14 +667,16 @@ mod tests {
         assert_eq!(scene.models[0].prediction_time, 4.5);
         assert_eq!(scene.utilities([R, L, S])[0].lane_change, 10.0 - 22.5 - 7.5);
         assert_eq!(
-            scene.change_is_infeasible(R),
+            scene.change_is_infeasible(R, 0.0),
             Some(Infeasible::Closing {
                 body: 1,
                 predicted_gap: 10.0 - 22.5
             })
         );
+        // Three seconds into the change only 1.5 s of the horizon is left: 10 - 5 × 1.5 > 0.
+        assert_eq!(scene.change_is_infeasible(R, 3.0), None);
         assert_eq!(
-            Scene::new(&now, &o).unwrap().change_is_infeasible(R),
+            Scene::new(&now, &o).unwrap().change_is_infeasible(R, 0.0),
             None,
             "10 - 8.75 > 0"
         );

@@ -218,7 +218,7 @@ pub fn replayed(
             who(j)
         ),
         Some(Infeasible::Closing { body, predicted_gap }) => format!(
-            "give up the lane change: {} would close the gap within T = {:.2} s (to {predicted_gap:.2} m); back to lane {lane}",
+            "give up the lane change: {} would close the gap before the prediction horizon T = {:.2} s is out (to {predicted_gap:.2} m); back to lane {lane}",
             who(body),
             scene.models[0].prediction_time
         ),

@@ -158,7 +158,7 @@ mod tests {
 
     /// A 3 m × 4 m rectangle has a 5 m diagonal, so D_suf = 1.5 × 5 = 7.5 m.
     fn model(q: f64) -> PlayerModel {
-        PlayerModel::new(&Config::default(), q, 100.0, 3.0, 4.0)
+        PlayerModel::new(&Config::paper(), q, 100.0, 3.0, 4.0)
     }
 
     fn c(gap: f64, speed: f64) -> Option<Competitor> {
@@ -207,7 +207,7 @@ mod tests {
         // The tailgater's α(1) = 0.5: cap 50 m.
         let config = Config {
             alpha: AlphaShape::Decreasing,
-            ..Config::default()
+            ..Config::paper()
         };
         let tailgater = PlayerModel::new(&config, 1.0, 100.0, 3.0, 4.0);
         assert_eq!(headway_utility(&tailgater, Some(80.0)), 50.0);
@@ -238,7 +238,7 @@ mod tests {
     fn literal_ul_keeps_the_bonus() {
         let config = Config {
             literal_ul: true,
-            ..Config::default()
+            ..Config::paper()
         };
         let m = PlayerModel::new(&config, 0.5, 100.0, 3.0, 4.0);
         assert_eq!(lane_change_utility(&m, 25.0, c(20.0, 30.0), None), 3.75);
@@ -265,7 +265,7 @@ mod tests {
         let literal = PlayerModel::new(
             &Config {
                 occupied_infeasible: false,
-                ..Config::default()
+                ..Config::paper()
             },
             0.5,
             100.0,
@@ -300,7 +300,7 @@ mod tests {
         // c0 = 0 is the paper's form.
         let paper = Config {
             c0: 0.0,
-            ..Config::default()
+            ..Config::paper()
         };
         let m = PlayerModel::new(&paper, 0.0, 100.0, 3.0, 4.0);
         assert_eq!(utility(&m, 25.0, true, None, None).total(), 50.0);

@@ -1,7 +1,9 @@
 //! The paper's unit test (section IV.A, Table 1, Figures 7-10) at the decision level: the
 //! observations the drivers have at the first tick, built by hand, and the decisions docs/model.md
 //! expects from them. The engine runs the whole scenario (scenarios/paper/); this checks the
-//! model alone, with every number worked out.
+//! model alone, with every number worked out: the paper's model (`Config::paper()`, T(q) =
+//! 3 - 2.5q over the joint placement), and at the end the same first decisions under the
+//! defaults' gap acceptance (T ≥ T_lc, the cars where they are).
 //!
 //! Layout (docs/experiments.md, the unit tests): V1 in lane 2 at 100 km/h; V2 in lane 3,
 //! 50 m behind, at 130 km/h; props at 100 km/h in lanes 1 and 2 at +60 m and in lane 3 at
@@ -62,7 +64,11 @@ fn v1_at_start(q: f64) -> LpObservation {
 }
 
 fn decide(o: &LpObservation, what: &str) -> Choice {
-    let choice = choose(&Config::default(), o).unwrap();
+    decide_with(&Config::paper(), o, what)
+}
+
+fn decide_with(config: &Config, o: &LpObservation, what: &str) -> Choice {
+    let choice = choose(config, o).unwrap();
     let game = choice.game.unwrap();
     println!(
         "{what}: {} player(s), target lane {}",
@@ -164,4 +170,20 @@ fn v2_then_moves_to_lane_2_unless_cautious() {
     assert_eq!(decide(&behind_v1(0.5), "V2 normal behind V1").target_lane, 2);
     assert_eq!(decide(&behind_v1(1.0), "V2 aggressive behind V1").target_lane, 2);
     assert_eq!(decide(&behind_v1(0.0), "V2 cautious behind V1").target_lane, 3);
+}
+
+/// The defaults judge eq. 10 over the whole change against the cars where they are. At the
+/// first tick that changes no decision: the normal V1's margin to V2 over T_lc(0.5) = 4.5 s is
+/// 45.49 - 8.33 × 4.5 - 7.18 = 0.83 > 0 (U_l still 0, U1(R) still 65.49); the aggressive one's
+/// over 3 s is 13.3; the cautious V1 is charged 45.49 - 8.33 × 6 - 7.18 = -11.69 on R and stays
+/// all the more (U1(R) = 50 - 11.69 - 40 = -1.69).
+#[test]
+fn the_defaults_gap_acceptance_keeps_the_first_decisions() {
+    let defaults = Config::default();
+    for (q, target, r) in [(0.5, 3, 65.49), (1.0, 3, 85.49), (0.0, 2, -1.69)] {
+        let choice = decide_with(&defaults, &v1_at_start(q), &format!("V1 q = {q}, defaults"));
+        assert_eq!(choice.target_lane, target, "q = {q}");
+        let u = choice.game.unwrap().solution.responses[Action::R.index()].u1_worst;
+        assert!(close(u, r), "q = {q}: U1(R) = {u}");
+    }
 }

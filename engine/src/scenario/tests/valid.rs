@@ -18,8 +18,12 @@ fn track_pairs_name_known_vehicles() {
 fn perception_table_defaults_and_overrides() {
     let s = Scenario::from_str("duration = 1.0\n", None).unwrap();
     assert_eq!(s.perception, PerceptionSpec::default());
+    assert!(
+        s.perception.lane_change_cues && s.control.emergency_braking,
+        "on by default"
+    );
     let s = Scenario::from_str(
-        "[perception]\nvisibility = 80.0\nnoise = false\nboundary_recognition = false\n",
+        "[perception]\nvisibility = 80.0\nnoise = false\nboundary_recognition = false\nlane_change_cues = false\n",
         None,
     )
     .unwrap();

@@ -1,9 +1,12 @@
-//! Holding off after giving up a lane change (`abort_changes`; docs/model.md, "The Stackelberg
-//! game"). Two drivers who merge into the same lane side by side both give way, and with the
-//! same disposition they would both try again on the same tick, give way again, and so on for
-//! ever. People differ in how long they wait; so does this model: after a return a driver does
-//! not start a change to the lane it gave up for a hold-off drawn in [0, T_lc(q)], from a hash
-//! of its id and the tick it gave up on, so the draw is the same in every run of the scenario.
+//! What the plugin remembers of each driver between ticks (`abort_changes`; docs/model.md, "The
+//! Stackelberg game"): when its lane change began, so that going on is judged over what is left
+//! of the prediction horizon, and the lane it holds off after giving a change up.
+//!
+//! Holding off: two drivers who merge into the same lane side by side both give way, and with
+//! the same disposition they would both try again on the same tick, give way again, and so on
+//! for ever. People differ in how long they wait; so does this model: after a return a driver
+//! does not start a change to the lane it gave up for a hold-off drawn in [0, T_lc(q)], from a
+//! hash of its id and the tick it gave up on, so the draw is the same in every run.
 
 use std::collections::BTreeMap;
 
@@ -14,10 +17,12 @@ pub struct Hold {
     pub until_s: f64,
 }
 
-/// Every vehicle of one plugin instance that is holding off, by host vehicle id.
+/// The memory of one plugin instance, by host vehicle id.
 #[derive(Debug, Default)]
-pub struct HoldOffs {
+pub struct Memory {
     holds: BTreeMap<u64, Hold>,
+    /// When each driver's lane change under way began, s.
+    started: BTreeMap<u64, f64>,
 }
 
 /// A uniform draw in [0, 1) from (vehicle, step): splitmix64, the finaliser of SplitMix64
@@ -33,7 +38,26 @@ fn unit_draw(vehicle_id: u64, step: u64) -> f64 {
     (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
-impl HoldOffs {
+impl Memory {
+    /// Vehicle `vehicle_id` decided at `t_s` to change lanes (the engine starts the change on
+    /// that tick).
+    pub fn change_started(&mut self, vehicle_id: u64, t_s: f64) {
+        self.started.insert(vehicle_id, t_s);
+    }
+
+    /// How long the change of `vehicle_id` has been under way at `t_s`; 0 when the plugin did not
+    /// see it start (so going on is judged over the whole horizon).
+    pub fn change_age(&self, vehicle_id: u64, t_s: f64) -> f64 {
+        self.started
+            .get(&vehicle_id)
+            .map_or(0.0, |&t0| (t_s - t0).max(0.0))
+    }
+
+    /// `vehicle_id` is settled in a lane at `t_s`.
+    pub fn settled(&mut self, vehicle_id: u64) {
+        self.started.remove(&vehicle_id);
+    }
+
     /// Vehicle `vehicle_id` gave up its change to `lane` at `t_s` (tick `step`); its return
     /// takes `return_s`, its own changes `change_s`.
     pub fn gave_up(&mut self, vehicle_id: u64, lane: u32, t_s: f64, step: u64, return_s: f64, change_s: f64) {
@@ -70,7 +94,7 @@ mod tests {
 
     #[test]
     fn a_hold_lasts_the_return_and_the_draw_then_expires() {
-        let mut h = HoldOffs::default();
+        let mut h = Memory::default();
         h.gave_up(4, 2, 1.0, 10, 2.25, 4.5);
         let until = 1.0 + 2.25 + unit_draw(4, 10) * 4.5;
         assert_eq!(
@@ -83,5 +107,15 @@ mod tests {
         assert_eq!(h.at(5, 3.0), None);
         assert_eq!(h.at(4, until), None);
         assert_eq!(h.at(4, 3.0), None, "forgotten once expired");
+    }
+
+    #[test]
+    fn a_change_is_timed_from_the_tick_it_was_decided() {
+        let mut m = Memory::default();
+        assert_eq!(m.change_age(1, 5.0), 0.0, "not seen starting");
+        m.change_started(1, 2.0);
+        assert_eq!(m.change_age(1, 3.5), 1.5);
+        m.settled(1);
+        assert_eq!(m.change_age(1, 9.0), 0.0);
     }
 }
