@@ -221,6 +221,11 @@ fn library_modules_use_only_the_layers_above_them() {
     let mut problems = Vec::new();
     let mut seen = BTreeSet::new();
     for file in rust_files(&src) {
+        // engine/src/bin holds binaries (laneplay-plugin-host), which use the library from
+        // outside, as `laneplay::`.
+        if file.starts_with(src.join("bin")) {
+            continue;
+        }
         let Some(module) = top_module(&src, &file) else {
             continue;
         };

@@ -136,11 +136,15 @@ fn bad_decisions_stop_the_run_naming_plugin_vehicle_step_value() {
             &["run", "s.toml", "-o", "x.mcap", "--plugin", &map],
             needles,
         );
-        assert!(!dir.join("x.mcap").exists(), "{fault}: a failed run left a log");
+        // A run that fails mid-way keeps its log up to the failure (tests/faults.rs checks
+        // what is in it); one that fails before its first step writes none.
+        let log = dir.join("x.mcap");
+        assert_eq!(log.exists(), *fault != "create", "{fault}: the log at -o");
         assert!(
             !dir.join("x.mcap.partial").exists(),
-            "{fault}: a failed run left a partial log"
+            "{fault}: a .partial was left"
         );
+        let _ = std::fs::remove_file(&log);
     }
 }
 

@@ -157,7 +157,10 @@ fn bad_inputs_get_one_message_and_exit_1() {
     expect_one_error(
         &dir,
         &["plot", "cut.mcap", "-o", "fig.png"],
-        &["cut.mcap is not a complete MCAP file", "mcap recover"],
+        &[
+            "cut.mcap is not a complete MCAP file",
+            "laneplay recover cut.mcap",
+        ],
     );
 
     write_other_log(&dir.join("other.mcap"));

@@ -73,6 +73,7 @@ pub fn compile_c_plugin(source: &Path, out: &Path, extra: &[&str]) {
         .arg(&include)
         .args(extra)
         .arg(source)
+        .arg("-lm")
         .arg("-o")
         .arg(out)
         .status()

@@ -20,5 +20,13 @@ pub fn tolerance(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `--decide-timeout SECONDS`: a finite number >= 0.
+pub fn seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        _ => Err(format!("expected a number of seconds >= 0 (e.g. 5), got `{s}`")),
+    }
+}
+
 /// What a subcommand ends with: an exit code, or the error to print (exit 1).
 pub type Outcome = Result<std::process::ExitCode, String>;

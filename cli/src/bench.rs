@@ -1,6 +1,6 @@
 //! `laneplay bench`: throughput of the whole step pipeline on a long 3-lane road of IDM (or
-//! `--plugin`) drivers, with logging off and with every step logged, and of `laneplay replay` of
-//! that log against the logged run. A benchmark, not a test: it prints figures (vehicle-steps
+//! `--plugin`) drivers, with logging off and with every step logged, with logging off and the
+//! plugin in a process of its own (`--isolate`), and of `laneplay replay` of the logged run. A benchmark, not a test: it prints figures (vehicle-steps
 //! per second, log MB per second, replay speed as a ratio to the run) for docs/performance.md, and asserts
 //! nothing.
 
@@ -12,7 +12,7 @@ use std::time::Instant;
 use clap::Args;
 use laneplay::log::write::{self, RecordOptions};
 use laneplay::scenario::{Scenario, generated};
-use laneplay::sim::{SimError, SimOptions, Simulation};
+use laneplay::sim::{RunFailed, SimError, SimOptions, Simulation};
 
 use crate::args::Outcome;
 
@@ -48,6 +48,8 @@ struct BenchRow {
     vehicles: usize,
     steps: u64,
     off_vsps: f64,
+    /// Logging off, the plugin isolated in its own process.
+    isolated_vsps: f64,
     on_vsps: f64,
     log_mb: f64,
     log_mb_per_s: f64,
@@ -65,15 +67,24 @@ fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
     let opts = SimOptions::default();
     let e = |e: SimError| e.to_string();
+    let failed = |e: RunFailed| e.to_string();
     let off = Simulation::new(&scenario, &opts)
         .map_err(e)?
         .run(None)
-        .map_err(e)?;
+        .map_err(failed)?;
+    let isolate = SimOptions {
+        isolate: true,
+        ..Default::default()
+    };
+    let isolated = Simulation::new(&scenario, &isolate)
+        .map_err(e)?
+        .run(None)
+        .map_err(failed)?;
     let path = dir.join(format!("bench-{n}.mcap"));
     let loading = Instant::now();
     let sim = Simulation::new(&scenario, &opts).map_err(e)?;
     let started = Instant::now();
-    let on = write::run(sim, RecordOptions::of(&scenario), Some(&path)).map_err(e)?;
+    let on = write::run(sim, RecordOptions::of(&scenario), Some(&path)).map_err(failed)?;
     let wall = started.elapsed().as_secs_f64();
     // What `laneplay run` costs, loading the plugins included, as replay's time includes them.
     let run_wall = loading.elapsed().as_secs_f64();
@@ -94,6 +105,7 @@ fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow
         vehicles: n,
         steps: on.steps,
         off_vsps: off.vehicle_steps_per_s,
+        isolated_vsps: isolated.vehicle_steps_per_s,
         on_vsps: vehicle_steps / wall,
         log_mb: bytes / 1e6,
         log_mb_per_s: bytes / 1e6 / wall,
@@ -104,15 +116,17 @@ fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow
 
 fn render(rows: &[BenchRow]) -> String {
     let mut s = String::from(
-        "vehicles  steps  logging off (veh-steps/s)  logging on (veh-steps/s)  on/off  log MB  log MB/s  replay (veh-steps/s)  run/replay time\n",
+        "vehicles  steps  logging off (veh-steps/s)  isolated, off (veh-steps/s)  isolated/in process  logging on (veh-steps/s)  on/off  log MB  log MB/s  replay (veh-steps/s)  run/replay time\n",
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "{:>8}  {:>5}  {:>25.3e}  {:>24.3e}  {:>6.2}  {:>6.1}  {:>8.1}  {:>20.3e}  {:>15.2}",
+            "{:>8}  {:>5}  {:>25.3e}  {:>28.3e}  {:>19.2}  {:>24.3e}  {:>6.2}  {:>6.1}  {:>8.1}  {:>20.3e}  {:>15.2}",
             r.vehicles,
             r.steps,
             r.off_vsps,
+            r.isolated_vsps,
+            r.isolated_vsps / r.off_vsps,
             r.on_vsps,
             r.on_vsps / r.off_vsps,
             r.log_mb,

@@ -3,8 +3,11 @@
 //! library; this crate adds what a terminal user needs (argument parsing, printing, figures,
 //! progress bars, parallel sweeps).
 //!
-//! Exit codes: 0 ok, 1 simulation or input error (and, for `diff` and `replay`, logs that
-//! differ), 2 usage error (clap's own).
+//! Exit codes (docs/command-line.md): 0 ok; 1 the run failed, or an input error (and, for `diff` and
+//! `replay`, logs that differ); 2 usage error (clap's own); 70 a plugin crashed or exited the
+//! process inside a call (in process only; its log is left as NAME.mcap.partial); 130 and 143
+//! a run interrupted by SIGINT or SIGTERM (its log was finished first). A plugin's own exit
+//! status is never laneplay's.
 
 mod args;
 mod bench;
@@ -12,10 +15,12 @@ mod diff;
 mod inspect;
 mod plot;
 mod plugins;
+mod recover;
 mod replay;
 mod report;
 mod run;
 mod sweep;
+mod validate;
 
 use std::process::ExitCode;
 
@@ -54,6 +59,13 @@ enum Command {
     /// Compare two logs message by message per topic: the first divergence (time, step, topic,
     /// vehicle, field, both values), differing messages per topic. Exit 0 when they agree, 1 when not.
     Diff(diff::DiffArgs),
+    /// Check a plugin library against the ABI's contract: descriptor, create, decide with 0
+    /// observations and with a wider stride, determinism, two threads, valid decisions, the FP
+    /// environment, overruns, time per decision. A pass/fail table; exit 0 when all pass.
+    ValidatePlugin(validate::ValidateArgs),
+    /// Turn a log whose process died before finishing it (NAME.mcap.partial) back into an
+    /// indexed log, up to its last complete chunk.
+    Recover(recover::RecoverArgs),
     /// Re-run a log from its scenario attachment, seed, duration and plugins, and diff the new
     /// run against it. Exit 0 when identical, 1 with the first divergence otherwise.
     Replay(replay::ReplayArgs),
@@ -71,6 +83,8 @@ fn main() -> ExitCode {
         Command::Report(a) => report::execute(a),
         Command::Diff(a) => diff::execute(a),
         Command::Replay(a) => replay::execute(a),
+        Command::Recover(a) => recover::execute(a),
+        Command::ValidatePlugin(a) => validate::execute(a),
     };
     match outcome {
         Ok(code) => code,

@@ -35,14 +35,26 @@ pub fn execute(args: PluginsArgs) -> Outcome {
     let mut failed = Vec::new();
     for p in paths {
         match plugin::load(&p) {
-            Ok(l) => println!(
-                "{:<10} {:<5} {:<36} {:<9} {}",
-                bundled_name(&p).unwrap_or("-"),
-                format!("{}.{}", l.abi_major, l.abi_minor),
-                l.id,
-                l.version,
-                p.display()
-            ),
+            Ok(l) => {
+                let m = &l.meta;
+                println!(
+                    "{:<10} {:<5} {:<36} {:<9} {}",
+                    bundled_name(&p).unwrap_or("-"),
+                    format!("{}.{}", m.abi_major, m.abi_minor),
+                    m.id,
+                    m.version,
+                    p.display()
+                );
+                if !m.description.is_empty() {
+                    println!("           {}", m.description);
+                }
+                if let Some(t) = &m.trace {
+                    println!(
+                        "           traces on {} ({}, {} messages)",
+                        t.topic, t.schema_name, t.message_encoding
+                    );
+                }
+            }
             Err(e) => failed.push(e.to_string()),
         }
     }

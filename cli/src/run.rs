@@ -3,15 +3,19 @@
 //! egos drive among the vehicles of a recorded log.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
 
 use clap::Args;
 use laneplay::log::{tracks, write};
 use laneplay::scenario::Scenario;
-use laneplay::sim::{SimOptions, Simulation, Summary};
+use laneplay::sim::{RunFailed, SimError, SimOptions, Simulation, Summary};
+use signal_hook::consts::{SIGINT, SIGTERM};
+use signal_hook::flag;
 
-use crate::args::{Outcome, plugin_override};
+use crate::args::{self, plugin_override};
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -48,58 +52,159 @@ pub struct RunArgs {
         requires = "replay_agents"
     )]
     ego: Vec<String>,
+    /// Run every plugin in a process of its own (as `isolation = "process"` in its
+    /// [plugins.NAME] table): a crash, abort, exit or hang becomes an error and the log is kept.
+    #[arg(long)]
+    isolate: bool,
+    /// Longest a plugin call may take, seconds, for every plugin (0: wait forever). Default:
+    /// each plugin's `decide_timeout`, else 30.
+    #[arg(long, value_name = "SECONDS", value_parser = args::seconds)]
+    decide_timeout: Option<f64>,
 }
 
-pub fn execute(args: RunArgs) -> Outcome {
+pub fn execute(args: RunArgs) -> args::Outcome {
+    let log = (!args.no_log).then(|| args.out.clone());
+    // An earlier run's outputs at these paths must not be taken for this run's: they are
+    // replaced by this run's, whatever its outcome, or removed if it cannot write them.
+    for stale in log.iter().chain(args.summary_json.iter()) {
+        match std::fs::remove_file(stale) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(format!("cannot replace {}: {e}", stale.display()));
+            }
+            _ => {}
+        }
+    }
+    let summary_json = args.summary_json.clone();
+    let (result, code) = match simulate(args, log.as_deref()) {
+        Ok(summary) => (Ok(summary), ExitCode::SUCCESS),
+        Err(Stopped::Before(message)) => (Err((message, None)), ExitCode::FAILURE),
+        Err(Stopped::During(failed)) => {
+            let code = match &*failed.error {
+                SimError::Interrupted { signal, .. } => interrupted_code(signal),
+                _ => ExitCode::FAILURE,
+            };
+            (Err((failed.error.to_string(), Some(*failed.summary))), code)
+        }
+    };
+    let summary = match &result {
+        Ok(s) | Err((_, Some(s))) => Some(s),
+        Err((_, None)) => None,
+    };
+    if let Some(s) = summary {
+        print_summary(s);
+        for w in &s.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    if let Some(path) = &summary_json {
+        let text = match (summary, &result) {
+            (Some(s), _) => serde_json::to_string_pretty(s),
+            (None, Err((message, _))) => {
+                serde_json::to_string_pretty(&serde_json::json!({ "outcome": "failed", "reason": message }))
+            }
+            (None, Ok(_)) => unreachable!("a run that completed has a summary"),
+        }
+        .map_err(|e| e.to_string())?;
+        std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    match result {
+        Ok(_) => Ok(code),
+        Err((message, summary)) => {
+            eprintln!("error: {message}");
+            if let Some(log) = summary.as_ref().and_then(|s| s.log.as_ref()) {
+                eprintln!(
+                    "  the log of the run until then is {} (its laneplay.outcome metadata says how it ended)",
+                    log.display()
+                );
+            }
+            Ok(code)
+        }
+    }
+}
+
+/// Why `simulate` stopped: before a simulation existed (bad input), or during the run.
+enum Stopped {
+    Before(String),
+    During(RunFailed),
+}
+
+fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
+    let before = |e: String| Stopped::Before(e);
     let mut notice = |n: String| eprintln!("notice: {n}");
     let agents = match &args.replay_agents {
-        Some(path) => Some(tracks::read(path, &mut notice).map_err(|e| e.to_string())?),
+        Some(path) => Some(tracks::read(path, &mut notice).map_err(|e| before(e.to_string()))?),
         None => None,
     };
     let scenario = match (&args.scenario, &agents) {
-        (Some(path), _) => Scenario::from_file(path).map_err(|e| e.to_string())?,
+        (Some(path), _) => Scenario::from_file(path).map_err(|e| before(e.to_string()))?,
         (None, Some(log)) => {
             let Some((name, text)) = &log.scenario else {
-                return Err(format!(
+                return Err(before(format!(
                     "{} has no scenario attachment\n  help: name the scenario to run: laneplay run SCENARIO --replay-agents ...",
                     log.path.display()
-                ));
+                )));
             };
             Scenario::from_str(text, None).map_err(|e| {
-                e.with_file(format!("{} (attachment {name})", log.path.display()))
-                    .to_string()
+                before(
+                    e.with_file(format!("{} (attachment {name})", log.path.display()))
+                        .to_string(),
+                )
             })?
         }
         (None, None) => Scenario::from_str(laneplay::DEMO_SCENARIO, None)
-            .map_err(|e| e.with_file("<bundled demo.toml>").to_string())?,
+            .map_err(|e| before(e.with_file("<bundled demo.toml>").to_string()))?,
     };
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)
     {
-        return Err(format!("--duration {d}: must be a positive number of seconds"));
+        return Err(before(format!(
+            "--duration {d}: must be a positive number of seconds"
+        )));
     }
     let options = SimOptions {
         seed: args.seed,
         duration_s: args.duration,
         plugin_overrides: args.plugins.into_iter().collect::<BTreeMap<_, _>>(),
+        stop: Some(stop_on_signals().map_err(before)?),
+        isolate: args.isolate,
+        decide_timeout_s: args.decide_timeout,
     };
     let sim = match agents {
         None => Simulation::new(&scenario, &options),
         Some(log) => Simulation::with_replay_agents(&scenario, &options, log, &args.ego, notice),
     }
-    .map_err(|e| e.to_string())?;
-    let log = (!args.no_log).then_some(args.out.as_path());
-    let summary = write::run(sim, write::RecordOptions::of(&scenario), log).map_err(|e| e.to_string())?;
-    print_summary(&summary);
-    if let Some(path) = args.summary_json {
-        let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
-        std::fs::write(&path, json + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    .map_err(|e| before(e.to_string()))?;
+    write::run(sim, write::RecordOptions::of(&scenario), log).map_err(Stopped::During)
+}
+
+/// SIGINT and SIGTERM stop the run after the step under way (its log is finished and says it
+/// was interrupted); a second one ends the process at once, as the signal would.
+fn stop_on_signals() -> Result<Arc<AtomicUsize>, String> {
+    let which = Arc::new(AtomicUsize::new(0));
+    let seen = Arc::new(AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        let registered = flag::register_conditional_default(signal, Arc::clone(&seen))
+            .and_then(|_| flag::register(signal, Arc::clone(&seen)))
+            .and_then(|_| flag::register_usize(signal, Arc::clone(&which), signal as usize));
+        registered.map_err(|e| format!("cannot handle signal {signal}: {e}"))?;
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(which)
+}
+
+/// 128 + the signal's number, as a shell reports a process the signal ended (130 for SIGINT,
+/// 143 for SIGTERM); the log was finished first.
+fn interrupted_code(signal: &str) -> ExitCode {
+    match signal {
+        "SIGINT" => ExitCode::from(128 + SIGINT as u8),
+        _ => ExitCode::from(128 + SIGTERM as u8),
+    }
 }
 
 fn print_summary(s: &Summary) {
     println!("scenario      {} (seed {})", s.scenario, s.seed);
+    if let Some(reason) = &s.reason {
+        println!("outcome       {} ({reason})", s.outcome.as_str());
+    }
     println!("vehicles      {}", s.vehicles);
     println!("steps         {} ({:.2} s simulated)", s.steps, s.simulated_s);
     println!("lane changes  {}", s.lane_changes.len());

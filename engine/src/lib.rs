@@ -6,7 +6,8 @@
 //! C ABI (`plugin`, and the `laneplay-abi` crate). `sim` is the step pipeline that ties them
 //! together, built from a `scenario`; it shows each step to an observer and knows nothing of
 //! logs. `log` is the MCAP log as a layer above it (format, writer, the one reader, diff,
-//! tracks for log-replay agents), and `replay` re-runs a log and compares. ARCHITECTURE.md has
+//! tracks for log-replay agents), `replay` re-runs a log and compares, and `validate` is the
+//! conformance check for plugin authors. ARCHITECTURE.md has
 //! the layers and the rule that a module uses only the layers below it.
 //!
 //! The `laneplay` command line (the `laneplay-cli` crate) is one user of this library; a run
@@ -32,6 +33,7 @@ pub mod plugin;
 pub mod replay;
 pub mod scenario;
 pub mod sim;
+pub mod validate;
 pub mod world;
 
 /// The bundled default scenario: the paper's unit-test layout with mixed drivers.

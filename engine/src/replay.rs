@@ -148,11 +148,13 @@ impl MessageSink for Comparison {
         Ok(())
     }
 
+    fn metadata(&mut self, _: &str, _: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        Ok(())
+    }
+
     fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
         Ok(None)
     }
-
-    fn abandon(&mut self) {}
 }
 
 /// `laneplay replay`: re-run `log_path` from its scenario attachment, seed, duration and
@@ -204,21 +206,25 @@ pub fn replay(
                 "plugin {id} (`{reference}` in the scenario) cannot be found: {e}\n  help: map it with --plugin {reference}=PATH"
             ))
         })?;
-        // Loading hashes the file once; the run below takes the loaded plugin from the registry.
-        let loaded = crate::plugin::load(&path).map_err(|e| {
+        // Only the file's hash: the run below loads it (in process or in its own, as the
+        // scenario says).
+        let found = crate::plugin::file_sha256(&path).map_err(|e| {
+            let cause = match e {
+                crate::plugin::PluginError::FileNotFound { .. } => "there is no such file".to_string(),
+                other => other.to_string(),
+            };
             ReplayError(format!(
-                "plugin {id} (`{reference}` in the scenario): looked for {} (relative paths are taken from the current folder) and cannot load it: {e}\n  help: map it with --plugin {reference}=PATH (the log recorded the file {})",
+                "plugin {id} (`{reference}` in the scenario): looked for {} (replay takes relative plugin paths from the current folder): {cause}\n  help: run replay where the run was made, or map the plugin with --plugin {reference}=PATH (the log recorded the file {})",
                 shown(&path),
                 get(key::FILE)
             ))
         })?;
-        let found = &loaded.sha256;
         if found != sha {
             let short = |s: &str| s.chars().take(12).collect::<String>();
             notice(format!(
                 "plugin {id}: the file differs from the recorded one (sha256 {}… vs {}…, {}): this replay tests the new build",
                 short(sha),
-                short(found),
+                short(&found),
                 shown(&path)
             ));
         }
@@ -228,6 +234,7 @@ pub fn replay(
         seed: Some(seed),
         duration_s: Some(duration_s),
         plugin_overrides: options.plugin_overrides.clone(),
+        ..Default::default()
     };
     let sim = match head.metadata.get(metadata::REPLAY_AGENTS) {
         None => Simulation::new(&scenario, &sim_options),

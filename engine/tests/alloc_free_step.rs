@@ -1,7 +1,9 @@
 //! The step allocates nothing per vehicle (issue: performance). A counting global allocator
 //! sees every allocation the engine makes in this test binary (plugins are separate shared
 //! libraries and are not counted); after a warm-up, stepping 300 IDM vehicles through ten
-//! decision ticks with logging off must not allocate at all.
+//! decision ticks with logging off must not allocate at all, whether the plugin is called on the
+//! simulation's thread (no `decide_timeout`) or on its own thread under the watchdog (the
+//! default). An isolated plugin's messages are framed per call and are not covered.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -28,9 +30,20 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn stepping_allocates_nothing_after_warm_up() {
+    // 0: called directly, no watchdog; None: the default watchdog thread.
+    for timeout in [Some(0.0), None] {
+        steps_allocate_nothing(timeout);
+    }
+}
+
+fn steps_allocate_nothing(decide_timeout_s: Option<f64>) {
     let text = laneplay::scenario::generated::highway(300, 5.0);
     let scenario = laneplay::scenario::Scenario::from_str(&text, None).unwrap();
-    let mut sim = match laneplay::sim::Simulation::new(&scenario, &Default::default()) {
+    let options = laneplay::sim::SimOptions {
+        decide_timeout_s,
+        ..Default::default()
+    };
+    let mut sim = match laneplay::sim::Simulation::new(&scenario, &options) {
         Ok(s) => s,
         Err(e) => panic!("{e}\n(build the workspace first: `cargo build --workspace`)"),
     };
@@ -44,6 +57,6 @@ fn stepping_allocates_nothing_after_warm_up() {
     let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
     assert_eq!(
         allocations, 0,
-        "100 steps of 300 vehicles allocated {allocations} times"
+        "100 steps of 300 vehicles allocated {allocations} times (decide_timeout {decide_timeout_s:?})"
     );
 }

@@ -3,7 +3,9 @@
 //! Header, metadata and the scenario attachment are written on creation, then the channels and
 //! messages the recorder hands over, then the summary at the end. zstd runs with a fixed worker
 //! count, so the same run gives the same bytes. The file is written as `NAME.partial` and
-//! renamed on success: a failed run never leaves a log that looks complete.
+//! renamed when it is finished, whether the run completed, failed or was interrupted (its
+//! `laneplay.outcome` metadata says which); a `.partial` left behind means the process itself
+//! died (`laneplay recover` turns it into a log).
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -16,6 +18,17 @@ use mcap::records::{MessageHeader, Metadata};
 use super::format::{self, metadata};
 use super::sink::{ChannelSpec, MessageSink, RecordError, err};
 use crate::sim::RunInfo;
+
+/// How every log laneplay writes is laid out (`laneplay recover` writes its logs the same way).
+pub fn write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
+        // A fixed worker count keeps the compressed bytes identical on every machine.
+        .compression_threads(1)
+        .chunk_size(Some(4 * 1024 * 1024))
+        .library(format::library())
+}
 
 /// An MCAP log file: header, metadata and the scenario attachment on creation, then the
 /// channels and messages, and the summary and indexes at the end.
@@ -40,13 +53,7 @@ impl McapFile {
             std::fs::create_dir_all(dir).map_err(|e| err(path, e))?;
         }
         let file = File::create(&partial_path).map_err(|e| err(path, e))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(1)
-            // A fixed worker count keeps the compressed bytes identical on every machine.
-            .compression_threads(1)
-            .chunk_size(Some(4 * 1024 * 1024))
-            .library(format::library())
+        let mut writer = write_options()
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|e| err(path, e))?;
         // Metadata and attachments live outside chunks; writing them first keeps the first chunk
@@ -164,9 +171,12 @@ impl MessageSink for McapFile {
         Ok(Some(path))
     }
 
-    /// Remove the partial file of a run that failed.
-    fn abandon(&mut self) {
-        drop(self.writer.take());
-        let _ = std::fs::remove_file(&self.partial_path);
+    fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        let path = self.final_path.clone();
+        let record = Metadata {
+            name: name.to_string(),
+            metadata: entries.clone(),
+        };
+        self.writer()?.write_metadata(&record).map_err(|e| err(&path, e))
     }
 }

@@ -52,6 +52,10 @@ pub mod metadata {
     pub const PLUGIN_PREFIX: &str = "laneplay.plugin.";
     /// The agent log of a `--replay-agents` run.
     pub const REPLAY_AGENTS: &str = "laneplay.replay_agents";
+    /// How the run ended, written last: every finished log has it.
+    pub const OUTCOME: &str = "laneplay.outcome";
+    /// Written by `laneplay recover` on the log it rebuilt from a cut file.
+    pub const RECOVERED: &str = "laneplay.recovered";
 
     pub fn plugin_record(index: usize) -> String {
         format!("{PLUGIN_PREFIX}{index}")
@@ -81,6 +85,28 @@ pub mod metadata {
         pub const SHA256: &str = "sha256";
         pub const FILE: &str = "file";
         pub const ABI: &str = "abi";
+    }
+
+    /// Keys of the `laneplay.outcome` record.
+    pub mod outcome {
+        /// completed, failed or interrupted.
+        pub const OUTCOME: &str = "outcome";
+        /// Why it did not complete (absent when it did).
+        pub const REASON: &str = "reason";
+        /// The last step written.
+        pub const STEP: &str = "step";
+        pub const T_S: &str = "t_s";
+    }
+
+    /// Keys of the `laneplay.recovered` record.
+    pub mod recovered {
+        /// The cut file it was rebuilt from.
+        pub const FROM: &str = "from";
+        /// How many messages, and up to which log time (ns), were saved.
+        pub const MESSAGES: &str = "messages";
+        pub const LAST_LOG_TIME_NS: &str = "last_log_time_ns";
+        /// Why the rest could not be read.
+        pub const CUT: &str = "cut";
     }
 
     /// Keys of the `laneplay.replay_agents` record.

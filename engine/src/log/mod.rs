@@ -2,7 +2,8 @@
 //! knows nothing of it. `format` names every topic, schema and metadata key once; `schema` is
 //! the generated protobuf; `viewer` and `write` turn what a run shows into messages, `sink` is
 //! where messages go and `file` the MCAP file that is one;
-//! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on.
+//! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on;
+//! `recover` rebuilds a log from a file its process could not finish.
 //! docs/log-format.md describes the same for people.
 
 pub mod diff;
@@ -11,6 +12,7 @@ mod flat;
 pub mod format;
 pub mod inspect;
 pub mod read;
+pub mod recover;
 pub mod schema;
 pub mod sink;
 pub mod tracks;

@@ -28,7 +28,7 @@ pub enum LogError {
     #[error("{path} is not an MCAP file ({cause})\n  help: give a log written by `laneplay run`")]
     NotMcap { path: String, cause: String },
     #[error(
-        "{path} is not a complete MCAP file ({cause}){}\n  help: a log that is still being written is named *.mcap.partial; a truncated log can be recovered with `mcap recover` from the MCAP CLI",
+        "{path} is not a complete MCAP file ({cause}){}\n  help: a log laneplay is still writing is named *.mcap.partial; one whose process died (a crash, SIGKILL, power loss) is turned back into a log by `laneplay recover {path}`",
         read_so_far(*.read)
     )]
     Incomplete {
@@ -243,7 +243,7 @@ fn plain(e: &mcap::McapError) -> String {
     }
 }
 
-fn read_some(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
+pub(super) fn read_some(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
     loop {
         match file.read(buf) {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,

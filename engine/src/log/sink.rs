@@ -1,6 +1,7 @@
 //! Where a recorder's encoded messages go: a [`MessageSink`] opens channels and takes messages.
 //! The MCAP file (`log::file`) is one; replay's comparison with a recorded log is another.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -35,8 +36,8 @@ pub trait MessageSink {
     fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError>;
     /// One message: its channel, its log time and its bytes.
     fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError>;
+    /// A metadata record (name and key-value pairs), e.g. how the run ended.
+    fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError>;
     /// Every message is written: the file they are kept in, if any.
     fn finish(&mut self) -> Result<Option<PathBuf>, RecordError>;
-    /// The run failed: drop what was written.
-    fn abandon(&mut self);
 }

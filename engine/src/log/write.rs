@@ -23,8 +23,8 @@ use super::viewer;
 use crate::clock::step_to_ns;
 use crate::scenario::Scenario;
 use crate::sim::{
-    DecisionBatch, EventKind, EventRecord, Frame, Observer, ObserverError, PairRecord, RunInfo, SimError,
-    Simulation, Summary,
+    DecisionBatch, Ending, EventKind, EventRecord, Frame, Observer, ObserverError, Outcome, PairRecord,
+    RunFailed, RunInfo, SimError, Simulation, Summary,
 };
 use crate::world::{Vehicle, World};
 
@@ -49,14 +49,18 @@ impl RecordOptions {
 
 /// Run `sim` to the end, with its log written to `log` when given: how a run and its log are put
 /// together (`laneplay run`, `sweep`, `bench`).
-pub fn run(sim: Simulation, options: RecordOptions, log: Option<&Path>) -> Result<Summary, SimError> {
+/// However the run ends, the log is finished up to its last complete step.
+pub fn run(sim: Simulation, options: RecordOptions, log: Option<&Path>) -> Result<Summary, RunFailed> {
     let Some(path) = log else {
         return sim.run(None);
     };
     let observer = |e: RecordError| SimError::Observer(Box::new(e));
-    let file = McapFile::create(path, sim.run_info(), sim.world().vehicles.len()).map_err(observer)?;
-    let mut recorder = Recorder::new(file, sim.run_info(), options, sim.world()).map_err(observer)?;
-    sim.run(Some(&mut recorder))
+    let recorder = McapFile::create(path, sim.run_info(), sim.world().vehicles.len())
+        .and_then(|file| Recorder::new(file, sim.run_info(), options, sim.world()));
+    match recorder {
+        Ok(mut recorder) => sim.run(Some(&mut recorder)),
+        Err(e) => Err(sim.failed_before_start(observer(e))),
+    }
 }
 
 struct Channels {
@@ -562,11 +566,12 @@ impl<S: MessageSink> Recorder<S> {
             to_lane: e.to_lane,
             icol: e.icol,
             text,
+            ..Default::default()
         };
         self.write_event(msg, level)
     }
 
-    /// Record the start or end of the run with a sentence for the viewer's log panel.
+    /// Record the start of the run with a sentence for the viewer's log panel.
     fn record_run_note(&mut self, step: u64, kind: pb::event::Kind, text: String) -> Result<(), RecordError> {
         let msg = pb::Event {
             t: step_to_ns(step, self.dt_s) as f64 * 1e-9,
@@ -607,6 +612,18 @@ impl<S: MessageSink> Observer for Recorder<S> {
         Ok(self.finish_decisions(step)?)
     }
 
+    fn plugin_warned(&mut self, step: u64, vehicle: Option<&str>, text: &str) -> Result<(), ObserverError> {
+        let msg = pb::Event {
+            t: step_to_ns(step, self.dt_s) as f64 * 1e-9,
+            step,
+            kind: pb::event::Kind::PluginWarning as i32,
+            vehicle: vehicle.unwrap_or_default().to_string(),
+            text: text.to_string(),
+            ..Default::default()
+        };
+        Ok(self.write_event(msg, fg::log::Level::Warning)?)
+    }
+
     fn stepped(&mut self, frame: &Frame<'_>) -> Result<(), ObserverError> {
         self.record_step(frame.step, frame.world, frame.pairs, frame.max_icol)?;
         for e in frame.events {
@@ -615,15 +632,36 @@ impl<S: MessageSink> Observer for Recorder<S> {
         Ok(())
     }
 
-    fn run_ended(&mut self, step: u64, text: &str) -> Result<(), ObserverError> {
-        Ok(self.record_run_note(step, pb::event::Kind::RunEnd, text.to_string())?)
+    fn run_ended(&mut self, ending: &Ending<'_>, text: &str) -> Result<(), ObserverError> {
+        // Decisions of a tick that did not finish are dropped: the log holds whole steps.
+        self.pending_decisions.clear();
+        let level = match ending.outcome {
+            Outcome::Completed => fg::log::Level::Info,
+            Outcome::Failed => fg::log::Level::Error,
+            Outcome::Interrupted => fg::log::Level::Warning,
+        };
+        let msg = pb::Event {
+            t: step_to_ns(ending.step, self.dt_s) as f64 * 1e-9,
+            step: ending.step,
+            kind: pb::event::Kind::RunEnd as i32,
+            text: text.to_string(),
+            outcome: ending.outcome.as_str().to_string(),
+            ..Default::default()
+        };
+        self.write_event(msg, level)?;
+        use format::metadata::outcome as k;
+        let mut m = BTreeMap::from([
+            (k::OUTCOME.to_string(), ending.outcome.as_str().to_string()),
+            (k::STEP.to_string(), ending.step.to_string()),
+            (k::T_S.to_string(), ending.t_s.to_string()),
+        ]);
+        if let Some(r) = ending.reason {
+            m.insert(k::REASON.to_string(), r.to_string());
+        }
+        Ok(self.sink.metadata(format::metadata::OUTCOME, &m)?)
     }
 
     fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError> {
         Ok(self.sink.finish()?)
-    }
-
-    fn abandon(&mut self) {
-        self.sink.abandon();
     }
 }

@@ -31,6 +31,16 @@ pub(super) struct RawScenario {
     pub(super) vehicle: Vec<Spanned<RawVehicle>>,
     #[serde(default)]
     pub(super) prop: Vec<Spanned<RawProp>>,
+    #[serde(default)]
+    pub(super) plugins: BTreeMap<Spanned<String>, RawPluginRun>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPluginRun {
+    pub(super) isolation: Option<Spanned<String>>,
+    pub(super) decide_timeout: Option<Spanned<f64>>,
+    pub(super) memory_limit_mb: Option<Spanned<i64>>,
 }
 
 #[derive(Deserialize, Default)]

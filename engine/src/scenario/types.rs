@@ -44,6 +44,8 @@ pub struct Scenario {
     pub vehicle_types: BTreeMap<String, VehicleParams>,
     pub vehicles: Vec<VehicleSpec>,
     pub props: Vec<PropSpec>,
+    /// `[plugins.NAME]` tables, by the plugin reference they name.
+    pub plugins: BTreeMap<String, PluginRunSpec>,
     pub source: ScenarioSource,
 }
 
@@ -119,6 +121,18 @@ pub struct PopulationEntry {
     pub vehicle_type: String,
     pub params: VehicleParams,
     pub span: SourceSpan,
+}
+
+/// `[plugins.NAME]`: how the instances of the plugin the scenario names NAME (a bundled name or
+/// a path, as written in `plugin = ...`) run. Every key may be left out.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PluginRunSpec {
+    /// `isolation = "in_process" | "process"` (default in process).
+    pub isolation: crate::plugin::Isolation,
+    /// `decide_timeout` in seconds; 0 waits forever. None: the default (30 s).
+    pub decide_timeout_s: Option<f64>,
+    /// `memory_limit_mb`; 0 is no limit. None: the default (4096 MB).
+    pub memory_limit_mb: Option<u64>,
 }
 
 /// `[control]`: the engine's responses that the paper's controllers do not have (docs/model.md,

@@ -357,7 +357,7 @@ impl Simulation {
         }
         for slot in &mut self.slots {
             slot.instance
-                .set_vehicle_names(self.world.vehicles.iter().map(|v| v.id.as_str()));
+                .set_vehicle_names(self.world.vehicles.iter().map(|v| v.id.clone()).collect());
         }
         arriving.sort_by_key(|a| a.0);
         self.world.recount_on_road();

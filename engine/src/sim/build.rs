@@ -16,13 +16,13 @@ use crate::clock::Clock;
 use crate::perception::{LaneIndex, PerceptionModel};
 use crate::physics::collision::EventCounter;
 use crate::physics::control::{LateralGains, LongitudinalGains};
-use crate::plugin::{self, CreateParams, PluginInstance};
-use crate::scenario::{Scenario, SourceSpan};
+use crate::plugin::{self, CallOptions, CreateParams, Instance, Isolation};
+use crate::scenario::{PluginRunSpec, Scenario, SourceSpan};
 use crate::world::World;
 use crate::world::road::Road;
 
 pub(super) struct InstanceSlot {
-    pub(super) instance: PluginInstance,
+    pub(super) instance: Instance,
     pub(super) vehicles: Vec<u32>,
     pub(super) observations: Vec<LpObservation>,
     pub(super) decisions: Vec<LpDecision>,
@@ -78,6 +78,8 @@ impl Simulation {
             file: file.clone(),
             base_dir,
             overrides: &options.plugin_overrides,
+            runs: &scenario.plugins,
+            options,
             create: CreateParams {
                 seed: 0,
                 lane_count: road.lanes,
@@ -129,7 +131,7 @@ impl Simulation {
         }
         for slot in &mut slots {
             slot.instance
-                .set_vehicle_names(vehicles.iter().map(|v| v.id.as_str()));
+                .set_vehicle_names(vehicles.iter().map(|v| v.id.clone()).collect());
             let n = slot.vehicles.len();
             slot.observations = vec![LpObservation::default(); n];
             slot.decisions = vec![LpDecision::default(); n];
@@ -196,6 +198,8 @@ impl Simulation {
             vehicle_steps: 0,
             agents: None,
             run_info,
+            stop: options.stop.clone(),
+            warnings: Vec::new(),
         })
     }
 }
@@ -209,6 +213,8 @@ struct SlotBuilder<'a> {
     file: String,
     base_dir: PathBuf,
     overrides: &'a BTreeMap<String, PathBuf>,
+    runs: &'a BTreeMap<String, PluginRunSpec>,
+    options: &'a SimOptions,
     create: CreateParams,
     run_seed: u64,
 }
@@ -231,43 +237,41 @@ impl SlotBuilder<'_> {
             source: Box::new(source),
         };
         let path = plugin::resolve(reference, self.overrides, &self.base_dir).map_err(load_err)?;
-        let loaded = plugin::load(&path).map_err(load_err)?;
+        let call = self.call_options(reference);
+        let meta = plugin::describe(&path, call.isolation).map_err(load_err)?;
         if !self
             .plugins
             .iter()
-            .any(|p| p.sha256 == loaded.sha256 && p.reference == reference)
+            .any(|p| p.sha256 == meta.sha256 && p.reference == reference)
         {
             self.plugins.push(PluginInfo {
-                trace: loaded.trace.clone(),
+                trace: meta.trace.clone(),
                 reference: reference.to_string(),
-                id: loaded.id.clone(),
-                version: loaded.version.clone(),
-                sha256: loaded.sha256.clone(),
-                file_name: loaded
-                    .path
-                    .file_name()
-                    .map(|f| f.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
-                abi: format!("{}.{}", loaded.abi_major, loaded.abi_minor),
+                id: meta.id.clone(),
+                version: meta.version.clone(),
+                sha256: meta.sha256.clone(),
+                file_name: meta.file_name(),
+                abi: format!("{}.{}", meta.abi_major, meta.abi_minor),
             });
         }
-        let key = (loaded.path.clone(), config_json.to_string());
+        let key = (meta.path.clone(), config_json.to_string());
         if let Some(i) = self.keys.iter().position(|k| *k == key) {
-            return Ok((i, loaded.id.clone()));
+            return Ok((i, meta.id.clone()));
         }
         let params = CreateParams {
             seed: derive_seed(self.run_seed, self.slots.len() as u64 + 1),
             ..self.create
         };
-        let inst = PluginInstance::create(loaded, config_json, params).map_err(|message| {
-            SimError::PluginCreate {
-                file: self.file.clone(),
-                line,
-                column,
-                plugin: loaded.id.clone(),
-                vehicle: who.to_string(),
-                message,
-            }
+        let inst = Instance::create(meta, config_json, params, call).map_err(|e| SimError::PluginCreate {
+            file: self.file.clone(),
+            line,
+            column,
+            plugin: meta.id.clone(),
+            vehicle: who.to_string(),
+            message: match e {
+                plugin::CallError::Status(m) => m,
+                other => format!("{other}\n  help: {}", other.help()),
+            },
         })?;
         self.keys.push(key);
         self.slots.push(InstanceSlot {
@@ -276,6 +280,31 @@ impl SlotBuilder<'_> {
             observations: Vec::new(),
             decisions: Vec::new(),
         });
-        Ok((self.slots.len() - 1, loaded.id.clone()))
+        Ok((self.slots.len() - 1, meta.id.clone()))
+    }
+
+    /// How the plugin named `reference` runs: its `[plugins.NAME]` table, then the command
+    /// line's `--isolate` and `--decide-timeout`.
+    fn call_options(&self, reference: &str) -> CallOptions {
+        let spec = self.runs.get(reference).copied().unwrap_or_default();
+        let defaults = CallOptions::default();
+        let seconds = self.options.decide_timeout_s.or(spec.decide_timeout_s);
+        CallOptions {
+            isolation: if self.options.isolate {
+                Isolation::Process
+            } else {
+                spec.isolation
+            },
+            decide_timeout: match seconds {
+                None => defaults.decide_timeout,
+                Some(s) if s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+                Some(_) => None,
+            },
+            memory_limit_mb: match spec.memory_limit_mb {
+                None => defaults.memory_limit_mb,
+                Some(0) => None,
+                Some(mb) => Some(mb),
+            },
+        }
     }
 }

@@ -5,7 +5,9 @@
 
 use laneplay_abi::ffi::*;
 
-use super::{DecisionBatch, EventKind, EventRecord, LaneChangeSummary, Observer, SimError, Simulation};
+use super::{
+    DecisionBatch, EventKind, EventRecord, LaneChangeSummary, Observer, PluginFailure, SimError, Simulation,
+};
 use crate::perception;
 use crate::physics::control;
 use crate::plugin;
@@ -29,6 +31,7 @@ impl Simulation {
             perception_rngs,
             events,
             lane_changes,
+            warnings,
             ..
         } = self;
         lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
@@ -50,14 +53,39 @@ impl Simulation {
                 );
             }
             let plugin = slot.instance.plugin;
-            slot.instance
-                .decide(step, t, &slot.observations, &mut slot.decisions, want_traces)
-                .map_err(|message| SimError::PluginDecide {
+            let called =
+                slot.instance
+                    .decide(step, t, &mut slot.observations, &mut slot.decisions, want_traces);
+            for w in slot.instance.warnings() {
+                let vehicle = w
+                    .vehicle
+                    .and_then(|v| usize::try_from(v).ok())
+                    .and_then(|v| world.vehicles.get(v))
+                    .map(|v| v.id.as_str());
+                let about = vehicle.map_or(String::new(), |v| format!(" about vehicle `{v}`"));
+                let text = format!(
+                    "plugin {} warned{about} at step {step} (t = {t:.2} s): {}",
+                    plugin.id, w.message
+                );
+                if warnings.len() < super::MAX_WARNINGS {
+                    warnings.push(text.clone());
+                }
+                if let Some(o) = observer.as_deref_mut() {
+                    o.plugin_warned(step, vehicle, &text)
+                        .map_err(SimError::Observer)?;
+                }
+            }
+            called.map_err(|e| {
+                SimError::PluginDecide(Box::new(PluginFailure {
                     plugin: plugin.id.clone(),
+                    file: plugin.path.display().to_string(),
                     step,
                     t_s: t,
-                    message,
-                })?;
+                    vehicles: batch_names(world, &slot.vehicles),
+                    message: e.to_string(),
+                    help: e.help().to_string(),
+                }))
+            })?;
             for (k, &vi) in slot.vehicles.iter().enumerate() {
                 let (obs, d) = (&slot.observations[k], &slot.decisions[k]);
                 plugin::check_decision(obs, d).map_err(|message| SimError::BadDecision {
@@ -69,6 +97,16 @@ impl Simulation {
                 })?;
                 let road = world.road;
                 let v = &mut world.vehicles[vi as usize];
+                if let Some(note) = lane_request_note(v, d) {
+                    let text = format!("plugin {} at step {step} (t = {t:.2} s): {note}", plugin.id);
+                    if warnings.len() < super::MAX_WARNINGS {
+                        warnings.push(text.clone());
+                    }
+                    if let Some(o) = observer.as_deref_mut() {
+                        o.plugin_warned(step, Some(&v.id), &text)
+                            .map_err(SimError::Observer)?;
+                    }
+                }
                 let counted = measure.is_none_or(|m| m.counts(t, v.state.x_m));
                 apply_decision(v, vi, obs, d, &road, t, step, counted, events, lane_changes);
             }
@@ -88,6 +126,54 @@ impl Simulation {
             o.tick_decided(step).map_err(SimError::Observer)?;
         }
         Ok(())
+    }
+}
+
+/// A lane request the host cannot take as asked, said once per vehicle: a target two or more
+/// lanes away (the change goes one lane at a time), or a third lane while a change is under
+/// way (it runs on; give it up first).
+fn lane_request_note(v: &mut Vehicle, d: &LpDecision) -> Option<String> {
+    let Driver::Plugin(driver) = &mut v.driver else {
+        return None;
+    };
+    if driver.lane_request_noted {
+        return None;
+    }
+    let note = match v.lane_change {
+        None if d.target_lane.abs_diff(v.lane) > 1 => format!(
+            "vehicle `{}` asked for lane {} from lane {}: a change goes one lane at a time, so it changes to lane {} first (said once per vehicle)",
+            v.id,
+            d.target_lane,
+            v.lane,
+            if d.target_lane > v.lane {
+                v.lane + 1
+            } else {
+                v.lane - 1
+            }
+        ),
+        Some(lc)
+            if d.flags & LP_DECISION_ABORT_LANE_CHANGE == 0
+                && ![lc.from_lane, lc.to_lane, v.lane].contains(&d.target_lane) =>
+        {
+            format!(
+                "vehicle `{}` asked for lane {} during its change from lane {} to {}: the change runs on and the request is not taken (give the change up with LP_DECISION_ABORT_LANE_CHANGE first; said once per vehicle)",
+                v.id, d.target_lane, lc.from_lane, lc.to_lane
+            )
+        }
+        _ => return None,
+    };
+    driver.lane_request_noted = true;
+    Some(note)
+}
+
+/// The vehicles of a batch for a message: all of them when few, else the first and a count.
+fn batch_names(world: &crate::world::World, vehicles: &[u32]) -> String {
+    let id = |&vi: &u32| world.vehicles[vi as usize].id.as_str();
+    if vehicles.len() <= 6 {
+        vehicles.iter().map(id).collect::<Vec<_>>().join(", ")
+    } else {
+        let first: Vec<_> = vehicles.iter().take(4).map(id).collect();
+        format!("{}, ... ({} vehicles)", first.join(", "), vehicles.len())
     }
 }
 

@@ -30,6 +30,8 @@ mod vehicles;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use rand_chacha::ChaCha8Rng;
@@ -44,8 +46,8 @@ use crate::world::{Vehicle, World};
 
 pub use agents::{AgentTracks, Pose, Track};
 pub use observer::{
-    DecisionBatch, EventKind, EventRecord, Frame, Observer, ObserverError, PairRecord, PluginInfo,
-    ReplayAgentsInfo, RunInfo,
+    DecisionBatch, Ending, EventKind, EventRecord, Frame, Observer, ObserverError, Outcome, PairRecord,
+    PluginInfo, ReplayAgentsInfo, RunInfo,
 };
 pub use seeds::derive_seed;
 pub use summary::{LaneChangeSummary, Summary, peak_rss_mb};
@@ -76,13 +78,8 @@ pub enum SimError {
         vehicle: String,
         message: String,
     },
-    #[error("plugin {plugin} failed at step {step} (t = {t_s:.2} s): {message}")]
-    PluginDecide {
-        plugin: String,
-        step: u64,
-        t_s: f64,
-        message: String,
-    },
+    #[error(transparent)]
+    PluginDecide(Box<PluginFailure>),
     #[error(
         "plugin {plugin} gave an invalid decision for vehicle `{vehicle}` at step {step} (t = {t_s:.2} s): {message}\n  help: this is a bug in the plugin; the run was stopped before physics used the value"
     )]
@@ -105,9 +102,36 @@ pub enum SimError {
     },
     #[error("{0}")]
     ReplayAgents(String),
+    /// A stop was requested (`SimOptions::stop`), e.g. by SIGINT or SIGTERM.
+    #[error("interrupted by {signal} at step {step} (t = {t_s:.2} s)")]
+    Interrupted { signal: String, step: u64, t_s: f64 },
     /// The observer (the log writer, a replay's comparison) could not go on.
     #[error(transparent)]
     Observer(ObserverError),
+}
+
+/// A plugin call that failed during the run: which plugin, when, for whom, and why.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "plugin {plugin} failed at step {step} (t = {t_s:.2} s): {message}\n  plugin file: {file}; deciding for {vehicles}\n  help: {help}"
+)]
+pub struct PluginFailure {
+    pub plugin: String,
+    pub file: String,
+    pub step: u64,
+    pub t_s: f64,
+    /// The batch's vehicles, e.g. "a, b" or "t1, t2, t3, t4, ... (40 vehicles)".
+    pub vehicles: String,
+    pub message: String,
+    pub help: String,
+}
+
+/// A run that did not complete: why, and the summary of what happened until then.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct RunFailed {
+    pub error: Box<SimError>,
+    pub summary: Box<Summary>,
 }
 
 /// Overrides from the command line.
@@ -117,6 +141,24 @@ pub struct SimOptions {
     pub duration_s: Option<f64>,
     /// `--plugin NAME=PATH`
     pub plugin_overrides: BTreeMap<String, PathBuf>,
+    /// Checked between steps: a non-zero value stops the run as interrupted by that signal
+    /// number (what `signal_hook::flag::register_usize` stores), after the step under way.
+    pub stop: Option<Arc<AtomicUsize>>,
+    /// `--isolate`: every plugin in a process of its own, whatever `[plugins.NAME]` says.
+    pub isolate: bool,
+    /// `--decide-timeout`: for every plugin, seconds (0: wait forever).
+    pub decide_timeout_s: Option<f64>,
+}
+
+/// The name of a signal number, for messages.
+pub fn signal_name(signal: usize) -> String {
+    match signal {
+        1 => "SIGHUP".into(),
+        2 => "SIGINT".into(),
+        3 => "SIGQUIT".into(),
+        15 => "SIGTERM".into(),
+        n => format!("signal {n}"),
+    }
 }
 
 pub struct Simulation {
@@ -156,7 +198,14 @@ pub struct Simulation {
     /// The log-replay agents of a `--replay-agents` run.
     agents: Option<Agents>,
     run_info: RunInfo,
+    /// `SimOptions::stop`.
+    stop: Option<Arc<AtomicUsize>>,
+    /// What plugins warned of, for the summary (the first `MAX_WARNINGS`).
+    warnings: Vec<String>,
 }
+
+/// The summary keeps this many plugin warnings; the log keeps all.
+pub const MAX_WARNINGS: usize = 100;
 
 impl Simulation {
     /// Build the world and load every plugin the scenario names.
@@ -177,21 +226,93 @@ impl Simulation {
         &self.run_info
     }
 
-    /// Run to the end, showing every step to `observer` when given. On failure the observer is
-    /// told to abandon what it kept.
-    pub fn run<'o>(mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<Summary, SimError> {
+    /// Run to the end, showing every step to `observer` when given. However the run ends, the
+    /// observer is told how (`run_ended`) and finishes what it kept: a failed or interrupted run
+    /// leaves a log of everything before the failure. The error carries the summary so far.
+    pub fn run<'o>(mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<Summary, RunFailed> {
         let started = Instant::now();
-        if let Err(e) = self.run_steps(observer.as_deref_mut()) {
-            if let Some(o) = observer {
-                o.abandon();
-            }
-            return Err(e);
-        }
-        let log = match observer {
-            Some(o) => o.finish().map_err(SimError::Observer)?,
-            None => None,
+        let mut error = self.run_steps(observer.as_deref_mut()).err();
+        let outcome = match &error {
+            None => Outcome::Completed,
+            Some(SimError::Interrupted { .. }) => Outcome::Interrupted,
+            Some(_) => Outcome::Failed,
         };
-        Ok(self.summary(started.elapsed().as_secs_f64(), log))
+        let reason = error.as_ref().map(ToString::to_string);
+        let mut log = None;
+        if let Some(o) = observer {
+            let ending = Ending {
+                outcome,
+                reason: reason.as_deref(),
+                step: self.clock.step,
+                t_s: self.clock.t_s(),
+            };
+            let text = self.end_text(&ending);
+            // Finish even when telling the end failed: what was written before is kept.
+            let ended = o.run_ended(&ending, &text);
+            let finished = o.finish();
+            match ended.and(finished) {
+                Ok(path) => log = path,
+                Err(e) => {
+                    error.get_or_insert(SimError::Observer(e));
+                }
+            }
+        }
+        let mut summary = self.summary(started.elapsed().as_secs_f64(), log);
+        summary.outcome = outcome;
+        summary.reason = reason;
+        match error {
+            None => Ok(summary),
+            Some(error) => {
+                if summary.outcome == Outcome::Completed {
+                    // Only finishing the log failed.
+                    summary.outcome = Outcome::Failed;
+                    summary.reason = Some(error.to_string());
+                }
+                Err(RunFailed {
+                    error: Box::new(error),
+                    summary: Box::new(summary),
+                })
+            }
+        }
+    }
+
+    /// A run that failed before its first step (e.g. its log could not be created).
+    pub fn failed_before_start(self, error: SimError) -> RunFailed {
+        let mut summary = self.summary(0.0, None);
+        summary.outcome = Outcome::Failed;
+        summary.reason = Some(error.to_string());
+        RunFailed {
+            error: Box::new(error),
+            summary: Box::new(summary),
+        }
+    }
+
+    /// The sentence the log's last event says.
+    fn end_text(&self, ending: &Ending<'_>) -> String {
+        let counts = format!(
+            "{} lane changes, {} crashes, {} near crashes, peak I_col {:.4}",
+            self.lane_changes.len(),
+            self.counter.crashes,
+            self.counter.near_crashes,
+            self.max_icol
+        );
+        match (ending.outcome, ending.reason) {
+            (Outcome::Completed, _) | (_, None) => format!("run ended at {:.2} s: {counts}", ending.t_s),
+            (Outcome::Failed, Some(r)) => format!(
+                "run failed at {:.2} s (step {}): {r}; until then: {counts}",
+                ending.t_s, ending.step
+            ),
+            (Outcome::Interrupted, Some(r)) => format!("run {r}; until then: {counts}"),
+        }
+    }
+
+    fn stop_requested(&self) -> Option<SimError> {
+        let signal = self.stop.as_ref()?.load(Ordering::Relaxed);
+        (signal != 0).then(|| SimError::Interrupted {
+            signal: signal_name(signal),
+            step: self.clock.step,
+            t_s: self.clock.t_s(),
+        })
     }
 
     fn run_steps<'o>(&mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<(), SimError> {
@@ -215,18 +336,10 @@ impl Simulation {
         }
         self.flush(observer.as_deref_mut())?;
         while !self.finished() {
+            if let Some(e) = self.stop_requested() {
+                return Err(e);
+            }
             self.step(observer.as_deref_mut())?;
-        }
-        if let Some(o) = observer {
-            let text = format!(
-                "run ended at {:.2} s: {} lane changes, {} crashes, {} near crashes, peak I_col {:.4}",
-                self.clock.t_s(),
-                self.lane_changes.len(),
-                self.counter.crashes,
-                self.counter.near_crashes,
-                self.max_icol
-            );
-            o.run_ended(self.clock.step, &text).map_err(SimError::Observer)?;
         }
         Ok(())
     }

@@ -15,7 +15,8 @@ pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Watches a run. Calls come in this order: `run_started`; then, per physics step, on decision
 /// ticks one `decided` per plugin instance and one `tick_decided`, then `stepped`; at the end
-/// `run_ended` and `finish`, or `abandon` when the run failed.
+/// `run_ended` and `finish`, however the run ended (completed, failed, interrupted): what was
+/// shown up to then is kept, never dropped.
 pub trait Observer {
     /// Before the first step: `text` says for people what runs.
     fn run_started(&mut self, text: &str) -> Result<(), ObserverError>;
@@ -23,14 +24,53 @@ pub trait Observer {
     fn decided(&mut self, world: &World, batch: &DecisionBatch<'_>) -> Result<(), ObserverError>;
     /// Every plugin instance has decided at decision tick `step`.
     fn tick_decided(&mut self, step: u64) -> Result<(), ObserverError>;
+    /// A plugin warned (ABI 1.2), or the host warns about a plugin; `text` says it all for
+    /// people, `vehicle` is the vehicle it is about, if any.
+    fn plugin_warned(&mut self, step: u64, vehicle: Option<&str>, text: &str) -> Result<(), ObserverError> {
+        let _ = (step, vehicle, text);
+        Ok(())
+    }
     /// The world after physics step `frame.step` (step 0 is the initial state).
     fn stepped(&mut self, frame: &Frame<'_>) -> Result<(), ObserverError>;
-    /// After the last step: `text` says for people how the run ended.
-    fn run_ended(&mut self, step: u64, text: &str) -> Result<(), ObserverError>;
+    /// After the last step, or when the run stopped: how it ended, and `text` saying it for
+    /// people.
+    fn run_ended(&mut self, ending: &Ending<'_>, text: &str) -> Result<(), ObserverError>;
     /// The run is over: write out what is pending. The file the run was kept in, if any.
     fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError>;
-    /// The run failed: drop what was kept.
-    fn abandon(&mut self);
+}
+
+/// How a run ended: in the summary's `outcome` and the log's `laneplay.outcome` metadata.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// It ran to its end.
+    Completed,
+    /// It stopped on an error (a plugin's, a bad decision, the log writer's).
+    Failed,
+    /// SIGINT or SIGTERM stopped it.
+    Interrupted,
+}
+
+impl Outcome {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::Failed => "failed",
+            Outcome::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// The end of a run as an observer is told it.
+#[derive(Debug, Clone, Copy)]
+pub struct Ending<'a> {
+    pub outcome: Outcome,
+    /// Why it stopped (None when it completed).
+    pub reason: Option<&'a str>,
+    /// The step the run stopped at: the observer was shown every step before it, and this one
+    /// too unless showing it is what failed.
+    pub step: u64,
+    pub t_s: f64,
 }
 
 /// One plugin instance's decisions at one tick, each with the observation it answered.
@@ -188,16 +228,14 @@ mod tests {
             self.seen.push(format!("step {}", frame.step));
             Ok(())
         }
-        fn run_ended(&mut self, step: u64, _: &str) -> Result<(), ObserverError> {
-            self.seen.push(format!("end {step}"));
+        fn run_ended(&mut self, ending: &Ending<'_>, _: &str) -> Result<(), ObserverError> {
+            self.seen
+                .push(format!("end {} {}", ending.step, ending.outcome.as_str()));
             Ok(())
         }
         fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError> {
             self.seen.push("finish".into());
             Ok(Some(PathBuf::from("kept.mcap")))
-        }
-        fn abandon(&mut self) {
-            self.seen.push("abandon".into());
         }
     }
 
@@ -219,7 +257,7 @@ mod tests {
                 want.push("tick 10".into());
             }
         }
-        want.extend(["end 12".into(), "finish".into()]);
+        want.extend(["end 12 completed".into(), "finish".into()]);
         assert_eq!(calls.seen, want);
         assert_eq!(
             summary.log,
@@ -230,16 +268,47 @@ mod tests {
     }
 
     #[test]
-    fn an_observer_that_fails_stops_the_run_and_is_told_to_abandon() {
+    fn an_observer_that_fails_stops_the_run_and_keeps_what_it_was_shown() {
         let mut calls = Calls {
             fail_at: Some(3),
             ..Default::default()
         };
         let e = sim().run(Some(&mut calls)).expect_err("the observer failed");
-        assert!(matches!(e, SimError::Observer(_)), "{e:?}");
+        assert!(matches!(*e.error, SimError::Observer(_)), "{e:?}");
         assert_eq!(e.to_string(), "the disk is full");
-        assert_eq!(calls.seen.last().map(String::as_str), Some("abandon"));
-        assert!(!calls.seen.iter().any(|c| c == "finish"));
+        let tail: Vec<_> = calls.seen.iter().rev().take(2).rev().cloned().collect();
+        assert_eq!(
+            tail,
+            ["end 3 failed", "finish"],
+            "told how it ended, then finished"
+        );
         assert!(calls.seen.contains(&"step 2".to_string()) && !calls.seen.contains(&"step 3".to_string()));
+        assert_eq!(e.summary.outcome, Outcome::Failed);
+        assert_eq!(e.summary.reason.as_deref(), Some("the disk is full"));
+        assert_eq!(e.summary.steps, 3, "the summary counts the steps simulated");
+    }
+
+    #[test]
+    fn a_stop_request_interrupts_the_run_between_steps() {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let text = "name = \"s\"\nduration = 0.12\n[[prop]]\nid = \"p\"\nlane = 1\nx = 10.0\nspeed = 20.0\n";
+        let scenario = Scenario::from_str(text, None).expect("scenario");
+        let options = crate::sim::SimOptions {
+            stop: Some(stop.clone()),
+            ..Default::default()
+        };
+        let sim = Simulation::new(&scenario, &options).expect("simulation");
+        stop.store(15, std::sync::atomic::Ordering::SeqCst);
+        let mut calls = Calls::default();
+        let e = sim.run(Some(&mut calls)).expect_err("interrupted");
+        assert!(matches!(*e.error, SimError::Interrupted { .. }), "{e:?}");
+        assert!(e.to_string().contains("SIGTERM"), "{e}");
+        assert_eq!(e.summary.outcome, Outcome::Interrupted);
+        assert_eq!(calls.seen.last().map(String::as_str), Some("finish"));
+        assert!(
+            calls.seen.iter().any(|c| c == "end 0 interrupted"),
+            "{:?}",
+            calls.seen
+        );
     }
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use super::Simulation;
+use super::{Outcome, Simulation};
 use crate::metrics::{self, PluginStats, VehicleRow};
 
 /// One lane change in the summary (scenario ids and lane numbers).
@@ -26,6 +26,10 @@ pub struct LaneChangeSummary {
 /// What `laneplay run` prints and writes with `--summary-json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// completed, failed or interrupted; the counts below are of the steps simulated.
+    pub outcome: Outcome,
+    /// Why the run did not complete (null when it did).
+    pub reason: Option<String>,
     pub scenario: String,
     pub seed: u64,
     pub vehicles: usize,
@@ -50,6 +54,9 @@ pub struct Summary {
     /// Peak resident memory of the process so far (Linux: VmHWM), MB.
     pub peak_rss_mb: Option<f64>,
     pub log: Option<PathBuf>,
+    /// What plugins warned of (ABI 1.2), and what the host warned about them (a changed
+    /// floating-point environment), in order; the first 100 (the log has all).
+    pub warnings: Vec<String>,
 }
 
 /// Peak resident set size of this process in MB, from /proc (None where that is unavailable).
@@ -65,6 +72,8 @@ impl Simulation {
     pub(super) fn summary(&self, wall_s: f64, log: Option<PathBuf>) -> Summary {
         let driven = || self.world.vehicles.iter().filter(|v| v.is_driven());
         Summary {
+            outcome: Outcome::Completed,
+            reason: None,
             scenario: self.run_info.scenario_name.clone(),
             seed: self.run_info.seed,
             vehicles: self.world.vehicles.len(),
@@ -103,6 +112,7 @@ impl Simulation {
             },
             peak_rss_mb: peak_rss_mb(),
             log,
+            warnings: self.warnings.clone(),
         }
     }
 }

@@ -93,9 +93,9 @@ impl Simulation {
         self.slots[slot].add(index);
         self.perception_rngs
             .push(perception_rng(self.run_info.seed, index as usize));
-        let names: Vec<&str> = self.world.vehicles.iter().map(|v| v.id.as_str()).collect();
+        let names: Vec<String> = self.world.vehicles.iter().map(|v| v.id.clone()).collect();
         for s in &mut self.slots {
-            s.instance.set_vehicle_names(names.iter().copied());
+            s.instance.set_vehicle_names(names.clone());
         }
         let enter = EventRecord::vehicle(self.clock.step, EventKind::VehicleEnter, index, lane, lane);
         self.events.push(enter);

@@ -44,6 +44,7 @@ pub(super) fn plugin_vehicle(
             long_value: desired_speed_mps,
             lane_change_duration_s: 0.0,
             leader: None,
+            lane_request_noted: false,
         }),
         icol: 0.0,
         peak_icol: 0.0,

@@ -146,6 +146,8 @@ pub struct PluginDriver {
     pub lane_change_duration_s: f64,
     /// The leader the PD headway loop follows in LP_LONG_SPEED mode (vehicle index).
     pub leader: Option<u32>,
+    /// The host has told the plugin once that it could not take a lane request as asked.
+    pub lane_request_noted: bool,
 }
 
 /// A prop's schedule of lane changes; its speed is constant.

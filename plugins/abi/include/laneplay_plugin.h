@@ -66,6 +66,10 @@ typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 typedef int32_t lp_status;
 #define LP_STATUS_OK 0    /* success; outputs are valid */
 #define LP_STATUS_ERROR 1 /* failure; the message is in the error buffer; the run stops */
+#define LP_STATUS_WARNING 2 /* 1.2, decide only: success with a warning. The outputs are valid, the
+                             * message in the error buffer is logged (plugin, step) and the run goes
+                             * on. Return it only to a host whose lp_batch_out has `warn` (check
+                             * struct_size): an older host stops the run on any status but OK. */
 
 /* ---- the host-owned error buffer ---------------------------------------------------------- */
 /* On failure the plugin writes a NUL-terminated UTF-8 message of at most `capacity` bytes
@@ -229,7 +233,15 @@ typedef struct lp_batch_out {
      * neighbour's vehicle_id), NUL-terminated, valid until decide returns; NULL if unknown. For
      * traces a person reads. NULL function on a 1.0 host. */
     const char *(*vehicle_name)(void *host_ctx, uint64_t vehicle_id);
+    /* 1.2: [during this decide call, on its thread] Warn without stopping the run: the host
+     * logs `message` (NUL-terminated UTF-8, copied before returning) on /log with the plugin, the
+     * step and the vehicle (an observation's vehicle_id, or LP_NO_VEHICLE for the batch). Read it
+     * only when struct_size >= LP_BATCH_OUT_V1_2_SIZE; older hosts do not have it. */
+    void (*warn)(void *host_ctx, uint64_t vehicle_id, const char *message);
 } lp_batch_out;
+
+#define LP_NO_VEHICLE UINT64_MAX
+#define LP_BATCH_OUT_V1_2_SIZE 56
 
 /* ---- the descriptor ----------------------------------------------------------------------- */
 typedef struct lp_plugin_v1 {

@@ -24,6 +24,8 @@ pub const LP_ENTRY_SYMBOL_V1: &[u8] = b"laneplay_plugin_entry_v1\0";
 pub type LpStatus = i32;
 pub const LP_STATUS_OK: LpStatus = 0;
 pub const LP_STATUS_ERROR: LpStatus = 1;
+/// 1.2, decide only: the outputs are valid and the message is logged as a warning.
+pub const LP_STATUS_WARNING: LpStatus = 2;
 
 pub const LP_SLOT_LEFT_LEADER: usize = 0;
 pub const LP_SLOT_LEFT_FOLLOWER: usize = 1;
@@ -162,9 +164,17 @@ pub struct LpBatchOut {
     pub host_ctx: *mut c_void,
     pub emit_trace: Option<LpEmitTraceFn>,
     pub vehicle_name: Option<LpVehicleNameFn>,
+    // 1.2
+    pub warn: Option<LpWarnFn>,
 }
 
+/// `lp_batch_out.warn`'s vehicle for a warning about the whole batch.
+pub const LP_NO_VEHICLE: u64 = u64::MAX;
+/// The smallest `lp_batch_out.struct_size` that has `warn`.
+pub const LP_BATCH_OUT_V1_2_SIZE: usize = 56;
+
 pub type LpEmitTraceFn = unsafe extern "C" fn(*mut c_void, *const u8, u64);
+pub type LpWarnFn = unsafe extern "C" fn(*mut c_void, u64, *const c_char);
 pub type LpVehicleNameFn = unsafe extern "C" fn(*mut c_void, u64) -> *const c_char;
 
 pub type LpCreateFn =

@@ -32,9 +32,9 @@ use std::ptr;
 use serde::de::DeserializeOwned;
 
 use crate::ffi::{
-    LP_ABI_MAJOR, LP_ABI_MINOR, LP_BATCH_TRACE_WANTED, LP_STATUS_ERROR, LP_STATUS_OK, LpBatchIn, LpBatchOut,
-    LpCreateFn, LpCreateInfo, LpDecideFn, LpDecision, LpDestroyFn, LpEmitTraceFn, LpErrorBuf, LpObservation,
-    LpPluginV1, LpStatus, LpVehicleNameFn,
+    LP_ABI_MAJOR, LP_ABI_MINOR, LP_BATCH_TRACE_WANTED, LP_NO_VEHICLE, LP_STATUS_ERROR, LP_STATUS_OK,
+    LpBatchIn, LpBatchOut, LpCreateFn, LpCreateInfo, LpDecideFn, LpDecision, LpDestroyFn, LpEmitTraceFn,
+    LpErrorBuf, LpObservation, LpPluginV1, LpStatus, LpVehicleNameFn, LpWarnFn,
 };
 
 /// Sizes of the structs as ABI v1.0 defined them (the header's `LP_*_V1_0_SIZE`): the smallest
@@ -143,6 +143,7 @@ pub struct Tick {
     host_ctx: *mut c_void,
     emit: Option<LpEmitTraceFn>,
     name: Option<LpVehicleNameFn>,
+    warn: Option<LpWarnFn>,
 }
 
 impl Tick {
@@ -155,7 +156,21 @@ impl Tick {
             host_ctx: ptr::null_mut(),
             emit: None,
             name: None,
+            warn: None,
         }
+    }
+
+    /// Warn without stopping the run (ABI 1.2): the host logs `message` on `/log` with the
+    /// plugin, the step and `vehicle_id` (an observation's, or None for the whole batch).
+    /// Returns false where the host cannot take warnings (older than 1.2); then nothing is
+    /// logged and the plugin decides whether that matters.
+    pub fn warn(&self, vehicle_id: Option<u64>, message: &str) -> bool {
+        let Some(warn) = self.warn else { return false };
+        let text = std::ffi::CString::new(message.replace('\0', " ")).unwrap_or_default();
+        // SAFETY: the host's callback and context are valid during this decide call; it copies
+        // the message before returning.
+        unsafe { warn(self.host_ctx, vehicle_id.unwrap_or(LP_NO_VEHICLE), text.as_ptr()) };
+        true
     }
 
     /// The scenario's id of a vehicle (an observation's or a neighbour's `vehicle_id`), for
@@ -517,6 +532,7 @@ unsafe fn decide_batch<T: DriverModel>(
             host_ctx: output.host_ctx,
             emit: output.emit_trace,
             name: output.vehicle_name,
+            warn: output.warn,
         },
         &observations,
         slots,
@@ -733,12 +749,12 @@ mod tests {
     #[test]
     fn v1_0_sizes_are_todays_sizes() {
         // 1.1 appended fields to lp_batch_in, lp_batch_out and lp_plugin_v1; 1.2 the two
-        // merging slots to lp_observation and flags to lp_decision.
+        // merging slots to lp_observation, flags to lp_decision and warn to lp_batch_out.
         assert_eq!(CREATE_INFO_V1_0_SIZE, size_of::<LpCreateInfo>());
         assert_eq!(OBSERVATION_V1_0_SIZE + 2 * 72, size_of::<LpObservation>());
         assert_eq!(DECISION_V1_0_SIZE + 8, size_of::<LpDecision>());
         assert_eq!(BATCH_IN_V1_0_SIZE + 8, size_of::<LpBatchIn>());
-        assert_eq!(BATCH_OUT_V1_0_SIZE + 24, size_of::<LpBatchOut>());
+        assert_eq!(BATCH_OUT_V1_0_SIZE + 32, size_of::<LpBatchOut>());
         assert_eq!(crate::ffi::LP_PLUGIN_V1_0_SIZE + 48, size_of::<LpPluginV1>());
         assert_eq!(size_of::<LpNeighbor>(), 72);
     }

@@ -143,6 +143,7 @@ fn decide_two(plugin: &LpPluginV1, instance: *mut c_void) -> [LpDecision; 2] {
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
         vehicle_name: None,
+        warn: None,
     };
     let mut message = [0u8; 256];
     let mut err = LpErrorBuf {

@@ -19,6 +19,7 @@ typedef lp_status (*decide_fn)(void *, const lp_batch_in *, lp_batch_out *, lp_e
 typedef void (*destroy_fn)(void *);
 typedef void (*emit_trace_fn)(void *, const uint8_t *, uint64_t);
 typedef const char *(*vehicle_name_fn)(void *, uint64_t);
+typedef void (*warn_fn)(void *, uint64_t, const char *);
 
 #define KIND(x)                                                                                \
     _Generic((x),                                                                              \
@@ -35,6 +36,7 @@ typedef const char *(*vehicle_name_fn)(void *, uint64_t);
         destroy_fn: "destroy_fn",                                                              \
         emit_trace_fn: "emit_trace_fn",                                                        \
         vehicle_name_fn: "vehicle_name_fn",                                                    \
+        warn_fn: "warn_fn",                                                                    \
         void *: "*mut void",                                                                   \
         const uint8_t *: "*const u8",                                                              \
         default: "unknown")
@@ -136,6 +138,7 @@ int main(void) {
     FIELD(lp_batch_out, host_ctx);
     FIELD(lp_batch_out, emit_trace);
     FIELD(lp_batch_out, vehicle_name);
+    FIELD(lp_batch_out, warn);
 
     SIZE(lp_plugin_v1);
     FIELD(lp_plugin_v1, struct_size);
@@ -166,6 +169,9 @@ int main(void) {
     CONST(LP_BATCH_TRACE_WANTED);
     CONST(LP_STATUS_OK);
     CONST(LP_STATUS_ERROR);
+    CONST(LP_STATUS_WARNING);
+    CONST(LP_BATCH_OUT_V1_2_SIZE);
+    CONST(LP_NO_VEHICLE);
     CONST(LP_SLOT_LEFT_LEADER);
     CONST(LP_SLOT_LEFT_FOLLOWER);
     CONST(LP_SLOT_OWN_LEADER);

@@ -40,6 +40,7 @@ kind! {
     Option<LpDestroyFn> => "destroy_fn",
     Option<LpEmitTraceFn> => "emit_trace_fn",
     Option<LpVehicleNameFn> => "vehicle_name_fn",
+    Option<LpWarnFn> => "warn_fn",
     *mut std::ffi::c_void => "*mut void",
     *const u8 => "*const u8",
 }
@@ -177,6 +178,7 @@ fn rust_facts() -> Vec<String> {
             host_ctx,
             emit_trace,
             vehicle_name,
+            warn,
         ]
     );
     layout!(
@@ -203,7 +205,7 @@ fn rust_facts() -> Vec<String> {
         ]
     );
 
-    let constants: [(&str, i64); 29] = [
+    let constants: [(&str, i64); 32] = [
         ("LP_ABI_MAJOR", LP_ABI_MAJOR.into()),
         ("LP_ABI_MINOR", LP_ABI_MINOR.into()),
         ("LP_CREATE_INFO_V1_0_SIZE", LP_CREATE_INFO_V1_0_SIZE as i64),
@@ -215,6 +217,10 @@ fn rust_facts() -> Vec<String> {
         ("LP_BATCH_TRACE_WANTED", LP_BATCH_TRACE_WANTED.into()),
         ("LP_STATUS_OK", LP_STATUS_OK.into()),
         ("LP_STATUS_ERROR", LP_STATUS_ERROR.into()),
+        ("LP_STATUS_WARNING", LP_STATUS_WARNING.into()),
+        ("LP_BATCH_OUT_V1_2_SIZE", LP_BATCH_OUT_V1_2_SIZE as i64),
+        // UINT64_MAX, as C's (long long) shows it.
+        ("LP_NO_VEHICLE", LP_NO_VEHICLE as i64),
         ("LP_SLOT_LEFT_LEADER", LP_SLOT_LEFT_LEADER as i64),
         ("LP_SLOT_LEFT_FOLLOWER", LP_SLOT_LEFT_FOLLOWER as i64),
         ("LP_SLOT_OWN_LEADER", LP_SLOT_OWN_LEADER as i64),

@@ -220,6 +220,7 @@ fn decide_strided(
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
         vehicle_name: None,
+        warn: None,
     };
     // SAFETY: valid pointers for the call.
     unsafe { (plugin().decide.unwrap())(instance, &input, &mut output, &mut err.raw) }
@@ -320,6 +321,7 @@ fn empty_batch_with_null_arrays_is_fine() {
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
         vehicle_name: None,
+        warn: None,
     };
     let mut err = ErrBuf::new(64);
     // SAFETY: valid pointers.
@@ -436,6 +438,7 @@ fn bad_host_input_is_an_error_not_a_crash() {
         host_ctx: std::ptr::null_mut(),
         emit_trace: None,
         vehicle_name: None,
+        warn: None,
     };
 
     let expect_error = |status: LpStatus, err: &ErrBuf, needle: &str| {

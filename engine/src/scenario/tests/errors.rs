@@ -655,3 +655,41 @@ fn measure_section_and_warm_up() {
         assert_eq!(e.line, 2, "{text}: {e}");
     }
 }
+
+// --- [plugins.NAME] ------------------------------------------------------------------------
+
+#[test]
+fn plugin_run_tables_are_checked_where_they_are_written() {
+    let base = with_vehicle(V1);
+    let t = format!("{base}\n[plugins.stackelberg]\nisolation = \"process\"\n");
+    check(
+        &parse_err(&t),
+        pos(&t, "stackelberg]"),
+        "no vehicle or traffic population uses plugin `stackelberg`",
+        Some("idm"),
+    );
+    let t = format!("{base}\n[plugins.idm]\nisolation = \"fork\"\n");
+    check(
+        &parse_err(&t),
+        pos(&t, "\"fork\""),
+        "`isolation` = \"fork\" is not a way to run a plugin",
+        Some("\"process\""),
+    );
+    let t = format!("{base}\n[plugins.idm]\ndecide_timeout = -1.0\n");
+    check(
+        &parse_err(&t),
+        pos(&t, "-1.0"),
+        "`decide_timeout` = -1 is negative",
+        Some("0 to wait forever"),
+    );
+    let t = format!("{base}\n[plugins.idm]\nmemory_limit_mb = -5\n");
+    check(
+        &parse_err(&t),
+        pos(&t, "-5"),
+        "`memory_limit_mb` = -5 is negative",
+        Some("0 for no limit"),
+    );
+    let t = format!("{base}\n[plugins.idm]\nisolate = true\n");
+    let e = parse_err(&t);
+    assert!(e.message.contains("unknown field `isolate`"), "{e}");
+}

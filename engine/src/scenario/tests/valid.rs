@@ -317,3 +317,21 @@ fn vehicles_at_the_ends_of_the_road_are_on_it() {
                 [[prop]]\nid = \"b\"\nlane = 1\nx = 500\nspeed = 1\n";
     assert_eq!(parse(text).props.len(), 2);
 }
+
+#[test]
+fn plugin_run_tables_say_how_each_plugin_runs() {
+    let s = parse(&with_vehicle(V1));
+    assert!(s.plugins.is_empty(), "no table: the defaults");
+    let s = parse(&format!(
+        "{}\n[plugins.idm]\nisolation = \"process\"\ndecide_timeout = 0.0\nmemory_limit_mb = 512\n",
+        with_vehicle(V1)
+    ));
+    assert_eq!(
+        s.plugins["idm"],
+        PluginRunSpec {
+            isolation: crate::plugin::Isolation::Process,
+            decide_timeout_s: Some(0.0),
+            memory_limit_mb: Some(512),
+        }
+    );
+}

@@ -1,0 +1,138 @@
+//! `laneplay validate-plugin LIB.so [--config JSON]`: the plugin conformance check. Each check of
+//! `laneplay::validate` runs in a process of its own (this binary again, with `--one CHECK`), so a
+//! plugin that crashes, aborts, exits or hangs fails that check, with the signal or the status,
+//! and the other checks still run. A pass/fail table; exit 0 when every check passes, 1 if not.
+
+use std::io::Read;
+use std::os::unix::process::ExitStatusExt;
+use std::path::PathBuf;
+use std::process::{Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use laneplay::validate::{self, Verdict};
+
+use crate::args::Outcome;
+
+#[derive(Args)]
+pub struct ValidateArgs {
+    /// The plugin library.
+    lib: PathBuf,
+    /// The config its instances are created with (a JSON object), for plugins that need one.
+    #[arg(long, default_value = "{}")]
+    config: String,
+    /// Seconds one check may take before it fails as hung.
+    #[arg(long, default_value_t = 30.0, value_parser = crate::args::seconds)]
+    check_timeout: f64,
+    /// Run one check in this process and print its verdict (what each child does).
+    #[arg(long, hide = true)]
+    one: Option<String>,
+}
+
+pub fn execute(args: ValidateArgs) -> Outcome {
+    if let Some(check) = &args.one {
+        return Ok(match validate::run_check(check, &args.lib, &args.config) {
+            Verdict::Pass(found) => {
+                println!("PASS {found}");
+                ExitCode::SUCCESS
+            }
+            Verdict::Fail(why) => {
+                println!("FAIL {why}");
+                ExitCode::FAILURE
+            }
+        });
+    }
+    if !args.lib.is_file() {
+        return Err(format!("{} does not exist", args.lib.display()));
+    }
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find the laneplay binary: {e}"))?;
+    println!("validate-plugin {} (config {})", args.lib.display(), args.config);
+    println!("{:<18} {:<6} detail", "check", "result");
+    let mut failed = 0;
+    for check in validate::CHECKS {
+        let (pass, detail) = one_check(&exe, &args, check.name)?;
+        failed += usize::from(!pass);
+        let mut lines = detail.lines();
+        println!(
+            "{:<18} {:<6} {}",
+            check.name,
+            if pass { "pass" } else { "FAIL" },
+            lines.next().unwrap_or_default()
+        );
+        for l in lines {
+            println!("{:<25} {l}", "");
+        }
+    }
+    let total = validate::CHECKS.len();
+    println!("{} of {total} checks passed", total - failed);
+    Ok(if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// Run one check in a child process: (passed, what it found or why it failed).
+fn one_check(exe: &std::path::Path, args: &ValidateArgs, name: &str) -> Result<(bool, String), String> {
+    let mut child = Command::new(exe)
+        .arg("validate-plugin")
+        .arg(&args.lib)
+        .args(["--config", &args.config, "--one", name])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot run {}: {e}", exe.display()))?;
+    let until = Instant::now() + Duration::from_secs_f64(args.check_timeout);
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(s)) => break s,
+            Ok(None) if Instant::now() >= until => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Ok((
+                    false,
+                    format!("did not finish within {} s (a hang?)", args.check_timeout),
+                ));
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) => return Err(format!("cannot wait for the check: {e}")),
+        }
+    };
+    let mut out = String::new();
+    let mut err = String::new();
+    if let Some(mut s) = child.stdout.take() {
+        let _ = s.read_to_string(&mut out);
+    }
+    if let Some(mut s) = child.stderr.take() {
+        let _ = s.read_to_string(&mut err);
+    }
+    let verdict = out
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("PASS ") || l.starts_with("FAIL "));
+    if let Some(v) = verdict
+        && status.code().is_some_and(|c| c == 0 || c == 1)
+    {
+        let (kind, text) = v.split_at(4);
+        let rest = out.split_once(v).map_or("", |(_, r)| r).trim_end();
+        let detail = format!(
+            "{}{}{rest}",
+            text.trim_start(),
+            if rest.is_empty() { "" } else { "\n" }
+        );
+        return Ok((kind == "PASS", detail));
+    }
+    // The check's process did not get to say: the plugin ended it.
+    let said = err
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("error: "))
+        .map(|l| l.trim_start_matches("error: "));
+    let how = match (status.signal(), status.code()) {
+        (Some(sig), _) => format!("killed by signal {sig}"),
+        (None, Some(code)) => format!("exited with status {code}"),
+        _ => status.to_string(),
+    };
+    Ok((false, said.map_or(how.clone(), |s| format!("{s} ({how})"))))
+}
