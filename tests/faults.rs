@@ -197,7 +197,11 @@ fn every_fault_is_reported_in_both_modes_and_the_log_keeps_the_steps_before_it()
             let json: serde_json::Value =
                 serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
             assert_eq!(json["outcome"], "failed", "{what}");
-            assert_eq!(json["steps"].as_u64(), Some(step), "{what}");
+            if fault != "hang" || isolate {
+                // A hang in process ends the process from the watchdog's thread, without the
+                // run's figures (they are with its stuck thread): outcome and reason only.
+                assert_eq!(json["steps"].as_u64(), Some(step), "{what}");
+            }
             assert!(json["reason"].as_str().unwrap().contains(needles[0]), "{what}");
         }
     }
@@ -514,4 +518,20 @@ fn validate_plugin_passes_the_bundled_plugins_and_fails_each_fault_for_its_reaso
             "{fault}: {text}"
         );
     }
+}
+
+#[test]
+fn the_log_of_a_failed_run_replays_when_the_failure_does() {
+    let dir = scratch("replay-failed");
+    let so = build_bad_plugin(&dir);
+    write(&dir, "s.toml", &fault_scenario(&so, "error"));
+    let out = laneplay(&dir, &["run", "s.toml", "-o", "x.mcap"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let out = laneplay(&dir, &["replay", "x.mcap"]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{}{err}", stdout(&out));
+    assert!(
+        err.contains("the recorded run failed, and the replay failed the same way"),
+        "{err}"
+    );
 }

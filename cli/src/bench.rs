@@ -30,6 +30,10 @@ pub struct BenchArgs {
     /// The plugin that drives every vehicle (a bundled name or a path).
     #[arg(long, default_value = "idm")]
     plugin: String,
+    /// Seconds a plugin call may take (default 30: each instance on its watchdog thread; 0:
+    /// called on the simulation's thread, no watchdog), to measure what the watchdog costs.
+    #[arg(long, value_name = "SECONDS", value_parser = crate::args::seconds)]
+    decide_timeout: Option<f64>,
 }
 
 pub fn execute(args: BenchArgs) -> Outcome {
@@ -37,7 +41,13 @@ pub fn execute(args: BenchArgs) -> Outcome {
     let mut rows = Vec::new();
     for n in args.sizes {
         eprintln!("bench: {n} {} vehicles, {} s ...", args.plugin, args.seconds);
-        rows.push(run_size(n, args.seconds, &args.plugin, &dir)?);
+        rows.push(run_size(
+            n,
+            args.seconds,
+            &args.plugin,
+            &dir,
+            args.decide_timeout,
+        )?);
     }
     print!("{}", render(&rows));
     Ok(ExitCode::SUCCESS)
@@ -62,10 +72,19 @@ struct BenchRow {
 }
 
 /// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
-fn run_size(n: usize, seconds: f64, plugin: &str, dir: &Path) -> Result<BenchRow, String> {
+fn run_size(
+    n: usize,
+    seconds: f64,
+    plugin: &str,
+    dir: &Path,
+    decide_timeout_s: Option<f64>,
+) -> Result<BenchRow, String> {
     let text = generated::highway_with(n, seconds, plugin);
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
-    let opts = SimOptions::default();
+    let opts = SimOptions {
+        decide_timeout_s,
+        ..Default::default()
+    };
     let e = |e: SimError| e.to_string();
     let failed = |e: RunFailed| e.to_string();
     let off = Simulation::new(&scenario, &opts)

@@ -75,6 +75,16 @@ pub fn execute(args: RunArgs) -> args::Outcome {
         }
     }
     let summary_json = args.summary_json.clone();
+    if let Some(path) = summary_json.clone() {
+        // A plugin call that hangs in process ends the process from the watchdog's thread; the
+        // run's figures are with its stuck thread, so the summary says how it ended and why.
+        laneplay::plugin::watchdog::on_any_hang(Arc::new(move |reason: &str| {
+            let json = serde_json::json!({ "outcome": "failed", "reason": reason });
+            if let Ok(text) = serde_json::to_string_pretty(&json) {
+                let _ = std::fs::write(&path, text + "\n");
+            }
+        }));
+    }
     let (result, code) = match simulate(args, log.as_deref()) {
         Ok(summary) => (Ok(summary), ExitCode::SUCCESS),
         Err(Stopped::Before(message)) => (Err((message, None)), ExitCode::FAILURE),

@@ -259,8 +259,20 @@ pub fn replay(
         };
         let mut recorder = Recorder::new(sink, sim.run_info(), record_options, sim.world())
             .map_err(|e| ReplayError(e.to_string()))?;
-        sim.run(Some(&mut recorder))
-            .map_err(|e| ReplayError(format!("the replayed run failed: {e}")))?;
+        if let Err(e) = sim.run(Some(&mut recorder)) {
+            // A log of a failed run replays when the re-run fails the same way, at the same
+            // place: then the messages up to there are compared as any others.
+            let recorded = head
+                .metadata
+                .get(metadata::OUTCOME)
+                .and_then(|m| m.get(metadata::outcome::REASON));
+            if recorded != Some(&e.to_string()) {
+                return Err(ReplayError(format!("the replayed run failed: {e}")));
+            }
+            notice(format!(
+                "the recorded run failed, and the replay failed the same way: {e}"
+            ));
+        }
         Ok::<_, ReplayError>(recorder.into_sink().compare.finish()?)
     })?;
     Ok(ReplayOutcome {

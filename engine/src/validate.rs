@@ -169,7 +169,7 @@ fn run(name: &str, path: &Path, config: &str) -> Result<String, String> {
         }
         "timing" => {
             let b = batches(path, config)?;
-            let mut i = PluginInstance::create(loaded, config, params(SEED), Some(1024))
+            let mut i = PluginInstance::create(loaded, config, params(SEED), Some(1024), None)
                 .map_err(|e| format!("create failed: {e}"))?;
             let mut decisions = 0usize;
             let started = Instant::now();
@@ -212,7 +212,7 @@ fn descriptor(l: &LoadedPlugin) -> Result<String, String> {
 }
 
 fn create_refuses_cleanly(l: &'static LoadedPlugin, config: &str) -> Result<String, String> {
-    match PluginInstance::create(l, config, params(SEED), None) {
+    match PluginInstance::create(l, config, params(SEED), None, None) {
         Ok(_) => Ok("accepted (and destroyed)".into()),
         Err(m) if m.starts_with("status ") && m.ends_with("with no message") => Err(format!(
             "refused without a message ({m}): say which key is wrong and what to do"
@@ -223,7 +223,7 @@ fn create_refuses_cleanly(l: &'static LoadedPlugin, config: &str) -> Result<Stri
 }
 
 fn create(l: &'static LoadedPlugin, config: &str, seed: u64) -> Result<PluginInstance, String> {
-    PluginInstance::create(l, config, params(seed), None).map_err(|e| {
+    PluginInstance::create(l, config, params(seed), None, None).map_err(|e| {
         format!(
             "create with the config {config} failed: {e}\n  help: give a config it accepts with --config JSON"
         )

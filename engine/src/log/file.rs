@@ -12,11 +12,12 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use mcap::records::{MessageHeader, Metadata};
 
 use super::format::{self, metadata};
-use super::sink::{ChannelSpec, MessageSink, RecordError, err};
+use super::sink::{ChannelSpec, MessageSink, RecordError, SharedSink, err};
 use crate::sim::RunInfo;
 
 /// How every log laneplay writes is laid out (`laneplay recover` writes its logs the same way).
@@ -32,12 +33,27 @@ pub fn write_options() -> mcap::WriteOptions {
 
 /// An MCAP log file: header, metadata and the scenario attachment on creation, then the
 /// channels and messages, and the summary and indexes at the end.
+///
+/// The file is behind a lock so that another thread can finish it through a [`FileHandle`]:
+/// the watchdog does, when a plugin call hangs and the run's own thread cannot.
 pub struct McapFile {
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    handle: FileHandle,
+}
+
+/// The open file, shared: what writes to it and what finishes it.
+#[derive(Clone)]
+pub struct FileHandle {
+    state: Arc<Mutex<State>>,
     final_path: PathBuf,
     partial_path: PathBuf,
+}
+
+struct State {
+    writer: Option<mcap::Writer<BufWriter<File>>>,
     /// Per channel id, the last message sequence number.
     sequence: BTreeMap<u16, u32>,
+    /// The latest log time written.
+    last_log_time_ns: u64,
 }
 
 impl McapFile {
@@ -109,57 +125,77 @@ impl McapFile {
             })
             .map_err(|e| err(path, e))?;
         Ok(McapFile {
-            writer: Some(writer),
-            final_path: path.to_path_buf(),
-            partial_path,
-            sequence: BTreeMap::new(),
+            handle: FileHandle {
+                state: Arc::new(Mutex::new(State {
+                    writer: Some(writer),
+                    sequence: BTreeMap::new(),
+                    last_log_time_ns: 0,
+                })),
+                final_path: path.to_path_buf(),
+                partial_path,
+            },
         })
-    }
-
-    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, RecordError> {
-        let path = &self.final_path;
-        self.writer
-            .as_mut()
-            .ok_or_else(|| err(path, "the log is already finished"))
     }
 }
 
-impl MessageSink for McapFile {
-    fn path(&self) -> &Path {
+impl FileHandle {
+    /// Run `f` on the writer, if the file is not finished yet.
+    fn with<T>(
+        &self,
+        f: impl FnOnce(&mut State, &mut mcap::Writer<BufWriter<File>>) -> Result<T, mcap::McapError>,
+    ) -> Result<T, RecordError> {
+        let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let mut writer = state
+            .writer
+            .take()
+            .ok_or_else(|| err(&self.final_path, "the log is already finished"))?;
+        let r = f(&mut state, &mut writer);
+        state.writer = Some(writer);
+        r.map_err(|e| err(&self.final_path, e))
+    }
+
+    pub fn path(&self) -> &Path {
         &self.final_path
     }
 
-    fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError> {
-        let path = self.final_path.clone();
-        let writer = self.writer()?;
-        let schema = writer
-            .add_schema(spec.schema_name, spec.schema_encoding, spec.schema)
-            .map_err(|e| err(&path, e))?;
-        writer
-            .add_channel(schema, spec.topic, spec.message_encoding, &BTreeMap::new())
-            .map_err(|e| err(&path, e))
+    /// The latest log time written, ns.
+    pub fn last_log_time_ns(&self) -> u64 {
+        self.state
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .last_log_time_ns
     }
 
-    fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
-        let seq = self.sequence.entry(channel).or_insert(0);
-        *seq += 1;
-        let header = MessageHeader {
-            channel_id: channel,
-            sequence: *seq,
-            log_time: log_time_ns,
-            publish_time: log_time_ns,
+    pub fn write(&self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        self.with(|state, w| {
+            let seq = state.sequence.entry(channel).or_insert(0);
+            *seq += 1;
+            state.last_log_time_ns = state.last_log_time_ns.max(log_time_ns);
+            let header = MessageHeader {
+                channel_id: channel,
+                sequence: *seq,
+                log_time: log_time_ns,
+                publish_time: log_time_ns,
+            };
+            w.write_to_known_channel(&header, data)
+        })
+    }
+
+    pub fn metadata(&self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        let record = Metadata {
+            name: name.to_string(),
+            metadata: entries.clone(),
         };
-        let path = self.final_path.clone();
-        self.writer()?
-            .write_to_known_channel(&header, data)
-            .map_err(|e| err(&path, e))
+        self.with(|_, w| w.write_metadata(&record))
     }
 
-    /// Write the summary and indexes, then move the file into place.
-    fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
+    /// Write the summary and indexes, then move the file into place. Finishing twice is
+    /// finishing once.
+    pub fn finish(&self) -> Result<PathBuf, RecordError> {
         let path = self.final_path.clone();
-        let Some(mut writer) = self.writer.take() else {
-            return Ok(Some(path));
+        let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let Some(mut writer) = state.writer.take() else {
+            return Ok(path);
         };
         writer.finish().map_err(|e| err(&path, e))?;
         let file = writer
@@ -168,15 +204,50 @@ impl MessageSink for McapFile {
             .map_err(|e| err(&path, e.error()))?;
         file.sync_all().map_err(|e| err(&path, e))?;
         std::fs::rename(&self.partial_path, &path).map_err(|e| err(&path, e))?;
-        Ok(Some(path))
+        Ok(path)
+    }
+}
+
+impl MessageSink for McapFile {
+    fn path(&self) -> &Path {
+        &self.handle.final_path
+    }
+
+    fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError> {
+        self.handle.with(|_, w| {
+            let schema = w.add_schema(spec.schema_name, spec.schema_encoding, spec.schema)?;
+            w.add_channel(schema, spec.topic, spec.message_encoding, &BTreeMap::new())
+        })
+    }
+
+    fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        self.handle.write(channel, log_time_ns, data)
+    }
+
+    fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
+        self.handle.finish().map(Some)
     }
 
     fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
-        let path = self.final_path.clone();
-        let record = Metadata {
-            name: name.to_string(),
-            metadata: entries.clone(),
-        };
-        self.writer()?.write_metadata(&record).map_err(|e| err(&path, e))
+        self.handle.metadata(name, entries)
+    }
+
+    fn shared(&self) -> Option<Arc<dyn SharedSink>> {
+        Some(Arc::new(self.handle.clone()))
+    }
+}
+
+impl SharedSink for FileHandle {
+    fn write(&self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        FileHandle::write(self, channel, log_time_ns, data)
+    }
+    fn metadata(&self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        FileHandle::metadata(self, name, entries)
+    }
+    fn finish(&self) -> Result<PathBuf, RecordError> {
+        FileHandle::finish(self)
+    }
+    fn last_log_time_ns(&self) -> u64 {
+        FileHandle::last_log_time_ns(self)
     }
 }

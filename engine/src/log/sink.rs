@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 #[error("cannot write log {path}: {cause}")]
@@ -40,4 +41,18 @@ pub trait MessageSink {
     fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError>;
     /// Every message is written: the file they are kept in, if any.
     fn finish(&mut self) -> Result<Option<PathBuf>, RecordError>;
+    /// The same destination, for another thread to finish if the run's own thread cannot (a
+    /// plugin call that hangs). None: nothing worth finishing.
+    fn shared(&self) -> Option<Arc<dyn SharedSink>> {
+        None
+    }
+}
+
+/// A sink another thread can write to and finish (the watchdog's way to the log).
+pub trait SharedSink: Send + Sync {
+    fn write(&self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError>;
+    fn metadata(&self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError>;
+    fn finish(&self) -> Result<PathBuf, RecordError>;
+    /// The latest log time written, ns.
+    fn last_log_time_ns(&self) -> u64;
 }

@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use foxglove::Encode;
 use foxglove::messages as fg;
@@ -21,6 +22,7 @@ use super::schema as pb;
 use super::sink::{ChannelSpec, MessageSink, RecordError, err};
 use super::viewer;
 use crate::clock::step_to_ns;
+use crate::plugin::watchdog::HangHandler;
 use crate::scenario::Scenario;
 use crate::sim::{
     DecisionBatch, Ending, EventKind, EventRecord, Frame, Observer, ObserverError, Outcome, PairRecord,
@@ -586,16 +588,53 @@ impl<S: MessageSink> Recorder<S> {
     fn write_event(&mut self, msg: pb::Event, level: fg::log::Level) -> Result<(), RecordError> {
         let ns = step_to_ns(msg.step, self.dt_s);
         self.write(self.channels.events, ns, &msg)?;
-        let log = fg::Log {
-            timestamp: Some(viewer::stamp(ns)),
-            level: level as i32,
-            message: msg.text,
-            name: format::ENGINE.into(),
-            file: String::new(),
-            line: 0,
-        };
-        self.write(self.channels.log, ns, &log)
+        self.write(self.channels.log, ns, &log_line(ns, level, msg.text))
     }
+}
+
+/// The run's last event, as `/laneplay/events` and `/log` carry it, and its log time.
+fn end_messages(ending: &Ending<'_>, text: &str, dt_s: f64) -> (u64, pb::Event, fg::Log) {
+    let ns = step_to_ns(ending.step, dt_s);
+    let level = match ending.outcome {
+        Outcome::Completed => fg::log::Level::Info,
+        Outcome::Failed => fg::log::Level::Error,
+        Outcome::Interrupted => fg::log::Level::Warning,
+    };
+    let event = pb::Event {
+        t: ns as f64 * 1e-9,
+        step: ending.step,
+        kind: pb::event::Kind::RunEnd as i32,
+        text: text.to_string(),
+        outcome: ending.outcome.as_str().to_string(),
+        ..Default::default()
+    };
+    (ns, event, log_line(ns, level, text.to_string()))
+}
+
+/// A sentence for the viewer's log panel.
+fn log_line(ns: u64, level: fg::log::Level, message: String) -> fg::Log {
+    fg::Log {
+        timestamp: Some(viewer::stamp(ns)),
+        level: level as i32,
+        message,
+        name: format::ENGINE.into(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+/// The `laneplay.outcome` record.
+fn outcome_record(ending: &Ending<'_>) -> BTreeMap<String, String> {
+    use format::metadata::outcome as k;
+    let mut m = BTreeMap::from([
+        (k::OUTCOME.to_string(), ending.outcome.as_str().to_string()),
+        (k::STEP.to_string(), ending.step.to_string()),
+        (k::T_S.to_string(), ending.t_s.to_string()),
+    ]);
+    if let Some(r) = ending.reason {
+        m.insert(k::REASON.to_string(), r.to_string());
+    }
+    m
 }
 
 impl<S: MessageSink> Observer for Recorder<S> {
@@ -635,30 +674,36 @@ impl<S: MessageSink> Observer for Recorder<S> {
     fn run_ended(&mut self, ending: &Ending<'_>, text: &str) -> Result<(), ObserverError> {
         // Decisions of a tick that did not finish are dropped: the log holds whole steps.
         self.pending_decisions.clear();
-        let level = match ending.outcome {
-            Outcome::Completed => fg::log::Level::Info,
-            Outcome::Failed => fg::log::Level::Error,
-            Outcome::Interrupted => fg::log::Level::Warning,
-        };
-        let msg = pb::Event {
-            t: step_to_ns(ending.step, self.dt_s) as f64 * 1e-9,
-            step: ending.step,
-            kind: pb::event::Kind::RunEnd as i32,
-            text: text.to_string(),
-            outcome: ending.outcome.as_str().to_string(),
-            ..Default::default()
-        };
-        self.write_event(msg, level)?;
-        use format::metadata::outcome as k;
-        let mut m = BTreeMap::from([
-            (k::OUTCOME.to_string(), ending.outcome.as_str().to_string()),
-            (k::STEP.to_string(), ending.step.to_string()),
-            (k::T_S.to_string(), ending.t_s.to_string()),
-        ]);
-        if let Some(r) = ending.reason {
-            m.insert(k::REASON.to_string(), r.to_string());
-        }
-        Ok(self.sink.metadata(format::metadata::OUTCOME, &m)?)
+        let (ns, event, line) = end_messages(ending, text, self.dt_s);
+        self.write(self.channels.events, ns, &event)?;
+        self.write(self.channels.log, ns, &line)?;
+        Ok(self
+            .sink
+            .metadata(format::metadata::OUTCOME, &outcome_record(ending))?)
+    }
+
+    /// Finish the log from the watchdog's thread: the run's last event and outcome at the last
+    /// time written, then the summary and indexes.
+    fn hang_handler(&mut self) -> Option<HangHandler> {
+        let sink = self.sink.shared()?;
+        let (events, log, dt_s) = (self.channels.events, self.channels.log, self.dt_s);
+        Some(Arc::new(move |reason: &str| {
+            let t_s = sink.last_log_time_ns() as f64 * 1e-9;
+            let step = (t_s / dt_s).round() as u64;
+            let ending = Ending {
+                outcome: Outcome::Failed,
+                reason: Some(reason),
+                step,
+                t_s,
+            };
+            let text = format!("run failed at {t_s:.2} s (step {step}): {reason}");
+            let (ns, event, line) = end_messages(&ending, &text, dt_s);
+            // Best effort: the process ends right after.
+            let _ = sink.write(events, ns, &prost::Message::encode_to_vec(&event));
+            let _ = sink.write(log, ns, &prost::Message::encode_to_vec(&line));
+            let _ = sink.metadata(format::metadata::OUTCOME, &outcome_record(&ending));
+            let _ = sink.finish();
+        }))
     }
 
     fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError> {

@@ -96,7 +96,7 @@ fn run(lib: &Path, memfd: i32) -> Result<(), String> {
                     physics_dt_s: f.f64()?,
                 };
                 // The host watches this process's memory from outside.
-                let reply = match PluginInstance::create(plugin, &config, params, None) {
+                let reply = match PluginInstance::create(plugin, &config, params, None, None) {
                     Ok(i) => {
                         let r = Frame::new(wire::CREATED).u8(1).bytes(b"").warnings(i.warnings());
                         instance = Some(i);

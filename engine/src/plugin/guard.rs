@@ -6,7 +6,6 @@
 //! with a message instead of the machine).
 
 use std::cell::Cell;
-use std::io::Write;
 use std::sync::Once;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -117,7 +116,7 @@ fn on_off(on: bool) -> &'static str {
 /// Resident memory of process `pid` (None: this one), bytes, from /proc; None where that
 /// cannot be read. Reads into a stack buffer: no allocation, so a step stays allocation-free.
 pub fn resident_bytes(pid: Option<u32>) -> Option<u64> {
-    use std::io::Read;
+    use std::io::{Read, Write};
     let mut path = [0u8; 32];
     let path = match pid {
         None => "/proc/self/statm",
@@ -141,36 +140,128 @@ fn page_size() -> u64 {
     u64::try_from(n).unwrap_or(4096)
 }
 
-/// The line printed if the process dies inside a plugin call, prepared before each call.
-const SITE_CAPACITY: usize = 240;
-
-thread_local! {
-    /// The call under way on this thread (its length; 0: none) and its line.
-    static SITE_LEN: Cell<usize> = const { Cell::new(0) };
-    static SITE: Cell<[u8; SITE_CAPACITY]> = const { Cell::new([0; SITE_CAPACITY]) };
+/// Which call of a plugin is under way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Phase {
+    Create = 1,
+    Decide = 2,
+    Destroy = 3,
 }
 
-/// What a crash report says about the call under way: "plugin X (libx.so) in decide at step S
-/// (t = T s)". Formatted into a fixed buffer, so a call allocates nothing.
+impl Phase {
+    pub(super) fn from_u8(v: u8) -> Option<Phase> {
+        match v {
+            1 => Some(Phase::Create),
+            2 => Some(Phase::Decide),
+            3 => Some(Phase::Destroy),
+            _ => None,
+        }
+    }
+}
+
+/// A call under way, as a report names it: "plugin X (libx.so) in decide at step S (t = T s)".
+/// Kept as fields and written out only when a report needs it, by hand, without `core::fmt` or
+/// allocation, so a signal handler can write it and a call costs a few stores.
+#[derive(Debug, Clone, Copy)]
+pub struct Site {
+    /// "plugin X (libx.so)": owned by the instance, alive while its call is.
+    name: *const u8,
+    name_len: usize,
+    phase: Phase,
+    step: u64,
+    t_s: f64,
+}
+
+impl Site {
+    pub fn new(name: &str, phase: Phase, step: u64, t_s: f64) -> Site {
+        Site {
+            name: name.as_ptr(),
+            name_len: name.len(),
+            phase,
+            step,
+            t_s,
+        }
+    }
+
+    /// Write the site into `buf`; the bytes written.
+    pub fn write_into(&self, buf: &mut [u8]) -> usize {
+        // SAFETY: the name lives as long as the instance whose call this is.
+        let name = unsafe { std::slice::from_raw_parts(self.name, self.name_len) };
+        write_site(buf, name, self.phase, self.step, self.t_s)
+    }
+}
+
+/// "NAME in PHASE[ at step S (t = T s)]" into `buf`, by hand (async-signal-safe).
+pub(super) fn write_site(buf: &mut [u8], name: &[u8], phase: Phase, step: u64, t_s: f64) -> usize {
+    let mut w = Out { buf, n: 0 };
+    w.put(name);
+    match phase {
+        Phase::Create => w.put(b" in create"),
+        Phase::Destroy => w.put(b" in destroy"),
+        Phase::Decide => {
+            w.put(b" in decide at step ");
+            w.num(step);
+            w.put(b" (t = ");
+            let centis = (t_s.max(0.0) * 100.0).round() as u64;
+            w.num(centis / 100);
+            w.put(b".");
+            w.put(&[b'0' + (centis % 100 / 10) as u8, b'0' + (centis % 10) as u8]);
+            w.put(b" s)");
+        }
+    }
+    w.n
+}
+
+struct Out<'a> {
+    buf: &'a mut [u8],
+    n: usize,
+}
+
+impl Out<'_> {
+    fn put(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            if self.n < self.buf.len() {
+                self.buf[self.n] = b;
+                self.n += 1;
+            }
+        }
+    }
+
+    fn num(&mut self, mut v: u64) {
+        let mut digits = [0u8; 20];
+        let mut k = digits.len();
+        loop {
+            k -= 1;
+            digits[k] = b'0' + (v % 10) as u8;
+            v /= 10;
+            if v == 0 {
+                break;
+            }
+        }
+        self.put(&digits[k..]);
+    }
+}
+
+thread_local! {
+    /// The call under way on this thread, if any.
+    static SITE: Cell<Option<Site>> = const { Cell::new(None) };
+}
+
+/// Marks a call as under way on this thread for the crash report, until dropped.
 pub struct CallSite;
 
 impl CallSite {
-    /// Mark a call as under way on this thread.
-    pub fn enter(args: std::fmt::Arguments<'_>) -> CallSite {
+    pub fn enter(site: Site) -> CallSite {
         install_crash_report();
-        let mut buf = [0u8; SITE_CAPACITY];
-        let mut w = &mut buf[..];
-        let _ = w.write_fmt(args);
-        let n = SITE_CAPACITY - w.len();
-        SITE.with(|s| s.set(buf));
-        SITE_LEN.with(|l| l.set(n));
+        SITE.with(|s| s.set(Some(site)));
         CallSite
     }
 }
 
 impl Drop for CallSite {
     fn drop(&mut self) {
-        SITE_LEN.with(|l| l.set(0));
+        SITE.with(|s| s.set(None));
     }
 }
 
@@ -227,14 +318,14 @@ fn install_crash_report() {
 
 /// Write the report line with write(2) only.
 fn report(what: &[u8]) -> bool {
-    let n = SITE_LEN.try_with(Cell::get).unwrap_or(0);
-    if n == 0 {
+    let Some(site) = SITE.try_with(Cell::get).ok().flatten() else {
         return false;
-    }
-    let site = SITE.try_with(Cell::get).unwrap_or([0; SITE_CAPACITY]);
+    };
+    let mut line = [0u8; 512];
+    let n = site.write_into(&mut line);
     let parts: [&[u8]; 5] = [
         b"\nerror: ",
-        &site[..n.min(SITE_CAPACITY)],
+        &line[..n],
         b": ",
         what,
         b"; the process cannot go on\n  help: run it with isolation = \"process\" (or --isolate) to keep the log and get a clear error; the log so far is in the .partial file (laneplay recover)\n",
@@ -319,6 +410,26 @@ mod tests {
             assert_eq!(after.describe_change(before), "rounding mode upward");
             assert_eq!(FpEnv::current(), before, "restored");
         }
+    }
+
+    #[test]
+    fn a_site_is_written_by_hand_as_format_would() {
+        let mut buf = [0u8; 128];
+        let n = write_site(&mut buf, b"plugin p (libp.so)", Phase::Decide, 1234, 12.345);
+        assert_eq!(
+            &buf[..n],
+            b"plugin p (libp.so) in decide at step 1234 (t = 12.35 s)"
+        );
+        let n = write_site(&mut buf, b"plugin p (libp.so)", Phase::Decide, 0, 0.0);
+        assert_eq!(&buf[..n], b"plugin p (libp.so) in decide at step 0 (t = 0.00 s)");
+        let n = write_site(&mut buf, b"plugin p (libp.so)", Phase::Create, 0, 0.0);
+        assert_eq!(&buf[..n], b"plugin p (libp.so) in create");
+        let mut short = [0u8; 10];
+        assert_eq!(
+            write_site(&mut short, b"plugin p (libp.so)", Phase::Destroy, 0, 0.0),
+            10,
+            "cut, never past the end"
+        );
     }
 
     #[test]

@@ -13,11 +13,14 @@
 //! - If the plugin crashes or exits the process, one line names it and the step (`guard`).
 
 use std::ffi::{CStr, CString, c_void};
+use std::sync::Arc;
+use std::time::Duration;
 
 use laneplay_abi::ffi::*;
 
-use super::guard::{CallSite, FpEnv, resident_bytes};
+use super::guard::{CallSite, FpEnv, Phase, Site, resident_bytes};
 use super::load::LoadedPlugin;
+use super::watchdog::{CallSlot, HangHandler};
 use super::{CallError, TraceBuffer, Warning};
 
 /// What a plugin instance is created with.
@@ -50,8 +53,11 @@ pub struct PluginInstance {
     /// Bytes of resident memory the process gained during this instance's calls, net.
     grown_bytes: i64,
     memory_limit_bytes: Option<u64>,
-    /// The library's file name, for the crash report (made once: a call allocates nothing).
-    file_name: String,
+    /// "plugin X (libx.so)", for the crash report and the watchdog (made once: a call
+    /// allocates nothing).
+    site_name: String,
+    /// The watchdog's slot (None: no `decide_timeout`).
+    watch: Option<Arc<CallSlot>>,
 }
 
 // SAFETY: an instance is used by one thread at a time (the ABI's per-instance serialisation);
@@ -130,6 +136,7 @@ impl PluginInstance {
         config_json: &str,
         params: CreateParams,
         memory_limit_mb: Option<u64>,
+        decide_timeout: Option<Duration>,
     ) -> Result<PluginInstance, String> {
         let config = CString::new(config_json).map_err(|_| "the config contains a NUL byte".to_string())?;
         let info = LpCreateInfo {
@@ -150,14 +157,19 @@ impl PluginInstance {
         };
         let mut handle: *mut c_void = std::ptr::null_mut();
         let fenv = FpEnv::current();
+        let site_name = format!("plugin {} ({})", plugin.meta.id, plugin.meta.file_name());
+        let watch = decide_timeout.map(|t| CallSlot::register(&site_name, t));
         let status = {
-            let _site = CallSite::enter(format_args!(
-                "plugin {} ({}) in create",
-                plugin.meta.id,
-                plugin.meta.file_name()
-            ));
+            let _site = CallSite::enter(Site::new(&site_name, Phase::Create, 0, 0.0));
+            if let Some(w) = &watch {
+                w.enter(Phase::Create, 0, 0.0);
+            }
             // SAFETY: every pointer is valid for the call, as the header requires.
-            unsafe { (plugin.create)(&info, &mut handle, &mut buf) }
+            let status = unsafe { (plugin.create)(&info, &mut handle, &mut buf) };
+            if let Some(w) = &watch {
+                w.leave();
+            }
+            status
         };
         let fenv_after = FpEnv::current();
         fenv.restore();
@@ -176,7 +188,8 @@ impl PluginInstance {
             fenv_reported: false,
             grown_bytes: 0,
             memory_limit_bytes: memory_limit_mb.map(|mb| mb.saturating_mul(1 << 20)),
-            file_name: plugin.meta.file_name(),
+            site_name,
+            watch,
         };
         if fenv_after != fenv {
             instance.report_fenv(fenv_after, fenv, "create");
@@ -316,12 +329,16 @@ impl PluginInstance {
         let fenv = FpEnv::current();
         let memory_before = self.memory_limit_bytes.and_then(|_| resident_bytes(None));
         let status = {
-            let _site = CallSite::enter(format_args!(
-                "plugin {} ({}) in decide at step {step} (t = {t_s:.2} s)",
-                self.plugin.meta.id, self.file_name
-            ));
+            let _site = CallSite::enter(Site::new(&self.site_name, Phase::Decide, step, t_s));
+            if let Some(w) = &self.watch {
+                w.enter(Phase::Decide, step, t_s);
+            }
             // SAFETY: the buffers outlive the call and their lengths are in the batch structs.
-            unsafe { (self.plugin.decide)(self.handle, &input, &mut output, &mut buf) }
+            let status = unsafe { (self.plugin.decide)(self.handle, &input, &mut output, &mut buf) };
+            if let Some(w) = &self.watch {
+                w.leave();
+            }
+            status
         };
         let fenv_after = FpEnv::current();
         if fenv_after != fenv {
@@ -370,6 +387,13 @@ impl PluginInstance {
         &self.call.traces
     }
 
+    /// What the watchdog calls if a call of this instance hangs (the run's log finisher).
+    pub fn set_on_hang(&mut self, handler: Option<HangHandler>) {
+        if let Some(w) = &self.watch {
+            w.set_on_hang(handler);
+        }
+    }
+
     /// Hand the last call's traces and warnings over in exchange for spare buffers (both sides
     /// keep their capacity, so a steady run allocates nothing).
     pub(super) fn swap_outputs(&mut self, traces: &mut TraceBuffer, warnings: &mut Vec<Warning>) {
@@ -397,10 +421,7 @@ impl PluginInstance {
 
 impl Drop for PluginInstance {
     fn drop(&mut self) {
-        let _site = CallSite::enter(format_args!(
-            "plugin {} ({}) in destroy",
-            self.plugin.meta.id, self.file_name
-        ));
+        let _site = CallSite::enter(Site::new(&self.site_name, Phase::Destroy, 0, 0.0));
         // SAFETY: the handle came from this plugin's create and is destroyed exactly once.
         unsafe { (self.plugin.destroy)(self.handle) };
     }

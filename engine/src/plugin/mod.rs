@@ -1,23 +1,23 @@
 //! Decision plugins behind the C ABI (plugins/abi/include/laneplay_plugin.h): finding and
 //! loading them (`load`), one instance and its guarded calls (`instance`, `guard`), the
-//! watchdog that bounds every call (`caller`), plugins in a process of their own (`isolated`,
+//! watchdog that bounds every call (`watchdog`), plugins in a process of their own (`isolated`,
 //! `child`, `wire`) and the checks every decision passes (`check`). docs/plugins.md says the
 //! same for plugin authors.
 //!
 //! An [`Instance`] is what the simulation holds: the same calls whichever way it runs.
-//! - In this process (the default), on a thread of its own, with `decide_timeout`: a plugin
-//!   that hangs stops the run with an error; one that crashes or exits takes the process with it,
-//!   after one line naming the plugin and the step.
+//! - In this process (the default), called on the simulation's thread: a plugin that hangs
+//!   past `decide_timeout` ends the process once its run's log is finished; one that crashes or
+//!   exits takes the process with it, after one line naming the plugin and the step.
 //! - In a child process (`isolation = "process"`, `--isolate`): a crash, `abort`, `exit`, a hang
 //!   or a leak past `memory_limit_mb` is a run error like any other, and the log is kept.
 
-mod caller;
 mod check;
 pub mod child;
 mod guard;
 mod instance;
 mod isolated;
 mod load;
+pub mod watchdog;
 mod wire;
 
 use std::collections::BTreeMap;
@@ -37,7 +37,6 @@ pub use load::{
     resolve,
 };
 
-use caller::{Batch, Caller};
 use isolated::Isolated;
 
 /// Where a plugin's instances run.
@@ -208,10 +207,8 @@ pub struct Instance {
 }
 
 enum Runner {
-    /// In process, called on this thread (no timeout).
+    /// In process, called on this thread, watched by the watchdog.
     Direct(PluginInstance),
-    /// In process, on its own thread, with a timeout.
-    Thread(Caller),
     Process(Isolated),
 }
 
@@ -235,19 +232,16 @@ impl Instance {
         let runner = match options.isolation {
             Isolation::InProcess => {
                 let loaded = load(&plugin.path).map_err(|e| CallError::Host(e.to_string()))?;
-                match options.decide_timeout {
-                    None => Runner::Direct(
-                        PluginInstance::create(loaded, config_json, params, options.memory_limit_mb)
-                            .map_err(CallError::Status)?,
-                    ),
-                    Some(t) => Runner::Thread(Caller::spawn(
+                Runner::Direct(
+                    PluginInstance::create(
                         loaded,
                         config_json,
                         params,
                         options.memory_limit_mb,
-                        t,
-                    )?),
-                }
+                        options.decide_timeout,
+                    )
+                    .map_err(CallError::Status)?,
+                )
             }
             Isolation::Process => Runner::Process(Isolated::create(
                 &plugin.path,
@@ -277,8 +271,8 @@ impl Instance {
         &mut self,
         step: u64,
         t_s: f64,
-        observations: &mut Vec<LpObservation>,
-        decisions: &mut Vec<LpDecision>,
+        observations: &[LpObservation],
+        decisions: &mut [LpDecision],
         want_traces: bool,
     ) -> Result<(), CallError> {
         match &mut self.runner {
@@ -294,24 +288,6 @@ impl Instance {
                 self.warnings.extend_from_slice(p.warnings());
                 r
             }
-            Runner::Thread(c) => {
-                let batch = Batch {
-                    step,
-                    t_s,
-                    want_traces,
-                    observations: std::mem::take(observations),
-                    decisions: std::mem::take(decisions),
-                    traces: std::mem::take(&mut self.traces),
-                    warnings: std::mem::take(&mut self.warnings),
-                    result: Ok(()),
-                };
-                let back = c.decide(batch)?;
-                *observations = back.observations;
-                *decisions = back.decisions;
-                self.traces = back.traces;
-                self.warnings = back.warnings;
-                back.result
-            }
         }
     }
 
@@ -325,11 +301,18 @@ impl Instance {
         &self.warnings
     }
 
+    /// What the watchdog calls if a call of this instance hangs: the run's log finisher. An
+    /// isolated instance needs none (its host kills the hung process and the run fails as usual).
+    pub fn set_on_hang(&mut self, handler: Option<watchdog::HangHandler>) {
+        if let Runner::Direct(d) = &mut self.runner {
+            d.set_on_hang(handler);
+        }
+    }
+
     /// The scenario ids the `vehicle_name` callback answers with, indexed by vehicle_id.
     pub fn set_vehicle_names(&mut self, names: Vec<String>) {
         match &mut self.runner {
             Runner::Direct(d) => d.set_vehicle_names(&names),
-            Runner::Thread(c) => c.set_vehicle_names(names),
             Runner::Process(p) => p.set_vehicle_names(&names),
         }
     }

@@ -53,9 +53,9 @@ impl Simulation {
                 );
             }
             let plugin = slot.instance.plugin;
-            let called =
-                slot.instance
-                    .decide(step, t, &mut slot.observations, &mut slot.decisions, want_traces);
+            let called = slot
+                .instance
+                .decide(step, t, &slot.observations, &mut slot.decisions, want_traces);
             for w in slot.instance.warnings() {
                 let vehicle = w
                     .vehicle

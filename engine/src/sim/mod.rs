@@ -316,6 +316,10 @@ impl Simulation {
     }
 
     fn run_steps<'o>(&mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<(), SimError> {
+        let on_hang = observer.as_deref_mut().and_then(|o| o.hang_handler());
+        for slot in &mut self.slots {
+            slot.instance.set_on_hang(on_hang.clone());
+        }
         self.collide();
         if let Some(o) = observer.as_deref_mut() {
             let count = |f: fn(&Vehicle) -> bool| self.world.vehicles.iter().filter(|v| f(v)).count();

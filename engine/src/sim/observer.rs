@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use laneplay_abi::ffi::{LpDecision, LpObservation};
 
+use crate::plugin::watchdog::HangHandler;
 use crate::plugin::{TraceBuffer, TraceSpec};
 use crate::world::World;
 
@@ -37,6 +38,11 @@ pub trait Observer {
     fn run_ended(&mut self, ending: &Ending<'_>, text: &str) -> Result<(), ObserverError>;
     /// The run is over: write out what is pending. The file the run was kept in, if any.
     fn finish(&mut self) -> Result<Option<PathBuf>, ObserverError>;
+    /// What to do, from another thread, if a plugin call hangs past its `decide_timeout` and
+    /// the run cannot go on: finish what was kept (the log writer does). None: nothing to keep.
+    fn hang_handler(&mut self) -> Option<HangHandler> {
+        None
+    }
 }
 
 /// How a run ended: in the summary's `outcome` and the log's `laneplay.outcome` metadata.
