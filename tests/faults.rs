@@ -169,12 +169,16 @@ fn every_fault_is_reported_in_both_modes_and_the_log_keeps_the_steps_before_it()
             let log = dir.join("x.mcap");
             let partial = dir.join("x.mcap.partial");
             if code == 70 {
-                // The process died with the plugin: one line, the partial file, no summary.
+                // The process died with the plugin: one line, the partial file, and a summary
+                // that says how it ended (written from the signal handler).
                 assert!(err.contains("laneplay recover"), "{what}: {err}");
                 assert!(partial.exists() && !log.exists(), "{what}: the .partial is left");
+                let json: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+                assert_eq!(json["outcome"], "failed", "{what}");
                 assert!(
-                    !dir.join("s.json").exists(),
-                    "{what}: no summary is written, and no stale one stays"
+                    json["reason"].as_str().unwrap().contains(needles[0]),
+                    "{what}: {json}"
                 );
                 std::fs::remove_file(&partial).unwrap();
                 continue;

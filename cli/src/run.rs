@@ -75,6 +75,9 @@ pub fn execute(args: RunArgs) -> args::Outcome {
         }
     }
     let summary_json = args.summary_json.clone();
+    if let Some(path) = &summary_json {
+        laneplay::plugin::summary_on_crash(path);
+    }
     if let Some(path) = summary_json.clone() {
         // A plugin call that hangs in process ends the process from the watchdog's thread; the
         // run's figures are with its stuck thread, so the summary says how it ended and why.

@@ -6,8 +6,9 @@
 //! with a message instead of the machine).
 
 use std::cell::Cell;
-use std::sync::Once;
+use std::ffi::CString;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Once, OnceLock};
 
 /// The floating-point control state of this thread: rounding mode, flush-to-zero and
 /// denormals-are-zero, exception masks. Status flags (which ordinary arithmetic sets) are not
@@ -317,12 +318,56 @@ fn install_crash_report() {
 }
 
 /// Write the report line with write(2) only.
+/// Where to write the run's summary if a plugin crashes the process (`--summary-json`).
+static CRASH_SUMMARY: OnceLock<CString> = OnceLock::new();
+
+/// If a plugin crashes or exits the process, also write `{"outcome": "failed", "reason": ...}`
+/// to `path` (with open(2) and write(2), from the signal handler).
+pub fn summary_on_crash(path: &std::path::Path) {
+    use std::os::unix::ffi::OsStrExt;
+    if let Ok(c) = CString::new(path.as_os_str().as_bytes()) {
+        let _ = CRASH_SUMMARY.set(c);
+    }
+}
+
+/// The crash summary, by hand: JSON-escape what needs it (quotes, backslashes, control bytes).
+fn write_crash_summary(site: &[u8], what: &[u8]) {
+    let Some(path) = CRASH_SUMMARY.get() else { return };
+    let mut buf = [0u8; 1024];
+    let mut w = Out { buf: &mut buf, n: 0 };
+    w.put(b"{\n  \"outcome\": \"failed\",\n  \"reason\": \"");
+    for part in [site, b": ", what] {
+        for &b in part {
+            match b {
+                b'"' | b'\\' => w.put(&[b'\\', b]),
+                0..=0x1f => w.put(b" "),
+                _ => w.put(&[b]),
+            }
+        }
+    }
+    w.put(b"\"\n}\n");
+    let n = w.n;
+    // SAFETY: open(2), write(2) and close(2) are async-signal-safe; the buffers are valid.
+    unsafe {
+        let fd = libc::open(
+            path.as_ptr(),
+            libc::O_WRONLY | libc::O_CREAT | libc::O_TRUNC,
+            0o644,
+        );
+        if fd >= 0 {
+            libc::write(fd, buf.as_ptr().cast(), n);
+            libc::close(fd);
+        }
+    }
+}
+
 fn report(what: &[u8]) -> bool {
     let Some(site) = SITE.try_with(Cell::get).ok().flatten() else {
         return false;
     };
     let mut line = [0u8; 512];
     let n = site.write_into(&mut line);
+    write_crash_summary(&line[..n], what);
     let parts: [&[u8]; 5] = [
         b"\nerror: ",
         &line[..n],
