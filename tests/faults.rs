@@ -180,7 +180,20 @@ fn every_fault_is_reported_in_both_modes_and_the_log_keeps_the_steps_before_it()
                     json["reason"].as_str().unwrap().contains(needles[0]),
                     "{what}: {json}"
                 );
+                // A chunk is closed every simulated second: the steps up to 2 s are on disk.
+                let o = laneplay(&dir, &["recover", "x.mcap.partial"]);
+                assert!(o.status.success(), "{what}: {}", stderr(&o));
+                let s = laneplay::log::read::summary(&log).unwrap();
+                let vehicles = s
+                    .channels
+                    .iter()
+                    .find(|c| c.topic == "/laneplay/vehicles")
+                    .map_or(0, |c| c.message_count);
+                assert_eq!(vehicles, 201, "{what}: steps 0..=200 recovered");
+                assert_eq!(s.metadata["laneplay.outcome"]["outcome"], "cut");
+                python_reads(&log);
                 std::fs::remove_file(&partial).unwrap();
+                std::fs::remove_file(&log).unwrap();
                 continue;
             }
             assert!(

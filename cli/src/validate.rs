@@ -83,11 +83,28 @@ fn one_check(exe: &std::path::Path, args: &ValidateArgs, name: &str) -> Result<(
         .stderr(Stdio::piped())
         .spawn()
         .map_err(|e| format!("cannot run {}: {e}", exe.display()))?;
-    let until = Instant::now() + Duration::from_secs_f64(args.check_timeout);
+    // Read both pipes while the check runs: a plugin that prints a lot must not block on a
+    // full pipe and look hung.
+    let drain = |pipe: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            if let Some(mut p) = pipe {
+                let mut bytes = Vec::new();
+                let _ = p.read_to_end(&mut bytes);
+                text = String::from_utf8_lossy(&bytes).into_owned();
+            }
+            text
+        })
+    };
+    let out_reader = drain(child.stdout.take().map(|p| Box::new(p) as Box<dyn Read + Send>));
+    let err_reader = drain(child.stderr.take().map(|p| Box::new(p) as Box<dyn Read + Send>));
+    let until = Duration::try_from_secs_f64(args.check_timeout)
+        .ok()
+        .and_then(|d| Instant::now().checked_add(d));
     let status = loop {
         match child.try_wait() {
             Ok(Some(s)) => break s,
-            Ok(None) if Instant::now() >= until => {
+            Ok(None) if until.is_some_and(|u| Instant::now() >= u) => {
                 let _ = child.kill();
                 let _ = child.wait();
                 return Ok((
@@ -99,14 +116,8 @@ fn one_check(exe: &std::path::Path, args: &ValidateArgs, name: &str) -> Result<(
             Err(e) => return Err(format!("cannot wait for the check: {e}")),
         }
     };
-    let mut out = String::new();
-    let mut err = String::new();
-    if let Some(mut s) = child.stdout.take() {
-        let _ = s.read_to_string(&mut out);
-    }
-    if let Some(mut s) = child.stderr.take() {
-        let _ = s.read_to_string(&mut err);
-    }
+    let out = out_reader.join().unwrap_or_default();
+    let err = err_reader.join().unwrap_or_default();
     let verdict = out
         .lines()
         .rev()

@@ -5,7 +5,8 @@
 //! count, so the same run gives the same bytes. The file is written as `NAME.partial` and
 //! renamed when it is finished, whether the run completed, failed or was interrupted (its
 //! `laneplay.outcome` metadata says which); a `.partial` left behind means the process itself
-//! died (`laneplay recover` turns it into a log).
+//! died (`laneplay recover` turns it into a log). The recorder closes a chunk every simulated
+//! second (and the header is written out at once), so such a file loses at most the last second.
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -124,6 +125,8 @@ impl McapFile {
                 data: Cow::Borrowed(info.scenario_text.as_bytes()),
             })
             .map_err(|e| err(path, e))?;
+        // On disk at once: a process that dies later leaves a file `laneplay recover` can read.
+        writer.flush().map_err(|e| err(path, e))?;
         Ok(McapFile {
             handle: FileHandle {
                 state: Arc::new(Mutex::new(State {
@@ -230,6 +233,11 @@ impl MessageSink for McapFile {
 
     fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
         self.handle.metadata(name, entries)
+    }
+
+    /// Close the chunk under way and write it out.
+    fn flush(&mut self) -> Result<(), RecordError> {
+        self.handle.with(|_, w| w.flush())
     }
 
     fn shared(&self) -> Option<Arc<dyn SharedSink>> {

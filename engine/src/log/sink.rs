@@ -41,6 +41,11 @@ pub trait MessageSink {
     fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError>;
     /// Every message is written: the file they are kept in, if any.
     fn finish(&mut self) -> Result<Option<PathBuf>, RecordError>;
+    /// Put what was written so far where it survives the process (the MCAP file closes its
+    /// chunk); called every simulated second.
+    fn flush(&mut self) -> Result<(), RecordError> {
+        Ok(())
+    }
     /// The same destination, for another thread to finish if the run's own thread cannot (a
     /// plugin call that hangs). None: nothing worth finishing.
     fn shared(&self) -> Option<Arc<dyn SharedSink>> {

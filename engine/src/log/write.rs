@@ -668,6 +668,12 @@ impl<S: MessageSink> Observer for Recorder<S> {
         for e in frame.events {
             self.record_event(e)?;
         }
+        // A chunk per simulated second, on a step schedule so the bytes stay deterministic: a
+        // process that dies loses at most the last second of its log.
+        let every = (1.0 / self.dt_s).round().max(1.0) as u64;
+        if frame.step > 0 && frame.step.is_multiple_of(every) {
+            self.sink.flush()?;
+        }
         Ok(())
     }
 

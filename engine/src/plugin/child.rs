@@ -46,7 +46,10 @@ fn run(lib: &Path, memfd: i32) -> Result<(), String> {
     let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::KILL));
     // The replies go up a copy of stdout; the plugin's own prints go to stderr instead, where
     // they cannot be taken for a reply.
-    let stdout = rustix::io::dup(rustix::stdio::stdout()).map_err(|e| format!("dup stdout: {e}"))?;
+    // Close-on-exec: a process the plugin starts must not hold the reply pipe open, or the
+    // host would not see this one end.
+    let stdout = rustix::io::fcntl_dupfd_cloexec(rustix::stdio::stdout(), 3)
+        .map_err(|e| format!("dup stdout: {e}"))?;
     rustix::stdio::dup2_stdout(rustix::stdio::stderr()).map_err(|e| format!("dup2: {e}"))?;
     let mut replies = File::from(stdout);
     let mut requests = std::io::stdin().lock();

@@ -422,8 +422,14 @@ impl PluginInstance {
 impl Drop for PluginInstance {
     fn drop(&mut self) {
         let _site = CallSite::enter(Site::new(&self.site_name, Phase::Destroy, 0, 0.0));
+        if let Some(w) = &self.watch {
+            w.enter(Phase::Destroy, 0, 0.0);
+        }
         // SAFETY: the handle came from this plugin's create and is destroyed exactly once.
         unsafe { (self.plugin.destroy)(self.handle) };
+        if let Some(w) = &self.watch {
+            w.leave();
+        }
     }
 }
 

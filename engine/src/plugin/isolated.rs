@@ -35,6 +35,25 @@ pub fn host_binary() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// The fd the child finds the shared memory at.
+const CHILD_SHM_FD: i32 = 3;
+
+/// Wait for `child` at most `limit`, then kill it and reap it: no wait here is unbounded.
+fn reap(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let until = Instant::now() + limit;
+    loop {
+        match child.try_wait() {
+            Ok(Some(s)) => return Some(s),
+            Err(_) => return None,
+            Ok(None) if Instant::now() >= until => {
+                let _ = child.kill();
+                return child.wait().ok();
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(2)),
+        }
+    }
+}
+
 /// The child's process and pipes, and the shared batch memory.
 struct Process {
     child: Child,
@@ -56,20 +75,44 @@ impl Process {
         let host = host_binary().ok_or_else(|| {
             host_err("laneplay-plugin-host was not found beside the laneplay binary (build the workspace: `cargo build --release`), nor named by LANEPLAY_PLUGIN_HOST".into())
         })?;
-        // Without MFD_CLOEXEC the memfd is inherited by the child, which maps it too.
-        let shm = rustix::fs::memfd_create("laneplay-batch", rustix::fs::MemfdFlags::empty())
+        // Close-on-exec, so no other process this one starts (another plugin's host, in a
+        // sweep another run's) inherits it; the child gets it as fd 3 (below).
+        let shm = rustix::fs::memfd_create("laneplay-batch", rustix::fs::MemfdFlags::CLOEXEC)
             .map_err(|e| host_err(format!("cannot create shared memory: {e}")))?;
         let shm = File::from(shm);
-        let mut child = Command::new(&host)
+        let shm_fd = shm.as_raw_fd();
+        let parent = std::process::id() as libc::pid_t;
+        let mut command = Command::new(&host);
+        command
             .arg("serve")
             .arg(path)
-            .arg(shm.as_raw_fd().to_string())
+            .arg(CHILD_SHM_FD.to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             // Its own process group: a Ctrl-C at the terminal goes to laneplay, which finishes
             // the log and then ends the child, rather than to both at once.
-            .process_group(0)
+            .process_group(0);
+        // SAFETY: between fork and exec only async-signal-safe calls (dup2, fcntl, prctl,
+        // getppid, _exit) on values copied before the fork.
+        unsafe {
+            command.pre_exec(move || {
+                if shm_fd == CHILD_SHM_FD {
+                    let flags = libc::fcntl(shm_fd, libc::F_GETFD);
+                    libc::fcntl(shm_fd, libc::F_SETFD, flags & !libc::FD_CLOEXEC);
+                } else if libc::dup2(shm_fd, CHILD_SHM_FD) < 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // Dies with laneplay, even inside a plugin that never returns; and if laneplay
+                // is already gone, at once.
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                if libc::getppid() != parent {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+        let mut child = command
             .spawn()
             .map_err(|e| host_err(format!("cannot start {}: {e}", host.display())))?;
         let (Some(requests), Some(replies)) = (child.stdin.take(), child.stdout.take()) else {
@@ -120,15 +163,15 @@ impl Process {
         }
     }
 
-    /// How the child ended, for people.
+    /// How the child ended, for people (one still running after a second is killed).
     fn exit_status(&mut self) -> String {
-        match self.child.wait() {
-            Ok(s) => match (s.signal(), s.code()) {
+        match reap(&mut self.child, Duration::from_secs(1)) {
+            Some(s) => match (s.signal(), s.code()) {
                 (Some(sig), _) => format!("its process was killed by signal {sig} ({})", signal_name(sig)),
                 (None, Some(code)) => format!("its process exited with status {code}"),
                 _ => format!("its process ended ({s})"),
             },
-            Err(e) => format!("its process ended (cannot tell how: {e})"),
+            None => "its process ended (cannot tell how)".to_string(),
         }
     }
 }
@@ -217,7 +260,10 @@ impl Isolated {
             Err(_) => Err(CallError::Died {
                 how: self.process.exit_status(),
             }),
-            Ok(()) => match self.process.read(self.timeout.map(|t| Instant::now() + t)) {
+            Ok(()) => match self
+                .process
+                .read(self.timeout.and_then(|t| Instant::now().checked_add(t)))
+            {
                 Ok(body) => Ok(body),
                 Err(ReadError::Timeout) => {
                     let _ = self.process.describe(ReadError::Timeout);
@@ -341,18 +387,7 @@ impl Drop for Isolated {
         // Closing stdin asks the child to destroy its instance and end; one that does not
         // within a second is killed.
         drop(self.process.requests.take());
-        let until = Instant::now() + Duration::from_secs(1);
-        loop {
-            match self.process.child.try_wait() {
-                Ok(Some(_)) | Err(_) => return,
-                Ok(None) if Instant::now() >= until => {
-                    let _ = self.process.child.kill();
-                    let _ = self.process.child.wait();
-                    return;
-                }
-                Ok(None) => std::thread::sleep(Duration::from_millis(2)),
-            }
-        }
+        reap(&mut self.process.child, Duration::from_secs(1));
     }
 }
 
@@ -360,9 +395,7 @@ impl Drop for Process {
     fn drop(&mut self) {
         // A describe-only child ends when its stdin closes; reap it so it leaves no zombie.
         drop(self.requests.take());
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.wait();
-        }
+        reap(&mut self.child, Duration::from_secs(1));
     }
 }
 

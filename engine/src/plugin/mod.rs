@@ -204,6 +204,8 @@ pub struct Instance {
     runner: Runner,
     traces: TraceBuffer,
     warnings: Vec<Warning>,
+    /// What create warned of, reported with the first decide's warnings.
+    create_warnings: Vec<Warning>,
 }
 
 enum Runner {
@@ -251,19 +253,17 @@ impl Instance {
                 options.memory_limit_mb,
             )?),
         };
-        let mut instance = Instance {
+        let create_warnings = match &runner {
+            Runner::Process(iso) => iso.warnings().to_vec(),
+            Runner::Direct(d) => d.warnings().to_vec(),
+        };
+        Ok(Instance {
             plugin,
             runner,
             traces: TraceBuffer::default(),
             warnings: Vec::new(),
-        };
-        if let Runner::Process(iso) = &instance.runner {
-            instance.warnings = iso.warnings().to_vec();
-        }
-        if let Runner::Direct(d) = &instance.runner {
-            instance.warnings = d.warnings().to_vec();
-        }
-        Ok(instance)
+            create_warnings,
+        })
     }
 
     /// One decide call for a batch: `decisions` as long as `observations`.
@@ -275,7 +275,14 @@ impl Instance {
         decisions: &mut [LpDecision],
         want_traces: bool,
     ) -> Result<(), CallError> {
-        match &mut self.runner {
+        if observations.len() != decisions.len() {
+            return Err(CallError::Host(format!(
+                "a batch of {} observations came with {} decisions",
+                observations.len(),
+                decisions.len()
+            )));
+        }
+        let r = match &mut self.runner {
             Runner::Direct(d) => {
                 let r = d.decide(step, t_s, observations, decisions, want_traces);
                 d.swap_outputs(&mut self.traces, &mut self.warnings);
@@ -288,7 +295,13 @@ impl Instance {
                 self.warnings.extend_from_slice(p.warnings());
                 r
             }
+        };
+        if !self.create_warnings.is_empty() {
+            let mut w = std::mem::take(&mut self.create_warnings);
+            w.append(&mut self.warnings);
+            self.warnings = w;
         }
+        r
     }
 
     /// Trace messages the plugin emitted during the last `decide`.

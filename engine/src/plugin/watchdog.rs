@@ -22,6 +22,13 @@ pub type HangHandler = Arc<dyn Fn(&str) + Send + Sync>;
 /// The exit code of a process the watchdog ends: a failed run.
 pub const EXIT_HUNG: i32 = 1;
 
+/// `started_ns` of a call the watchdog has claimed as hung.
+const HUNG: u64 = u64::MAX;
+
+/// How long the handlers may take before the process ends anyway (a plugin that hangs holding
+/// the allocator's or stderr's lock would block them).
+const HANDLER_DEADLINE: Duration = Duration::from_secs(10);
+
 /// One instance's call under way, as the watchdog sees it.
 pub(super) struct CallSlot {
     /// When the call under way started (ns since the watchdog's epoch, plus 1); 0: none.
@@ -97,14 +104,29 @@ impl CallSlot {
         self.started_ns.store(now_ns(), Ordering::Release);
     }
 
+    /// The call returned. If the watchdog has already claimed it as hung, this thread must not
+    /// go on (the watchdog is finishing the run and ends the process): it waits for the end.
     pub(super) fn leave(&self) {
-        self.started_ns.store(0, Ordering::Release);
+        if self.started_ns.swap(0, Ordering::AcqRel) == HUNG {
+            loop {
+                std::thread::park();
+            }
+        }
     }
 
-    /// The message, if the call under way has run past its timeout.
+    /// The message, if the call under way has run past its timeout; the call is then claimed
+    /// as hung, so a call that returns just now waits instead of racing the watchdog.
     fn overdue(&self, now: u64) -> Option<String> {
         let started = self.started_ns.load(Ordering::Acquire);
-        if started == 0 || now.saturating_sub(started) < self.timeout.as_nanos() as u64 {
+        let timeout_ns = u64::try_from(self.timeout.as_nanos()).unwrap_or(u64::MAX);
+        if started == 0 || started == HUNG || now.saturating_sub(started) < timeout_ns {
+            return None;
+        }
+        if self
+            .started_ns
+            .compare_exchange(started, HUNG, Ordering::AcqRel, Ordering::Acquire)
+            .is_err()
+        {
             return None;
         }
         let phase = Phase::from_u8(self.phase.load(Ordering::Relaxed)).unwrap_or(Phase::Decide);
@@ -157,7 +179,14 @@ fn watch() {
 
 /// A call hung: finish the run's log and summary, say so, end the process.
 fn hung(slot: &CallSlot, reason: &str) -> ! {
+    // Whatever the handlers do, the process ends.
+    let _ = std::thread::Builder::new().spawn(|| {
+        std::thread::sleep(HANDLER_DEADLINE);
+        // SAFETY: ends the process; nothing else can be done for it.
+        unsafe { libc::_exit(EXIT_HUNG) }
+    });
     let handler = slot.on_hang.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    let log_finished = handler.is_some();
     if let Some(h) = handler {
         h(reason);
     }
@@ -168,10 +197,15 @@ fn hung(slot: &CallSlot, reason: &str) -> ! {
     for h in all {
         h(reason);
     }
+    let kept = if log_finished {
+        " (its log was finished)"
+    } else {
+        ""
+    };
     let mut err = std::io::stderr().lock();
     let _ = writeln!(
         err,
-        "error: {reason}\n  help: if the plugin is only slow, raise `decide_timeout` in its [plugins.NAME] table (or --decide-timeout); a hang cannot be stopped inside this process, so it ends here (its log was finished); isolation = \"process\" keeps the process, or debug the hang with gdb -p"
+        "error: {reason}\n  help: if the plugin is only slow, raise `decide_timeout` in its [plugins.NAME] table (or --decide-timeout); a hang cannot be stopped inside this process, so it ends here{kept}; isolation = \"process\" keeps the process, or debug the hang with gdb -p"
     );
     let _ = err.flush();
     // SAFETY: ends the process at once; the stuck thread cannot be joined.
@@ -196,7 +230,10 @@ mod tests {
             message,
             "plugin p (libp.so) in decide at step 7 (t = 0.70 s): it did not return within 3600 s (decide_timeout)"
         );
-        slot.leave();
-        assert!(slot.overdue(later).is_none(), "returned");
+        assert!(slot.overdue(later).is_none(), "claimed once");
+        let fresh = CallSlot::register("plugin q (libq.so)", Duration::from_secs(3600));
+        fresh.enter(Phase::Decide, 1, 0.1);
+        fresh.leave();
+        assert!(fresh.overdue(later).is_none(), "returned in time");
     }
 }

@@ -140,6 +140,19 @@ pub(super) enum ReadError {
     Io(std::io::Error),
 }
 
+/// The longest frame either side accepts: a batch's traces and warnings, never the batch itself.
+const MAX_FRAME: usize = 1 << 30;
+
+fn frame_len(len: [u8; 4]) -> Result<usize, ReadError> {
+    let n = u32::from_le_bytes(len) as usize;
+    if n > MAX_FRAME {
+        return Err(ReadError::Io(std::io::Error::other(format!(
+            "a frame of {n} bytes (the most is {MAX_FRAME}): the other side is not speaking the protocol"
+        ))));
+    }
+    Ok(n)
+}
+
 /// Read one frame body into `buf` (blocking; the child's side).
 pub(super) fn read_frame_blocking(from: &mut impl Read, buf: &mut Vec<u8>) -> Result<(), ReadError> {
     let mut len = [0u8; 4];
@@ -148,7 +161,7 @@ pub(super) fn read_frame_blocking(from: &mut impl Read, buf: &mut Vec<u8>) -> Re
         Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(ReadError::Closed),
         Err(e) => return Err(ReadError::Io(e)),
     }
-    buf.resize(u32::from_le_bytes(len) as usize, 0);
+    buf.resize(frame_len(len)?, 0);
     from.read_exact(buf).map_err(|e| match e.kind() {
         std::io::ErrorKind::UnexpectedEof => ReadError::Closed,
         _ => ReadError::Io(e),
@@ -163,7 +176,7 @@ pub(super) fn read_frame(
 ) -> Result<(), ReadError> {
     let mut len = [0u8; 4];
     read_exact_by(from, &mut len, deadline)?;
-    buf.resize(u32::from_le_bytes(len) as usize, 0);
+    buf.resize(frame_len(len)?, 0);
     read_exact_by(from, buf, deadline)
 }
 

@@ -262,15 +262,22 @@ impl SlotBuilder<'_> {
             seed: derive_seed(self.run_seed, self.slots.len() as u64 + 1),
             ..self.create
         };
-        let inst = Instance::create(meta, config_json, params, call).map_err(|e| SimError::PluginCreate {
-            file: self.file.clone(),
-            line,
-            column,
-            plugin: meta.id.clone(),
-            vehicle: who.to_string(),
-            message: match e {
-                plugin::CallError::Status(m) => m,
-                other => format!("{other}\n  help: {}", other.help()),
+        let inst = Instance::create(meta, config_json, params, call).map_err(|e| match e {
+            plugin::CallError::Status(message) => SimError::PluginCreate {
+                file: self.file.clone(),
+                line,
+                column,
+                plugin: meta.id.clone(),
+                vehicle: who.to_string(),
+                message,
+            },
+            other => SimError::PluginStart {
+                file: self.file.clone(),
+                line,
+                column,
+                plugin: meta.id.clone(),
+                vehicle: who.to_string(),
+                message: format!("{other}\n  help: {}", other.help()),
             },
         })?;
         self.keys.push(key);
@@ -295,9 +302,10 @@ impl SlotBuilder<'_> {
             } else {
                 spec.isolation
             },
+            // 0, or more than a Duration holds, waits forever.
             decide_timeout: match seconds {
                 None => defaults.decide_timeout,
-                Some(s) if s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+                Some(s) if s > 0.0 => std::time::Duration::try_from_secs_f64(s).ok(),
                 Some(_) => None,
             },
             memory_limit_mb: match spec.memory_limit_mb {

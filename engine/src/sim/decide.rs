@@ -78,7 +78,9 @@ impl Simulation {
             called.map_err(|e| {
                 SimError::PluginDecide(Box::new(PluginFailure {
                     plugin: plugin.id.clone(),
-                    file: plugin.path.display().to_string(),
+                    // The file name only: the reason is in the log, and a log must not depend
+                    // on where the plugin was.
+                    file: plugin.file_name(),
                     step,
                     t_s: t,
                     vehicles: batch_names(world, &slot.vehicles),

@@ -78,6 +78,18 @@ pub enum SimError {
         vehicle: String,
         message: String,
     },
+    /// Creating the instance failed for another reason than its config: its process or its
+    /// watchdog.
+    /// `message` ends with its help line.
+    #[error("{file}:{line}:{column}: plugin {plugin} could not start for vehicle `{vehicle}`: {message}")]
+    PluginStart {
+        file: String,
+        line: usize,
+        column: usize,
+        plugin: String,
+        vehicle: String,
+        message: String,
+    },
     #[error(transparent)]
     PluginDecide(Box<PluginFailure>),
     #[error(
