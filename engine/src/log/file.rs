@@ -127,6 +127,7 @@ impl McapFile {
             .map_err(|e| err(path, e))?;
         // On disk at once: a process that dies later leaves a file `laneplay recover` can read.
         writer.flush().map_err(|e| err(path, e))?;
+        crate::plugin::log_opened(true);
         Ok(McapFile {
             handle: FileHandle {
                 state: Arc::new(Mutex::new(State {
@@ -200,6 +201,7 @@ impl FileHandle {
         let Some(mut writer) = state.writer.take() else {
             return Ok(path);
         };
+        crate::plugin::log_opened(false);
         writer.finish().map_err(|e| err(&path, e))?;
         let file = writer
             .into_inner()

@@ -7,7 +7,7 @@
 
 use std::cell::Cell;
 use std::ffi::CString;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Once, OnceLock};
 
 /// The floating-point control state of this thread: rounding mode, flush-to-zero and
@@ -318,6 +318,19 @@ fn install_crash_report() {
 }
 
 /// Write the report line with write(2) only.
+/// Logs being written in this process: the crash report says where the log so far is only
+/// when there is one.
+static UNFINISHED_LOGS: AtomicUsize = AtomicUsize::new(0);
+
+/// A log file was opened (`true`) or finished (`false`).
+pub fn log_opened(open: bool) {
+    if open {
+        UNFINISHED_LOGS.fetch_add(1, Ordering::Relaxed);
+    } else {
+        UNFINISHED_LOGS.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
 /// Where to write the run's summary if a plugin crashes the process (`--summary-json`).
 static CRASH_SUMMARY: OnceLock<CString> = OnceLock::new();
 
@@ -368,12 +381,18 @@ fn report(what: &[u8]) -> bool {
     let mut line = [0u8; 512];
     let n = site.write_into(&mut line);
     write_crash_summary(&line[..n], what);
-    let parts: [&[u8]; 5] = [
+    let log: &[u8] = if UNFINISHED_LOGS.load(Ordering::Relaxed) > 0 {
+        b"; the log so far is in its .partial file (laneplay recover)\n"
+    } else {
+        b"\n"
+    };
+    let parts: [&[u8]; 6] = [
         b"\nerror: ",
         &line[..n],
         b": ",
         what,
-        b"; the process cannot go on\n  help: run it with isolation = \"process\" (or --isolate) to keep the log and get a clear error; the log so far is in the .partial file (laneplay recover)\n",
+        b"; the process cannot go on\n  help: run it with isolation = \"process\" (or --isolate) to keep the log and get a clear error",
+        log,
     ];
     for p in parts {
         // SAFETY: write(2) is async-signal-safe; the buffers are valid.

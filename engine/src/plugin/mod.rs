@@ -29,7 +29,7 @@ use std::time::Duration;
 use laneplay_abi::ffi::{LpDecision, LpObservation};
 
 pub use check::check_decision;
-pub use guard::{EXIT_PLUGIN_KILLED_PROCESS, FpEnv, resident_bytes, summary_on_crash};
+pub use guard::{EXIT_PLUGIN_KILLED_PROCESS, FpEnv, log_opened, resident_bytes, summary_on_crash};
 pub use instance::{CreateParams, PluginInstance};
 pub use isolated::host_binary;
 pub use load::{
