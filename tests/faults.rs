@@ -552,3 +552,51 @@ fn the_log_of_a_failed_run_replays_when_the_failure_does() {
         "{err}"
     );
 }
+
+#[test]
+fn an_output_on_an_input_or_on_another_output_is_a_usage_error_and_touches_nothing() {
+    let dir = scratch("clash");
+    let scenario = "name = \"s\"\nduration = 0.5\n";
+    write(&dir, "s.toml", scenario);
+    let cases: &[(&[&str], &str)] = &[
+        (&["run", "s.toml", "-o", "s.toml"], "-o s.toml is the scenario"),
+        (&["run", "s.toml", "-o", "./s.toml"], "is the scenario"),
+        (
+            &["run", "s.toml", "--summary-json", "s.toml", "--no-log"],
+            "--summary-json s.toml is the scenario",
+        ),
+        (
+            &["run", "s.toml", "-o", "x.mcap", "--summary-json", "x.mcap"],
+            "one would overwrite the other",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = laneplay(&dir, args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+        assert_eq!(
+            std::fs::read_to_string(dir.join("s.toml")).unwrap(),
+            scenario,
+            "{args:?}: the input is untouched"
+        );
+    }
+    // A log given as agents and as the output.
+    let out = laneplay(&dir, &["run", "s.toml", "-o", "a.mcap"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let before = std::fs::read(dir.join("a.mcap")).unwrap();
+    let out = laneplay(
+        &dir,
+        &["run", "--replay-agents", "a.mcap", "--ego", "x", "-o", "a.mcap"],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("is the --replay-agents log"),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(
+        std::fs::read(dir.join("a.mcap")).unwrap(),
+        before,
+        "the agent log is untouched"
+    );
+}

@@ -64,6 +64,10 @@ pub struct RunArgs {
 
 pub fn execute(args: RunArgs) -> args::Outcome {
     let log = (!args.no_log).then(|| args.out.clone());
+    if let Some(message) = clashing_paths(&args, log.as_deref()) {
+        eprintln!("error: {message}");
+        return Ok(ExitCode::from(2));
+    }
     // An earlier run's outputs at these paths must not be taken for this run's: they are
     // replaced by this run's, whatever its outcome, or removed if it cannot write them.
     for stale in log.iter().chain(args.summary_json.iter()) {
@@ -132,6 +136,45 @@ pub fn execute(args: RunArgs) -> args::Outcome {
             }
             Ok(code)
         }
+    }
+}
+
+/// An output on the path of an input, or two outputs on one path: the run would destroy what
+/// it reads, or one output the other. A usage error, found before anything is touched.
+fn clashing_paths(args: &RunArgs, log: Option<&Path>) -> Option<String> {
+    let inputs = [
+        ("the scenario", args.scenario.as_deref()),
+        ("the --replay-agents log", args.replay_agents.as_deref()),
+    ];
+    let outputs = [("-o", log), ("--summary-json", args.summary_json.as_deref())];
+    for (name, out) in outputs {
+        let Some(out) = out else { continue };
+        for (what, input) in inputs {
+            if input.is_some_and(|i| same_file(i, out)) {
+                return Some(format!(
+                    "{name} {} is {what}: the run would overwrite its own input\n  help: give the output another name",
+                    out.display()
+                ));
+            }
+        }
+    }
+    if let (Some(a), Some(b)) = (log, args.summary_json.as_deref())
+        && same_file(a, b)
+    {
+        return Some(format!(
+            "-o and --summary-json are both {}: one would overwrite the other\n  help: give them different names",
+            a.display()
+        ));
+    }
+    None
+}
+
+/// The same file, whether or not it exists yet (an output usually does not).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let resolve = |p: &Path| p.canonicalize().or_else(|_| std::path::absolute(p));
+    match (resolve(a), resolve(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
     }
 }
 
