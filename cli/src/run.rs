@@ -97,7 +97,9 @@ pub fn execute(args: RunArgs) -> args::Outcome {
         Err(Stopped::Before(message)) => (Err((message, None)), ExitCode::FAILURE),
         Err(Stopped::During(failed)) => {
             let code = match &*failed.error {
-                SimError::Interrupted { signal, .. } => interrupted_code(signal),
+                // 128 + the signal, as a shell reports a process the signal ended (130 for
+                // SIGINT, 143 for SIGTERM); the log was finished first.
+                SimError::Interrupted { signal, .. } => ExitCode::from(128u8.saturating_add(*signal as u8)),
                 _ => ExitCode::FAILURE,
             };
             (Err((failed.error.to_string(), Some(*failed.summary))), code)
@@ -245,15 +247,6 @@ fn stop_on_signals() -> Result<Arc<AtomicUsize>, String> {
         registered.map_err(|e| format!("cannot handle signal {signal}: {e}"))?;
     }
     Ok(which)
-}
-
-/// 128 + the signal's number, as a shell reports a process the signal ended (130 for SIGINT,
-/// 143 for SIGTERM); the log was finished first.
-fn interrupted_code(signal: &str) -> ExitCode {
-    match signal {
-        "SIGINT" => ExitCode::from(128 + SIGINT as u8),
-        _ => ExitCode::from(128 + SIGTERM as u8),
-    }
 }
 
 fn print_summary(s: &Summary) {

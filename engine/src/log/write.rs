@@ -84,6 +84,8 @@ pub struct Recorder<S: MessageSink> {
     trace_channels: BTreeMap<String, u16>,
     options: RecordOptions,
     dt_s: f64,
+    /// Steps between two flushes of the sink: a simulated second.
+    flush_every: u64,
     buf: Vec<u8>,
     // Messages built once and updated in place every step, so recording a step allocates
     // nothing per vehicle.
@@ -251,6 +253,7 @@ impl<S: MessageSink> Recorder<S> {
             trace_channels,
             options,
             dt_s: info.physics_dt_s,
+            flush_every: (1.0 / info.physics_dt_s).round().max(1.0) as u64,
             buf: Vec::with_capacity(1 << 16),
             states,
             transforms,
@@ -670,8 +673,7 @@ impl<S: MessageSink> Observer for Recorder<S> {
         }
         // A chunk per simulated second, on a step schedule so the bytes stay deterministic: a
         // process that dies loses at most the last second of its log.
-        let every = (1.0 / self.dt_s).round().max(1.0) as u64;
-        if frame.step > 0 && frame.step.is_multiple_of(every) {
+        if frame.step > 0 && frame.step.is_multiple_of(self.flush_every) {
             self.sink.flush()?;
         }
         Ok(())

@@ -135,6 +135,15 @@ pub fn resident_bytes(pid: Option<u32>) -> Option<u64> {
     Some(pages * page_size())
 }
 
+/// Peak resident memory of this process so far, bytes: one system call (getrusage), no file,
+/// so it can be read around every plugin call.
+pub fn peak_resident_bytes() -> Option<u64> {
+    // SAFETY: getrusage fills the zeroed struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let ok = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } == 0;
+    ok.then(|| u64::try_from(usage.ru_maxrss).unwrap_or(0) * 1024)
+}
+
 fn page_size() -> u64 {
     // SAFETY: sysconf has no preconditions.
     let n = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
@@ -501,5 +510,9 @@ mod tests {
         let own = resident_bytes(None).expect("/proc/self/statm");
         assert!(own > 1 << 20, "{own}");
         assert!(resident_bytes(Some(std::process::id())).is_some());
+        assert!(
+            peak_resident_bytes().is_some_and(|peak| peak >= own / 2),
+            "the peak is read"
+        );
     }
 }

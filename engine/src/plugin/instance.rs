@@ -8,8 +8,8 @@
 //!   overrun can corrupt anything else.
 //! - The floating-point environment is saved before the call and put back after; a plugin that
 //!   changed it gets one warning.
-//! - The resident memory the process gains in the plugin's calls is added up; past the limit
-//!   the run stops rather than the machine.
+//! - The growth of the process's peak resident memory during the plugin's calls is added up
+//!   (getrusage, one system call); past the limit the run stops rather than the machine.
 //! - If the plugin crashes or exits the process, one line names it and the step (`guard`).
 
 use std::ffi::{CStr, CString, c_void};
@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use laneplay_abi::ffi::*;
 
-use super::guard::{CallSite, FpEnv, Phase, Site, resident_bytes};
+use super::guard::{CallSite, FpEnv, Phase, Site, peak_resident_bytes};
 use super::load::LoadedPlugin;
 use super::watchdog::{CallSlot, HangHandler};
 use super::{CallError, TraceBuffer, Warning};
@@ -50,8 +50,8 @@ pub struct PluginInstance {
     guarded: Vec<LpDecision>,
     /// The FP environment change was reported already.
     fenv_reported: bool,
-    /// Bytes of resident memory the process gained during this instance's calls, net.
-    grown_bytes: i64,
+    /// Bytes the process's peak resident memory grew by during this instance's calls.
+    grown_bytes: u64,
     memory_limit_bytes: Option<u64>,
     /// "plugin X (libx.so)", for the crash report and the watchdog (made once: a call
     /// allocates nothing).
@@ -327,7 +327,7 @@ impl PluginInstance {
             _pad: 0,
         };
         let fenv = FpEnv::current();
-        let memory_before = self.memory_limit_bytes.and_then(|_| resident_bytes(None));
+        let memory_before = self.memory_limit_bytes.and_then(|_| peak_resident_bytes());
         let status = {
             let _site = CallSite::enter(Site::new(&self.site_name, Phase::Decide, step, t_s));
             if let Some(w) = &self.watch {
@@ -356,12 +356,12 @@ impl PluginInstance {
             return Err(CallError::Overrun { count: n });
         }
         if let (Some(limit), Some(before), Some(after)) =
-            (self.memory_limit_bytes, memory_before, resident_bytes(None))
+            (self.memory_limit_bytes, memory_before, peak_resident_bytes())
         {
-            self.grown_bytes += after as i64 - before as i64;
-            if self.grown_bytes > limit as i64 {
+            self.grown_bytes += after.saturating_sub(before);
+            if self.grown_bytes > limit {
                 return Err(CallError::Memory {
-                    used_mb: (self.grown_bytes as u64).div_ceil(1 << 20),
+                    used_mb: self.grown_bytes.div_ceil(1 << 20),
                     limit_mb: limit >> 20,
                     isolated: false,
                 });

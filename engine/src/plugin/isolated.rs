@@ -16,7 +16,7 @@ use memmap2::MmapMut;
 
 use super::guard::resident_bytes;
 use super::instance::CreateParams;
-use super::load::{PluginError, PluginMeta};
+use super::load::{PluginError, PluginMeta, exe_dirs};
 use super::wire::{self, Fields, Frame, ReadError};
 use super::{CallError, TraceBuffer, Warning};
 
@@ -26,11 +26,8 @@ pub fn host_binary() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("LANEPLAY_PLUGIN_HOST") {
         return Some(PathBuf::from(p));
     }
-    let exe = std::env::current_exe().ok()?;
-    let dir = exe.parent()?;
-    [Some(dir), dir.parent()]
+    exe_dirs()
         .into_iter()
-        .flatten()
         .map(|d| d.join("laneplay-plugin-host"))
         .find(|p| p.is_file())
 }

@@ -127,18 +127,21 @@ pub fn bundled_search_dirs() -> Vec<PathBuf> {
     if let Some(env) = std::env::var_os("LANEPLAY_PLUGIN_DIR") {
         dirs.extend(std::env::split_paths(&env));
     }
-    if let Some(dir) = std::env::current_exe()
+    dirs.extend(exe_dirs());
+    dirs
+}
+
+/// The folder of the running binary and its parent (test binaries live in target/*/deps):
+/// where the bundled plugins and `laneplay-plugin-host` are.
+pub(super) fn exe_dirs() -> Vec<PathBuf> {
+    let Some(dir) = std::env::current_exe()
         .ok()
         .and_then(|e| e.parent().map(Path::to_path_buf))
-    {
-        if let Some(parent) = dir.parent() {
-            dirs.push(dir.clone());
-            dirs.push(parent.to_path_buf());
-        } else {
-            dirs.push(dir);
-        }
-    }
-    dirs
+    else {
+        return Vec::new();
+    };
+    let parent = dir.parent().map(Path::to_path_buf);
+    std::iter::once(dir).chain(parent).collect()
 }
 
 /// True when a plugin reference is a path rather than a bundled name.

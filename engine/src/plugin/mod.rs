@@ -57,7 +57,8 @@ pub struct CallOptions {
     /// Longest a call may take (None: wait forever).
     pub decide_timeout: Option<Duration>,
     /// Most resident memory the plugin may take, MB (None: no limit). Isolated: its process's
-    /// resident memory. In process: what the process gains during its calls, net.
+    /// resident memory. In process: how much the process's peak resident memory grew during its
+    /// calls (getrusage, cheap enough for every call).
     pub memory_limit_mb: Option<u64>,
 }
 
@@ -169,13 +170,8 @@ pub fn describe(path: &Path, isolation: Isolation) -> Result<&'static PluginMeta
     match isolation {
         Isolation::InProcess => Ok(&load(path)?.meta),
         Isolation::Process => {
-            if !path.exists() {
-                return Err(PluginError::FileNotFound {
-                    path: path.to_path_buf(),
-                });
-            }
+            let sha = file_sha256(path)?;
             let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
-            let sha = load::sha256_of(path, &canonical)?;
             let mut reg = isolated_registry().lock().unwrap_or_else(|e| e.into_inner());
             if let Some(m) = reg.get(&canonical).filter(|m| m.sha256 == sha) {
                 return Ok(m);

@@ -67,13 +67,7 @@ impl Simulation {
                     "plugin {} warned{about} at step {step} (t = {t:.2} s): {}",
                     plugin.id, w.message
                 );
-                if warnings.len() < super::MAX_WARNINGS {
-                    warnings.push(text.clone());
-                }
-                if let Some(o) = observer.as_deref_mut() {
-                    o.plugin_warned(step, vehicle, &text)
-                        .map_err(SimError::Observer)?;
-                }
+                warn(warnings, observer.as_deref_mut(), step, vehicle, text)?;
             }
             called.map_err(|e| {
                 SimError::PluginDecide(Box::new(PluginFailure {
@@ -101,13 +95,7 @@ impl Simulation {
                 let v = &mut world.vehicles[vi as usize];
                 if let Some(note) = lane_request_note(v, d) {
                     let text = format!("plugin {} at step {step} (t = {t:.2} s): {note}", plugin.id);
-                    if warnings.len() < super::MAX_WARNINGS {
-                        warnings.push(text.clone());
-                    }
-                    if let Some(o) = observer.as_deref_mut() {
-                        o.plugin_warned(step, Some(&v.id), &text)
-                            .map_err(SimError::Observer)?;
-                    }
+                    warn(warnings, observer.as_deref_mut(), step, Some(&v.id), text)?;
                 }
                 let counted = measure.is_none_or(|m| m.counts(t, v.state.x_m));
                 apply_decision(v, vi, obs, d, &road, t, step, counted, events, lane_changes);
@@ -129,6 +117,25 @@ impl Simulation {
         }
         Ok(())
     }
+}
+
+/// A warning about a plugin: kept for the summary (the first `MAX_WARNINGS`) and shown to the
+/// observer (the log).
+fn warn(
+    warnings: &mut Vec<String>,
+    observer: Option<&mut (dyn Observer + '_)>,
+    step: u64,
+    vehicle: Option<&str>,
+    text: String,
+) -> Result<(), SimError> {
+    if let Some(o) = observer {
+        o.plugin_warned(step, vehicle, &text)
+            .map_err(SimError::Observer)?;
+    }
+    if warnings.len() < super::MAX_WARNINGS {
+        warnings.push(text);
+    }
+    Ok(())
 }
 
 /// A lane request the host cannot take as asked, said once per vehicle: a target two or more
@@ -321,6 +328,22 @@ mod tests {
     use crate::sim::vehicles::plugin_vehicle;
     use crate::world::vehicle::VehicleParams;
 
+    /// A q = 0.5 driver of instance 0 at 25 m/s.
+    fn test_vehicle(id: &str, road: &Road, lane: u32, x_m: f64) -> Vehicle {
+        plugin_vehicle(
+            id.into(),
+            "p".into(),
+            VehicleParams::default(),
+            road,
+            lane,
+            x_m,
+            25.0,
+            25.0,
+            0.5,
+            0,
+        )
+    }
+
     fn road() -> Road {
         Road {
             lanes: 3,
@@ -344,18 +367,7 @@ mod tests {
     #[test]
     fn a_lane_change_goes_one_lane_at_a_time_and_runs_to_completion() {
         let road = road();
-        let mut v = plugin_vehicle(
-            "v".into(),
-            "p".into(),
-            VehicleParams::default(),
-            &road,
-            1,
-            100.0,
-            25.0,
-            25.0,
-            0.5,
-            0,
-        );
+        let mut v = test_vehicle("v", &road, 1, 100.0);
         let (mut events, mut changes) = (Vec::new(), Vec::new());
         let obs = LpObservation::default();
         apply_decision(
@@ -403,18 +415,7 @@ mod tests {
         };
         assert_eq!((d.target_lane, d.lane_change_duration_s), (1, 2.0));
         // From a settled lane the plugin's own duration is taken.
-        let mut w = plugin_vehicle(
-            "w".into(),
-            "p".into(),
-            VehicleParams::default(),
-            &road,
-            2,
-            0.0,
-            25.0,
-            25.0,
-            0.5,
-            0,
-        );
+        let mut w = test_vehicle("w", &road, 2, 0.0);
         apply_decision(
             &mut w,
             1,
@@ -440,18 +441,7 @@ mod tests {
     fn a_change_is_given_up_only_in_its_first_part() {
         let road = road();
         let start = |lane| {
-            let mut v = plugin_vehicle(
-                "v".into(),
-                "p".into(),
-                VehicleParams::default(),
-                &road,
-                lane,
-                100.0,
-                25.0,
-                25.0,
-                0.5,
-                0,
-            );
+            let mut v = test_vehicle("v", &road, lane, 100.0);
             let (mut events, mut changes) = (Vec::new(), Vec::new());
             let obs = LpObservation::default();
             apply_decision(
@@ -572,18 +562,7 @@ mod tests {
     #[test]
     fn the_followed_leader_is_the_nearer_of_own_and_target_lane_leaders() {
         let road = road();
-        let mut v = plugin_vehicle(
-            "v".into(),
-            "p".into(),
-            VehicleParams::default(),
-            &road,
-            2,
-            100.0,
-            25.0,
-            25.0,
-            0.5,
-            0,
-        );
+        let mut v = test_vehicle("v", &road, 2, 100.0);
         let mut obs = LpObservation::default();
         let neighbour = |id: u64, gap_m: f64| LpNeighbor {
             flags: LP_NEIGHBOR_PRESENT,

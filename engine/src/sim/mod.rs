@@ -115,8 +115,8 @@ pub enum SimError {
     #[error("{0}")]
     ReplayAgents(String),
     /// A stop was requested (`SimOptions::stop`), e.g. by SIGINT or SIGTERM.
-    #[error("interrupted by {signal} at step {step} (t = {t_s:.2} s)")]
-    Interrupted { signal: String, step: u64, t_s: f64 },
+    #[error("interrupted by {} at step {step} (t = {t_s:.2} s)", signal_name(*signal))]
+    Interrupted { signal: usize, step: u64, t_s: f64 },
     /// The observer (the log writer, a replay's comparison) could not go on.
     #[error(transparent)]
     Observer(ObserverError),
@@ -321,7 +321,7 @@ impl Simulation {
     fn stop_requested(&self) -> Option<SimError> {
         let signal = self.stop.as_ref()?.load(Ordering::Relaxed);
         (signal != 0).then(|| SimError::Interrupted {
-            signal: signal_name(signal),
+            signal,
             step: self.clock.step,
             t_s: self.clock.t_s(),
         })
