@@ -1,0 +1,98 @@
+//! The `laneplay` command line: parse the arguments and hand them to the subcommand's module,
+//! one module per subcommand. It is a library (src/main.rs only calls [`main`]) so that the fuzz
+//! targets and tests reach the readers the commands use, such as the sweep file's. Everything a subcommand computes comes from the `laneplay`
+//! library; this crate adds what a terminal user needs (argument parsing, printing, figures,
+//! progress bars, parallel sweeps).
+//!
+//! Exit codes (docs/command-line.md): 0 ok; 1 the run failed, or an input error (and, for `diff` and
+//! `replay`, logs that differ); 2 usage error (clap's own); 70 a plugin crashed or exited the
+//! process inside a call (in process only; its log is left as NAME.mcap.partial); 130 and 143
+//! a run interrupted by SIGINT or SIGTERM (its log was finished first). A plugin's own exit
+//! status is never laneplay's.
+
+pub mod args;
+pub mod bench;
+pub mod diff;
+pub mod inspect;
+pub mod plot;
+pub mod plugins;
+pub mod recover;
+pub mod replay;
+pub mod report;
+pub mod run;
+pub mod sweep;
+pub mod validate;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "laneplay",
+    version,
+    about = "Co-simulation of driver-decision models on multi-lane highways"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario and write its MCAP log (the bundled demo when no scenario is given).
+    Run(run::RunArgs),
+    /// List plugins (the bundled ones, or the given files) with ABI version, id and version.
+    Plugins(plugins::PluginsArgs),
+    /// Show a log's metadata, topics, message counts and duration.
+    Inspect(inspect::InspectArgs),
+    /// Measure throughput: IDM traffic on a long 3-lane road, logging off and on.
+    Bench(bench::BenchArgs),
+    /// Draw a log as the paper's Figures 7-10: lateral position, speed and I_col against time.
+    Plot(plot::PlotArgs),
+    /// Run a sweep file: every case's scenario many times with drawn values, in parallel;
+    /// writes runs.csv, runs.jsonl, summary.json, league.csv (and the [plot]) to --out.
+    Sweep(sweep::SweepArgs),
+    /// Merge the outputs of `sweep --shard K/N` into the files of the whole sweep.
+    Merge(sweep::MergeArgs),
+    /// Write docs/reproduction.md from the paper's sweeps (see scripts/reproduce.sh).
+    Report(report::ReportArgs),
+    /// Compare two logs message by message per topic: the first divergence (time, step, topic,
+    /// vehicle, field, both values), differing messages per topic. Exit 0 when they agree, 1 when not.
+    Diff(diff::DiffArgs),
+    /// Check a plugin library against the ABI's contract: descriptor, create, decide with 0
+    /// observations and with a wider stride, determinism, two threads, valid decisions, the FP
+    /// environment, overruns, time per decision. A pass/fail table; exit 0 when all pass.
+    ValidatePlugin(validate::ValidateArgs),
+    /// Turn a log whose process died before finishing it (NAME.mcap.partial) back into an
+    /// indexed log, up to its last complete chunk.
+    Recover(recover::RecoverArgs),
+    /// Re-run a log from its scenario attachment, seed, duration and plugins, and diff the new
+    /// run against it. Exit 0 when identical, 1 with the first divergence otherwise.
+    Replay(replay::ReplayArgs),
+}
+
+/// The whole command line: parse, run the subcommand, print its error, give the exit code.
+pub fn main() -> ExitCode {
+    let outcome = match Cli::parse().command {
+        Command::Run(a) => run::execute(a),
+        Command::Plugins(a) => plugins::execute(a),
+        Command::Inspect(a) => inspect::execute(a),
+        Command::Bench(a) => bench::execute(a),
+        Command::Plot(a) => plot::execute(a),
+        Command::Sweep(a) => sweep::execute_sweep(a),
+        Command::Merge(a) => sweep::execute_merge(a),
+        Command::Report(a) => report::execute(a),
+        Command::Diff(a) => diff::execute(a),
+        Command::Replay(a) => replay::execute(a),
+        Command::Recover(a) => recover::execute(a),
+        Command::ValidatePlugin(a) => validate::execute(a),
+    };
+    match outcome {
+        Ok(code) => code,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::from(1)
+        }
+    }
+}
