@@ -30,3 +30,35 @@ pub fn seconds(s: &str) -> Result<f64, String> {
 
 /// What a subcommand ends with: an exit code, or the error to print (exit 1).
 pub type Outcome = Result<std::process::ExitCode, String>;
+
+/// `--duration SECONDS`: simulated seconds, more than 0 and at most the scenario limit.
+pub fn duration(s: &str) -> Result<f64, String> {
+    let max = laneplay::scenario::limits::DURATION.max;
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= max => Ok(x),
+        _ => Err(format!(
+            "expected simulated seconds, more than 0 and at most {max:e} (e.g. 20), got `{s}`"
+        )),
+    }
+}
+
+/// A usage error found after parsing (clap finds the others): printed as clap would, exit 2.
+pub fn usage(message: impl std::fmt::Display) -> std::process::ExitCode {
+    eprintln!("error: {message}");
+    std::process::ExitCode::from(2)
+}
+
+/// What `outln!` and `out!` write with. Standard output closed by its reader (`laneplay plugins
+/// | head -1`) ends the process quietly with 141, what a shell reports for a program SIGPIPE
+/// ended; laneplay cannot take SIGPIPE's default itself, because a plugin process that died
+/// would then kill laneplay when it writes to its pipe, where an error is wanted.
+pub fn write_out(text: std::fmt::Arguments) {
+    use std::io::Write as _;
+    if let Err(e) = std::io::stdout().lock().write_fmt(text) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(141);
+        }
+        eprintln!("error: cannot write to standard output: {e}");
+        std::process::exit(1);
+    }
+}

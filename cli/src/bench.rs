@@ -19,10 +19,10 @@ use crate::args::Outcome;
 #[derive(Args)]
 pub struct BenchArgs {
     /// Vehicle counts.
-    #[arg(long, value_delimiter = ',', default_values_t = [10usize, 100, 1000, 10000])]
+    #[arg(long, value_delimiter = ',', default_values_t = [10usize, 100, 1000, 10000], value_parser = vehicles)]
     sizes: Vec<usize>,
     /// Simulated seconds per run.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = crate::args::duration)]
     seconds: f64,
     /// Folder for the temporary logs (default: the system temp folder).
     #[arg(long)]
@@ -34,6 +34,14 @@ pub struct BenchArgs {
     /// called on the simulation's thread, no watchdog), to measure what the watchdog costs.
     #[arg(long, value_name = "SECONDS", value_parser = crate::args::seconds)]
     decide_timeout: Option<f64>,
+}
+
+/// `--sizes`: vehicle counts from 1 to 100 000 (the highway is 50 m a vehicle per lane).
+fn vehicles(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=100_000).contains(&n) => Ok(n),
+        _ => Err(format!("expected a vehicle count from 1 to 100000, got `{s}`")),
+    }
 }
 
 pub fn execute(args: BenchArgs) -> Outcome {
@@ -49,7 +57,7 @@ pub fn execute(args: BenchArgs) -> Outcome {
             args.decide_timeout,
         )?);
     }
-    print!("{}", render(&rows));
+    out!("{}", render(&rows));
     Ok(ExitCode::SUCCESS)
 }
 

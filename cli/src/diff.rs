@@ -19,7 +19,7 @@ pub struct DiffArgs {
 pub fn execute(args: DiffArgs) -> Outcome {
     let report =
         laneplay::log::diff::diff_files(&args.a, &args.b, args.tolerance).map_err(|e| e.to_string())?;
-    print!(
+    out!(
         "{}",
         report.render(&args.a.display().to_string(), &args.b.display().to_string())
     );

@@ -14,6 +14,6 @@ pub struct InspectArgs {
 
 pub fn execute(args: InspectArgs) -> Outcome {
     let overview = laneplay::log::inspect::overview(&args.log).map_err(|e| e.to_string())?;
-    print!("{}", overview.render());
+    out!("{}", overview.render());
     Ok(ExitCode::SUCCESS)
 }

@@ -10,12 +10,30 @@
 //! a run interrupted by SIGINT or SIGTERM (its log was finished first). A plugin's own exit
 //! status is never laneplay's.
 
+/// `println!` that ends quietly when standard output is a closed pipe ([`args::write_out`]).
+macro_rules! outln {
+    () => {
+        $crate::args::write_out(format_args!("\n"))
+    };
+    ($($t:tt)*) => {
+        $crate::args::write_out(format_args!("{}\n", format_args!($($t)*)))
+    };
+}
+
+/// `print!` that ends quietly when standard output is a closed pipe ([`args::write_out`]).
+macro_rules! out {
+    ($($t:tt)*) => {
+        $crate::args::write_out(format_args!($($t)*))
+    };
+}
+
 pub mod args;
 pub mod bench;
 pub mod diff;
 pub mod inspect;
 pub mod plot;
 pub mod plugins;
+pub mod progress;
 pub mod recover;
 pub mod replay;
 pub mod report;

@@ -31,13 +31,13 @@ pub fn execute(args: PluginsArgs) -> Outcome {
                 .join(", ")
         ));
     }
-    println!("{:<10} {:<5} {:<36} {:<9} path", "name", "abi", "id", "version");
+    outln!("{:<10} {:<5} {:<36} {:<9} path", "name", "abi", "id", "version");
     let mut failed = Vec::new();
     for p in paths {
         match plugin::load(&p) {
             Ok(l) => {
                 let m = &l.meta;
-                println!(
+                outln!(
                     "{:<10} {:<5} {:<36} {:<9} {}",
                     bundled_name(&p).unwrap_or("-"),
                     format!("{}.{}", m.abi_major, m.abi_minor),
@@ -46,12 +46,14 @@ pub fn execute(args: PluginsArgs) -> Outcome {
                     p.display()
                 );
                 if !m.description.is_empty() {
-                    println!("           {}", m.description);
+                    outln!("           {}", m.description);
                 }
                 if let Some(t) = &m.trace {
-                    println!(
+                    outln!(
                         "           traces on {} ({}, {} messages)",
-                        t.topic, t.schema_name, t.message_encoding
+                        t.topic,
+                        t.schema_name,
+                        t.message_encoding
                     );
                 }
             }

@@ -26,23 +26,29 @@ pub fn execute(args: RecoverArgs) -> Outcome {
             None => PathBuf::from(format!("{}.recovered.mcap", name.trim_end_matches(".mcap"))),
         }
     });
+    // Never replaced: it may be the input itself, or a log recovered before.
     if out.exists() {
-        return Err(format!(
-            "{} exists already\n  help: give another name with -o, or remove it",
-            out.display()
-        ));
+        return Ok(crate::args::usage(format!(
+            "{} exists already{}\n  help: give another name with -o, or remove it",
+            out.display(),
+            if laneplay::files::same_file(&out, &args.file) {
+                " (it is the file to recover)"
+            } else {
+                ""
+            }
+        )));
     }
     let saved = laneplay::log::recover::recover(&args.file, &out).map_err(|e| e.to_string())?;
-    println!(
+    outln!(
         "recovered {} messages up to t = {:.3} s into {}",
         saved.messages,
         saved.last_log_time_ns as f64 * 1e-9,
         out.display()
     );
     match (&saved.cut, &saved.outcome) {
-        (Some(cut), _) => println!("the rest is lost: {cut}"),
-        (None, Some(o)) => println!("the file was a finished log (outcome {o}); nothing was lost"),
-        (None, None) => println!("the file was whole"),
+        (Some(cut), _) => outln!("the rest is lost: {cut}"),
+        (None, Some(o)) => outln!("the file was a finished log (outcome {o}); nothing was lost"),
+        (None, None) => outln!("the file was whole"),
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -31,14 +31,14 @@ pub fn execute(args: ReplayArgs) -> Outcome {
     };
     let log = &args.log;
     let outcome = replay(log, &options, |n| eprintln!("notice: {n}")).map_err(|e| e.to_string())?;
-    println!(
+    outln!(
         "replayed {} (scenario {}, seed {}, {} s)",
         log.display(),
         outcome.scenario,
         outcome.seed,
         outcome.duration_s
     );
-    print!(
+    out!(
         "{}",
         outcome.report.render(&log.display().to_string(), "the replay")
     );

@@ -6,16 +6,21 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
 
 use clap::Args;
 use laneplay::log::{tracks, write};
 use laneplay::scenario::Scenario;
+use laneplay::sim::work::Work;
 use laneplay::sim::{RunFailed, SimError, SimOptions, Simulation, Summary};
 use signal_hook::consts::{SIGINT, SIGTERM};
 use signal_hook::flag;
 
 use crate::args::{self, plugin_override};
+use crate::progress;
+
+/// A run expected to take longer than this (wall seconds) shows its progress on stderr.
+const PROGRESS_AFTER_S: f64 = 10.0;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -31,8 +36,12 @@ pub struct RunArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Simulated seconds (overrides the scenario's).
-    #[arg(long)]
+    #[arg(long, value_parser = args::duration)]
     duration: Option<f64>,
+    /// Run even when the run is far beyond the ordinary (more than 2e8 vehicle-steps: the
+    /// estimate of its time, log size and memory is printed first, and it shows progress).
+    #[arg(long)]
+    allow_large: bool,
     /// Map a plugin name used in the scenario to a shared library: NAME=PATH. Repeatable.
     #[arg(long = "plugin", value_name = "NAME=PATH", value_parser = plugin_override)]
     plugins: Vec<(String, PathBuf)>,
@@ -95,6 +104,7 @@ pub fn execute(args: RunArgs) -> args::Outcome {
     let (result, code) = match simulate(args, log.as_deref()) {
         Ok(summary) => (Ok(summary), ExitCode::SUCCESS),
         Err(Stopped::Before(message)) => (Err((message, None)), ExitCode::FAILURE),
+        Err(Stopped::Usage(message)) => (Err((message, None)), ExitCode::from(2)),
         Err(Stopped::During(failed)) => {
             let code = match &*failed.error {
                 // 128 + the signal, as a shell reports a process the signal ended (130 for
@@ -124,7 +134,8 @@ pub fn execute(args: RunArgs) -> args::Outcome {
             (None, Ok(_)) => unreachable!("a run that completed has a summary"),
         }
         .map_err(|e| e.to_string())?;
-        std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        laneplay::files::write_atomic(path, (text + "\n").as_bytes())
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     match result {
         Ok(_) => Ok(code),
@@ -144,45 +155,25 @@ pub fn execute(args: RunArgs) -> args::Outcome {
 /// An output on the path of an input, or two outputs on one path: the run would destroy what
 /// it reads, or one output the other. A usage error, found before anything is touched.
 fn clashing_paths(args: &RunArgs, log: Option<&Path>) -> Option<String> {
-    let inputs = [
+    let inputs: Vec<(&str, &Path)> = [
         ("the scenario", args.scenario.as_deref()),
         ("the --replay-agents log", args.replay_agents.as_deref()),
-    ];
-    let outputs = [("-o", log), ("--summary-json", args.summary_json.as_deref())];
-    for (name, out) in outputs {
-        let Some(out) = out else { continue };
-        for (what, input) in inputs {
-            if input.is_some_and(|i| same_file(i, out)) {
-                return Some(format!(
-                    "{name} {} is {what}: the run would overwrite its own input\n  help: give the output another name",
-                    out.display()
-                ));
-            }
-        }
-    }
-    if let (Some(a), Some(b)) = (log, args.summary_json.as_deref())
-        && same_file(a, b)
-    {
-        return Some(format!(
-            "-o and --summary-json are both {}: one would overwrite the other\n  help: give them different names",
-            a.display()
-        ));
-    }
-    None
+    ]
+    .into_iter()
+    .filter_map(|(what, p)| p.map(|p| (what, p)))
+    .collect();
+    let outputs: Vec<(&str, &Path)> = [("-o", log), ("--summary-json", args.summary_json.as_deref())]
+        .into_iter()
+        .filter_map(|(what, p)| p.map(|p| (what, p)))
+        .collect();
+    laneplay::files::clash(&inputs, &outputs)
 }
 
-/// The same file, whether or not it exists yet (an output usually does not).
-fn same_file(a: &Path, b: &Path) -> bool {
-    let resolve = |p: &Path| p.canonicalize().or_else(|_| std::path::absolute(p));
-    match (resolve(a), resolve(b)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => a == b,
-    }
-}
-
-/// Why `simulate` stopped: before a simulation existed (bad input), or during the run.
+/// Why `simulate` stopped: before a simulation existed (bad input, or a usage error), or
+/// during the run.
 enum Stopped {
     Before(String),
+    Usage(String),
     During(RunFailed),
 }
 
@@ -213,11 +204,18 @@ fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
             .map_err(|e| before(e.with_file("<bundled demo.toml>").to_string()))?,
     };
     if let Some(d) = args.duration
-        && !(d.is_finite() && d > 0.0)
+        && d < scenario.physics_dt_s
     {
-        return Err(before(format!(
-            "--duration {d}: must be a positive number of seconds"
+        return Err(Stopped::Usage(format!(
+            "--duration {d}: shorter than one physics step of the scenario ({} s), so the run would not take a step\n  help: give at least --duration {}",
+            scenario.physics_dt_s, scenario.physics_dt_s
         )));
+    }
+    let duration_s = args.duration.unwrap_or(scenario.duration_s);
+    let work = Work::of(&scenario, duration_s);
+    let progress = Arc::new(AtomicU64::new(0));
+    if !work.is_ordinary() && args.allow_large {
+        eprintln!("notice: a large run: {}", work.describe(log.is_some()));
     }
     let options = SimOptions {
         seed: args.seed,
@@ -226,13 +224,21 @@ fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
         stop: Some(stop_on_signals().map_err(before)?),
         isolate: args.isolate,
         decide_timeout_s: args.decide_timeout,
+        allow_large: args.allow_large,
+        progress: Some(Arc::clone(&progress)),
     };
     let sim = match agents {
         None => Simulation::new(&scenario, &options),
         Some(log) => Simulation::with_replay_agents(&scenario, &options, log, &args.ego, notice),
     }
     .map_err(|e| before(e.to_string()))?;
-    write::run(sim, write::RecordOptions::of(&scenario), log).map_err(Stopped::During)
+    let shown = (work.seconds(log.is_some()) >= PROGRESS_AFTER_S)
+        .then(|| progress::Shown::start(progress, work.steps as u64, scenario.physics_dt_s));
+    let result = write::run(sim, write::RecordOptions::of(&scenario), log).map_err(Stopped::During);
+    if let Some(shown) = shown {
+        shown.finish();
+    }
+    result
 }
 
 /// SIGINT and SIGTERM stop the run after the step under way (its log is finished and says it
@@ -250,38 +256,41 @@ fn stop_on_signals() -> Result<Arc<AtomicUsize>, String> {
 }
 
 fn print_summary(s: &Summary) {
-    println!("scenario      {} (seed {})", s.scenario, s.seed);
+    outln!("scenario      {} (seed {})", s.scenario, s.seed);
     if let Some(reason) = &s.reason {
-        println!("outcome       {} ({reason})", s.outcome.as_str());
+        outln!("outcome       {} ({reason})", s.outcome.as_str());
     }
-    println!("vehicles      {}", s.vehicles);
-    println!("steps         {} ({:.2} s simulated)", s.steps, s.simulated_s);
-    println!("lane changes  {}", s.lane_changes.len());
+    outln!("vehicles      {}", s.vehicles);
+    outln!("steps         {} ({:.2} s simulated)", s.steps, s.simulated_s);
+    outln!("lane changes  {}", s.lane_changes.len());
     for lc in &s.lane_changes {
         let end = match lc.t_end {
             None => "(running at end)".to_string(),
             Some(t) if lc.aborted => format!("{t:.2} s given up"),
             Some(t) => format!("{t:.2} s"),
         };
-        println!(
+        outln!(
             "  {:<8} {} -> {}  {:.2} s .. {end}",
-            lc.vehicle, lc.from, lc.to, lc.t_start
+            lc.vehicle,
+            lc.from,
+            lc.to,
+            lc.t_start
         );
     }
-    println!("crashes       {}", s.crashes);
-    println!("near crashes  {}", s.near_crashes);
-    println!("peak I_col    {:.4}", s.max_icol);
-    println!("wall time     {:.3} s", s.wall_time_s);
-    println!("throughput    {:.3e} vehicle-steps/s", s.vehicle_steps_per_s);
+    outln!("crashes       {}", s.crashes);
+    outln!("near crashes  {}", s.near_crashes);
+    outln!("peak I_col    {:.4}", s.max_icol);
+    outln!("wall time     {:.3} s", s.wall_time_s);
+    outln!("throughput    {:.3e} vehicle-steps/s", s.vehicle_steps_per_s);
     if let Some(mb) = s.peak_rss_mb {
-        println!("peak memory   {mb:.1} MB");
+        outln!("peak memory   {mb:.1} MB");
     }
     if !s.plugins.is_empty() {
-        println!(
+        outln!(
             "league        plugin                      vehicles  crashes/MVMT  near/MVMT  mean m/s  lane ch/km  min TTC s  RMS jerk"
         );
         for p in &s.plugins {
-            println!(
+            outln!(
                 "              {:<27} {:>8}  {:>12.0}  {:>9.0}  {:>8.2}  {:>10.3}  {:>9}  {:>8.3}",
                 p.plugin,
                 p.vehicles,
@@ -295,6 +304,6 @@ fn print_summary(s: &Summary) {
         }
     }
     if let Some(log) = &s.log {
-        println!("log           {}", log.display());
+        outln!("log           {}", log.display());
     }
 }

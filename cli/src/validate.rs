@@ -33,11 +33,11 @@ pub fn execute(args: ValidateArgs) -> Outcome {
     if let Some(check) = &args.one {
         return Ok(match validate::run_check(check, &args.lib, &args.config) {
             Verdict::Pass(found) => {
-                println!("PASS {found}");
+                outln!("PASS {found}");
                 ExitCode::SUCCESS
             }
             Verdict::Fail(why) => {
-                println!("FAIL {why}");
+                outln!("FAIL {why}");
                 ExitCode::FAILURE
             }
         });
@@ -46,25 +46,25 @@ pub fn execute(args: ValidateArgs) -> Outcome {
         return Err(format!("{} does not exist", args.lib.display()));
     }
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the laneplay binary: {e}"))?;
-    println!("validate-plugin {} (config {})", args.lib.display(), args.config);
-    println!("{:<18} {:<6} detail", "check", "result");
+    outln!("validate-plugin {} (config {})", args.lib.display(), args.config);
+    outln!("{:<18} {:<6} detail", "check", "result");
     let mut failed = 0;
     for check in validate::CHECKS {
         let (pass, detail) = one_check(&exe, &args, check.name)?;
         failed += usize::from(!pass);
         let mut lines = detail.lines();
-        println!(
+        outln!(
             "{:<18} {:<6} {}",
             check.name,
             if pass { "pass" } else { "FAIL" },
             lines.next().unwrap_or_default()
         );
         for l in lines {
-            println!("{:<25} {l}", "");
+            outln!("{:<25} {l}", "");
         }
     }
     let total = validate::CHECKS.len();
-    println!("{} of {total} checks passed", total - failed);
+    outln!("{} of {total} checks passed", total - failed);
     Ok(if failed == 0 {
         ExitCode::SUCCESS
     } else {

@@ -25,6 +25,7 @@
 //! ```
 
 pub mod clock;
+pub mod files;
 pub mod log;
 pub mod metrics;
 pub mod perception;

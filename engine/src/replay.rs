@@ -234,6 +234,9 @@ pub fn replay(
         seed: Some(seed),
         duration_s: Some(duration_s),
         plugin_overrides: options.plugin_overrides.clone(),
+        // The log's run was made once already, with --allow-large if it needed it; re-running
+        // it is what replay is asked to do.
+        allow_large: true,
         ..Default::default()
     };
     let sim = match head.metadata.get(metadata::REPLAY_AGENTS) {

@@ -64,12 +64,15 @@ pub fn execute(args: PlotArgs) -> crate::args::Outcome {
         width: args.width,
         height: args.height,
     };
+    if let Some(clash) = laneplay::files::clash(&[("the log", &args.log)], &[("-o", &args.out)]) {
+        return Ok(crate::args::usage(clash));
+    }
     let report = plot(&args.log, &args.out, &options).map_err(|e| e.to_string())?;
     let drawn = match report.vehicles.len() {
         n if n <= 8 => report.vehicles.join(", "),
         n => format!("{n} vehicles, {} ...", report.vehicles[..4].join(", ")),
     };
-    println!(
+    outln!(
         "wrote {} ({}x{}): {drawn} ({} samples each{})",
         args.out.display(),
         options.width,
@@ -187,7 +190,7 @@ pub fn plot(log: &Path, out: &Path, options: &PlotOptions) -> Result<PlotReport,
             }
         })?;
     }
-    std::fs::write(out, bytes).map_err(write_err)?;
+    laneplay::files::write_atomic(out, &bytes).map_err(write_err)?;
     Ok(PlotReport {
         vehicles: figure.vehicles.iter().map(|v| v.id.clone()).collect(),
         samples: figure

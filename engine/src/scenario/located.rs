@@ -8,6 +8,7 @@ use std::path::Path;
 
 use toml::Spanned;
 
+use super::limits::Limit;
 use super::raw::Speed;
 use super::types::SourceSpan;
 use super::units::{SPEED_UNITS_HELP, num, parse_speed};
@@ -181,6 +182,33 @@ impl Ctx<'_> {
         }
     }
 
+    /// `x` (what `what` names, written at `span`) if it is within laneplay's range for it.
+    pub(super) fn within(&self, span: Range<usize>, x: f64, limit: &Limit, what: &str) -> Result<f64> {
+        if limit.contains(x) {
+            return Ok(x);
+        }
+        let unit = |v: f64| {
+            if limit.unit.is_empty() {
+                num(v)
+            } else {
+                format!("{} {}", num(v), limit.unit)
+            }
+        };
+        Err(self.err(
+            span,
+            format!(
+                "{what} = {} is outside the range laneplay takes for it, {} to {}",
+                unit(x),
+                unit(limit.min),
+                unit(limit.max)
+            ),
+            Some(format!(
+                "{}; docs/scenarios.md, \"Limits\", gives every range",
+                limit.why
+            )),
+        ))
+    }
+
     pub(super) fn speed(&self, v: &Spanned<Speed>, what: &str) -> Result<f64> {
         let mps = match v.get_ref() {
             Speed::Number(x) => *x,
@@ -206,7 +234,7 @@ impl Ctx<'_> {
                 Some("vehicles drive in the +x direction; give a speed of 0 or more".to_owned()),
             ));
         }
-        Ok(mps)
+        self.within(v.span(), mps, &super::limits::SPEED, what)
     }
 
     pub(super) fn lane(&self, v: &Spanned<i64>, who: &str, lanes: u32) -> Result<u32> {

@@ -3,6 +3,7 @@
 
 use toml::Spanned;
 
+use super::limits::{self, Limit};
 use super::located::{Ctx, Result};
 use super::raw::RawTraffic;
 use super::types::{DEFAULT_Q, PopulationEntry, SafeGap, SpeedDist, TrafficSpec};
@@ -16,9 +17,12 @@ pub(super) fn resolve_traffic(
     types: &VehicleTypes,
 ) -> Result<TrafficSpec> {
     let t = raw.get_ref();
-    let whole = |v: &Spanned<i64>, what: &str, help: &str| -> Result<u32> {
+    let whole = |v: &Spanned<i64>, what: &str, help: &str, limit: &Limit| -> Result<u32> {
         match u32::try_from(*v.get_ref()) {
-            Ok(n) if n >= 1 => Ok(n),
+            Ok(n) if n >= 1 => {
+                let what = format!("[traffic] `{what}`");
+                Ok(ctx.within(v.span(), f64::from(n), limit, &what)? as u32)
+            }
             _ => Err(ctx.err(
                 v.span(),
                 format!(
@@ -33,12 +37,14 @@ pub(super) fn resolve_traffic(
         &t.density,
         "density",
         "the number of vehicles kept on the road, e.g. 6",
+        &limits::DENSITY,
     )?;
     let groups = match &t.groups {
         Some(g) => whole(
             g,
             "groups",
             "a run ends after density × groups vehicles have left",
+            &limits::GROUPS,
         )?,
         None => 1,
     };
@@ -99,17 +105,21 @@ pub(super) fn resolve_traffic(
     };
     let mut safe_gap = SafeGap::default();
     if let Some(g) = &t.safe_gap {
-        for (field, target) in [
-            (&g.standstill, &mut safe_gap.standstill_m),
-            (&g.headway, &mut safe_gap.headway_s),
-            (&g.closing, &mut safe_gap.closing_s),
+        for (field, target, limit) in [
+            (
+                &g.standstill,
+                &mut safe_gap.standstill_m,
+                &limits::SAFE_GAP_STANDSTILL,
+            ),
+            (&g.headway, &mut safe_gap.headway_s, &limits::SAFE_GAP_TIME),
+            (&g.closing, &mut safe_gap.closing_s, &limits::SAFE_GAP_TIME),
         ] {
             if let Some(v) = field {
                 let x = ctx.finite(v, "[traffic] `safe_gap`")?;
                 if x < 0.0 {
                     return Err(ctx.err(v.span(), "[traffic] `safe_gap` terms must not be negative", None));
                 }
-                *target = x;
+                *target = ctx.within(v.span(), x, limit, "[traffic] `safe_gap` term")?;
             }
         }
     }
@@ -164,6 +174,7 @@ pub(super) fn resolve_traffic(
     }
     Ok(TrafficSpec {
         density,
+        density_at: ctx.source_span(t.density.span()),
         groups,
         spawn_speed,
         lanes: lanes_allowed,

@@ -64,6 +64,8 @@ pub struct RoadSpec {
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrafficSpec {
     pub density: u32,
+    /// Where `density` is written, for errors about the traffic as a whole.
+    pub density_at: SourceSpan,
     pub groups: u32,
     pub spawn_speed: SpeedDist,
     /// Lanes a new vehicle may take, chosen uniformly.

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use toml::Spanned;
 
+use super::limits;
 use super::located::{Ctx, Result, line_col};
 use super::raw::{
     RawLaneChange, RawMeasure, RawPerception, RawPluginRun, RawProp, RawRecord, RawRoad, RawScenario,
@@ -173,7 +174,12 @@ fn resolve_plugin_runs(
                         ),
                     ));
                 }
-                Some(v)
+                Some(ctx.within(
+                    t.span(),
+                    v,
+                    &limits::DECIDE_TIMEOUT,
+                    &format!("[plugins.{}] `decide_timeout`", name.get_ref()),
+                )?)
             }
         };
         let memory_limit_mb = match &r.memory_limit_mb {
@@ -188,7 +194,13 @@ fn resolve_plugin_runs(
                     ),
                     Some("give the most memory the plugin may hold, in MB, or 0 for no limit".into()),
                 )
-            })?),
+            })?)
+            .map(|mb| {
+                let what = format!("[plugins.{}] `memory_limit_mb`", name.get_ref());
+                ctx.within(m.span(), mb as f64, &limits::MEMORY_LIMIT, &what)
+                    .map(|_| mb)
+            })
+            .transpose()?,
         };
         out.insert(
             name.get_ref().clone(),
@@ -222,15 +234,21 @@ fn resolve_name(ctx: &Ctx, raw: &RawScenario, path: Option<&Path>) -> Result<Str
 /// `[sim]` and `duration`: (physics_dt, decision period, decision steps, duration), in s.
 fn resolve_timing(ctx: &Ctx, raw: &RawScenario) -> Result<(f64, f64, u32, f64)> {
     let physics_dt_s = match &raw.sim.as_ref().and_then(|s| s.physics_dt.as_ref()) {
-        Some(v) => ctx.positive(v, "`physics_dt`", "the physics step is in seconds, e.g. 0.01")?,
+        Some(v) => {
+            let dt = ctx.positive(v, "`physics_dt`", "the physics step is in seconds, e.g. 0.01")?;
+            ctx.within(v.span(), dt, &limits::PHYSICS_DT, "`physics_dt`")?
+        }
         None => DEFAULT_PHYSICS_DT_S,
     };
     let decision_period_s = match &raw.sim.as_ref().and_then(|s| s.decision_period.as_ref()) {
-        Some(v) => ctx.positive(
-            v,
-            "`decision_period`",
-            "the decision period is in seconds, e.g. 0.1 (10 Hz)",
-        )?,
+        Some(v) => {
+            let p = ctx.positive(
+                v,
+                "`decision_period`",
+                "the decision period is in seconds, e.g. 0.1 (10 Hz)",
+            )?;
+            ctx.within(v.span(), p, &limits::DECISION_PERIOD, "`decision_period`")?
+        }
         None => DEFAULT_DECISION_PERIOD_S,
     };
     let decision_every_steps = {
@@ -274,6 +292,7 @@ fn resolve_timing(ctx: &Ctx, raw: &RawScenario) -> Result<(f64, f64, u32, f64)> 
     let duration_s = match &raw.duration {
         Some(v) => {
             let d = ctx.positive(v, "`duration`", "the run length is in seconds, e.g. 20.0")?;
+            let d = ctx.within(v.span(), d, &limits::DURATION, "`duration`")?;
             if d < physics_dt_s {
                 return Err(ctx.err(
                     v.span(),
@@ -311,7 +330,7 @@ fn resolve_road(ctx: &Ctx, raw: Option<&RawRoad>) -> Result<RoadSpec> {
     let road_raw = raw.unwrap_or(&default);
     let lanes = match &road_raw.lanes {
         Some(v) => match u32::try_from(*v.get_ref()) {
-            Ok(l) if l >= 1 => l,
+            Ok(l) if l >= 1 => ctx.within(v.span(), f64::from(l), &limits::LANES, "`lanes`")? as u32,
             _ => {
                 return Err(ctx.err(
                     v.span(),
@@ -325,11 +344,17 @@ fn resolve_road(ctx: &Ctx, raw: Option<&RawRoad>) -> Result<RoadSpec> {
     let road = RoadSpec {
         lanes,
         lane_width_m: match &road_raw.lane_width {
-            Some(v) => ctx.positive(v, "`lane_width`", "the lane width is in metres, e.g. 3.3")?,
+            Some(v) => {
+                let w = ctx.positive(v, "`lane_width`", "the lane width is in metres, e.g. 3.3")?;
+                ctx.within(v.span(), w, &limits::LANE_WIDTH, "`lane_width`")?
+            }
             None => DEFAULT_LANE_WIDTH_M,
         },
         length_m: match &road_raw.length {
-            Some(v) => ctx.positive(v, "`length`", "the road length is in metres, e.g. 1000.0")?,
+            Some(v) => {
+                let l = ctx.positive(v, "`length`", "the road length is in metres, e.g. 1000.0")?;
+                ctx.within(v.span(), l, &limits::ROAD_LENGTH, "`length`")?
+            }
             None => DEFAULT_ROAD_LENGTH_M,
         },
     };
@@ -380,11 +405,14 @@ fn resolve_perception(ctx: &Ctx, raw: Option<&RawPerception>) -> Result<Percepti
     let perception_default = PerceptionSpec::default();
     let perception = PerceptionSpec {
         visibility_m: match &perception_raw.visibility {
-            Some(v) => ctx.positive(
-                v,
-                "`visibility`",
-                "the visibility distance d_v is in metres, e.g. 100.0",
-            )?,
+            Some(v) => {
+                let d = ctx.positive(
+                    v,
+                    "`visibility`",
+                    "the visibility distance d_v is in metres, e.g. 100.0",
+                )?;
+                ctx.within(v.span(), d, &limits::VISIBILITY, "`visibility`")?
+            }
             None => perception_default.visibility_m,
         },
         noise: perception_raw.noise.unwrap_or(perception_default.noise),
@@ -610,11 +638,15 @@ fn resolve_lane_changes(
             ));
         }
         let duration_s = match &c.duration {
-            Some(d) => ctx.positive(
-                d,
-                &format!("{who}: lane change `duration`"),
-                "the time the lane change takes, in seconds (default 4.0)",
-            )?,
+            Some(d) => {
+                let what = format!("{who}: lane change `duration`");
+                let x = ctx.positive(
+                    d,
+                    &what,
+                    "the time the lane change takes, in seconds (default 4.0)",
+                )?;
+                ctx.within(d.span(), x, &limits::LANE_CHANGE_DURATION, &what)?
+            }
             None => DEFAULT_LANE_CHANGE_DURATION_S,
         };
         let to_lane = ctx.lane(&c.to, &format!("{who}: lane change `to`"), lanes)?;

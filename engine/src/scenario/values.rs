@@ -6,6 +6,7 @@ use std::ops::Range;
 
 use toml::Spanned;
 
+use super::limits;
 use super::located::{Ctx, Result};
 use super::types::DEFAULT_VEHICLE_TYPE;
 use super::units::{num, toml_to_json, with_article};
@@ -34,6 +35,12 @@ impl VehicleTypes {
                     ),
                     Some("vehicle parameters are SI values greater than 0; the unit ends the name".into()),
                 ));
+            }
+            for (field, value) in params.get_ref().fields() {
+                let span = vehicle_type_field_span(ctx.text, type_name.get_ref(), field)
+                    .unwrap_or_else(|| params.span());
+                let what = format!("vehicle type `{}`: `{field}`", type_name.get_ref());
+                ctx.within(span, value, limits::vehicle_field(field), &what)?;
             }
             vehicle_types.insert(type_name.get_ref().clone(), *params.get_ref());
         }

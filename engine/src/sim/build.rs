@@ -57,6 +57,20 @@ impl Simulation {
     pub(super) fn build(scenario: &Scenario, options: &SimOptions) -> Result<Simulation, SimError> {
         let seed = options.seed.unwrap_or(scenario.seed);
         let duration_s = options.duration_s.unwrap_or(scenario.duration_s);
+        // NaN included: a duration that is not a number is no step either.
+        if duration_s.is_nan() || duration_s < scenario.physics_dt_s {
+            return Err(SimError::BadOption(format!(
+                "a duration of {duration_s} s is shorter than one physics step of {} s: the run would not take a step\n  help: give a longer --duration",
+                scenario.physics_dt_s
+            )));
+        }
+        let work = super::work::Work::of(scenario, duration_s);
+        if !work.is_ordinary() && !options.allow_large {
+            return Err(SimError::TooLarge {
+                file: spanned_file(scenario),
+                work: work.describe(true),
+            });
+        }
         let road = Road {
             lanes: scenario.road.lanes,
             lane_width_m: scenario.road.lane_width_m,
@@ -120,6 +134,7 @@ impl Simulation {
                     entries,
                     exits: 0,
                     spawned: 0,
+                    file: file.clone(),
                 })
             }
         };
@@ -199,6 +214,7 @@ impl Simulation {
             agents: None,
             run_info,
             stop: options.stop.clone(),
+            progress: options.progress.clone(),
             warnings: Vec::new(),
         })
     }

@@ -27,11 +27,12 @@ mod seeds;
 mod summary;
 mod traffic;
 mod vehicles;
+pub mod work;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use rand_chacha::ChaCha8Rng;
@@ -102,11 +103,22 @@ pub enum SimError {
         t_s: f64,
         message: String,
     },
+    /// The run is far beyond the ordinary (`sim::work`) and `allow_large` was not given.
     #[error(
-        "{file}: [traffic]: could not place {density} vehicles with safe gaps on a {length_m} m road (placed {placed} in {attempts} tries; at least half must fit, the rest enter upstream)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
+        "{file}: the run is far beyond the ordinary: {work}\n  help: shorten `duration`, make `physics_dt` larger or use fewer vehicles; to run it anyway, pass --allow-large (the run shows its progress)"
+    )]
+    TooLarge { file: String, work: String },
+    /// An option the caller set that the scenario cannot take (e.g. a duration shorter than
+    /// one physics step).
+    #[error("{0}")]
+    BadOption(String),
+    #[error(
+        "{file}:{line}:{column}: [traffic]: could not place {density} vehicles with safe gaps on a {length_m} m road (placed {placed} in {attempts} tries; at least half must fit, the rest enter upstream)\n  help: lower `density`, lengthen the road, or lower the spawn speeds or `safe_gap`"
     )]
     TrafficPlacement {
         file: String,
+        line: usize,
+        column: usize,
         density: u32,
         length_m: f64,
         placed: u32,
@@ -160,6 +172,10 @@ pub struct SimOptions {
     pub isolate: bool,
     /// `--decide-timeout`: for every plugin, seconds (0: wait forever).
     pub decide_timeout_s: Option<f64>,
+    /// `--allow-large`: run even when the run is far beyond the ordinary ([`work`]).
+    pub allow_large: bool,
+    /// Set to the number of the step just finished after every step, for a progress display.
+    pub progress: Option<Arc<AtomicU64>>,
 }
 
 /// The name of a signal number, for messages.
@@ -212,6 +228,7 @@ pub struct Simulation {
     run_info: RunInfo,
     /// `SimOptions::stop`.
     stop: Option<Arc<AtomicUsize>>,
+    progress: Option<Arc<AtomicU64>>,
     /// What plugins warned of, for the summary (the first `MAX_WARNINGS`).
     warnings: Vec<String>,
 }
@@ -356,6 +373,9 @@ impl Simulation {
                 return Err(e);
             }
             self.step(observer.as_deref_mut())?;
+            if let Some(p) = &self.progress {
+                p.store(self.clock.step, Ordering::Relaxed);
+            }
         }
         Ok(())
     }

@@ -21,7 +21,11 @@ impl Simulation {
     /// (the warm-up of `[measure]` covers their arrival). Fewer than half placed is an error:
     /// the density is more than the road can hold.
     pub(super) fn with_initial_traffic(mut self) -> Result<Simulation, SimError> {
-        let Some(density) = self.traffic.as_ref().map(|t| t.spec.density) else {
+        let Some((density, at, file)) = self
+            .traffic
+            .as_ref()
+            .map(|t| (t.spec.density, t.spec.density_at, t.file.clone()))
+        else {
             return Ok(self);
         };
         const ATTEMPTS_PER_VEHICLE: u32 = 200;
@@ -34,7 +38,9 @@ impl Simulation {
                     break;
                 }
                 return Err(SimError::TrafficPlacement {
-                    file: self.run_info.scenario_file_name.clone(),
+                    file,
+                    line: at.line,
+                    column: at.column,
                     density,
                     length_m: length,
                     placed,
@@ -149,13 +155,16 @@ pub(super) struct Traffic {
     pub(super) rng: ChaCha8Rng,
     /// (slot, plugin id) per population entry.
     pub(super) entries: Vec<(usize, String)>,
-    pub(super) exits: u32,
+    pub(super) exits: u64,
+    /// The scenario's path, for errors located in its [traffic] table.
+    pub(super) file: String,
     pub(super) spawned: u32,
 }
 
 impl Traffic {
     pub(super) fn done(&self) -> bool {
-        self.exits >= self.spec.density * self.spec.groups
+        // u64: density × groups may pass u32::MAX (both are in range, their product need not be).
+        self.exits >= u64::from(self.spec.density) * u64::from(self.spec.groups)
     }
 
     /// Draw who drives, lane and speed for one new vehicle.

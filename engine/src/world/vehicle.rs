@@ -75,7 +75,14 @@ impl VehicleParams {
 
     /// Names the first parameter that is not a positive finite number, for scenario validation.
     pub fn first_invalid(&self) -> Option<(&'static str, f64)> {
-        let fields = [
+        self.fields()
+            .into_iter()
+            .find(|(_, v)| !(v.is_finite() && *v > 0.0))
+    }
+
+    /// Every parameter by its scenario key.
+    pub fn fields(&self) -> [(&'static str, f64); 11] {
+        [
             ("mass_kg", self.mass_kg),
             ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
             ("lf_m", self.lf_m),
@@ -87,8 +94,7 @@ impl VehicleParams {
             ("max_accel_mps2", self.max_accel_mps2),
             ("max_brake_mps2", self.max_brake_mps2),
             ("max_steer_rad", self.max_steer_rad),
-        ];
-        fields.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0))
+        ]
     }
 }
 

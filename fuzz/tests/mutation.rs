@@ -1,0 +1,188 @@
+//! The stable-toolchain mutation test: seeded mutations of the bundled scenarios (and, per
+//! target, sweep files and logs) through the fuzz entries, in process. A case that panics is a
+//! failure, written to target/fuzz-findings/ to reproduce; one that aborts (an allocation from a
+//! number in the file) takes the test down, which fails it too; one that runs longer than
+//! [`CASE_LIMIT`] is reported and aborts the test. Deterministic: the same cases every run.
+//!
+//! `LANEPLAY_FUZZ_CASES=N` sets the cases per target (default below, about half a minute in
+//! all on CI's two cores), `LANEPLAY_FUZZ_SEED=S` draws a different set.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng as _;
+use rand_chacha::ChaCha8Rng;
+
+/// Longest a single case may take before it counts as a hang.
+const CASE_LIMIT: Duration = Duration::from_secs(20);
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn cases(default: u64) -> u64 {
+    std::env::var("LANEPLAY_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+fn seed() -> u64 {
+    std::env::var("LANEPLAY_FUZZ_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(12)
+}
+
+fn toml_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut entries: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            toml_files(&p, out);
+        } else if p.extension().is_some_and(|e| e == "toml") {
+            out.push(p);
+        }
+    }
+}
+
+/// The bundled files that `accepts` takes as they are: the corpus of one target.
+fn corpus(accepts: impl Fn(&str) -> bool) -> Vec<(PathBuf, String)> {
+    let mut files = Vec::new();
+    toml_files(&root().join("scenarios"), &mut files);
+    files
+        .into_iter()
+        .filter_map(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)))
+        .filter(|(_, t)| accepts(t))
+        .collect()
+}
+
+/// A case running, as seen by the watchdog: its number and when it started (ms since the
+/// campaign began; 0: none).
+struct Running {
+    case: AtomicU64,
+    since_ms: AtomicU64,
+}
+
+/// Run `total` mutated cases of `corpus` through `entry`; returns (cases run, panicking cases).
+fn campaign(
+    target: &str,
+    corpus: &[(PathBuf, Vec<u8>)],
+    total: u64,
+    mutate: impl Fn(&[u8], &[u8], &mut ChaCha8Rng) -> Vec<u8>,
+    entry: impl Fn(&[u8]) -> laneplay_fuzz::Depth,
+) -> (u64, Vec<String>) {
+    let mut depths = std::collections::BTreeMap::<laneplay_fuzz::Depth, u64>::new();
+    assert!(!corpus.is_empty(), "{target}: no corpus files");
+    let started = Instant::now();
+    let running = Arc::new(Running {
+        case: AtomicU64::new(0),
+        since_ms: AtomicU64::new(0),
+    });
+    let current = Arc::new(Mutex::new(Vec::<u8>::new()));
+    let watch = {
+        let (running, current) = (Arc::clone(&running), Arc::clone(&current));
+        let target = target.to_owned();
+        std::thread::spawn(move || {
+            loop {
+                std::thread::sleep(Duration::from_millis(200));
+                let since = running.since_ms.load(Ordering::SeqCst);
+                if since == u64::MAX {
+                    return;
+                }
+                let now = started.elapsed().as_millis() as u64;
+                if since != 0 && now.saturating_sub(since) > CASE_LIMIT.as_millis() as u64 {
+                    let case = running.case.load(Ordering::SeqCst);
+                    let bytes = current.lock().map(|b| b.clone()).unwrap_or_default();
+                    let path = save(&target, case, "hang", &bytes);
+                    eprintln!(
+                        "{target} case {case} ran longer than {CASE_LIMIT:?}: a hang; input saved to {}",
+                        path.display()
+                    );
+                    std::process::abort();
+                }
+            }
+        })
+    };
+    let mut failures = Vec::new();
+    for case in 0..total {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed() ^ (case << 8) ^ hash(target));
+        let (_, base) = &corpus[(case % corpus.len() as u64) as usize];
+        let (_, other) = &corpus[((case / 7 + 3) % corpus.len() as u64) as usize];
+        let input = mutate(base, other, &mut rng);
+        if let Ok(mut c) = current.lock() {
+            c.clone_from(&input);
+        }
+        running.case.store(case, Ordering::SeqCst);
+        running
+            .since_ms
+            .store(started.elapsed().as_millis().max(1) as u64, Ordering::SeqCst);
+        match catch_unwind(AssertUnwindSafe(|| entry(&input))) {
+            Ok(depth) => *depths.entry(depth).or_default() += 1,
+            Err(_) => {
+                let path = save(target, case, "panic", &input);
+                failures.push(format!(
+                    "{target} case {case}: panicked; input saved to {}",
+                    path.display()
+                ));
+            }
+        }
+        running.since_ms.store(0, Ordering::SeqCst);
+    }
+    running.since_ms.store(u64::MAX, Ordering::SeqCst);
+    let _ = watch.join();
+    eprintln!(
+        "{target}: {total} cases from {} corpus files in {:.1} s: {depths:?}, {} panicked",
+        corpus.len(),
+        started.elapsed().as_secs_f64(),
+        failures.len()
+    );
+    (total, failures)
+}
+
+fn hash(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    })
+}
+
+fn save(target: &str, case: u64, kind: &str, bytes: &[u8]) -> PathBuf {
+    let dir = root().join("target/fuzz-findings").join(target);
+    let _ = std::fs::create_dir_all(&dir);
+    let path = dir.join(format!("{kind}-case{case}-seed{}", seed()));
+    let _ = std::fs::write(&path, bytes);
+    path
+}
+
+fn as_bytes(files: Vec<(PathBuf, String)>) -> Vec<(PathBuf, Vec<u8>)> {
+    files.into_iter().map(|(p, t)| (p, t.into_bytes())).collect()
+}
+
+fn text_mutator(base: &[u8], other: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
+    laneplay_fuzz::mutate_text(
+        &String::from_utf8_lossy(base),
+        &String::from_utf8_lossy(other),
+        rng,
+    )
+}
+
+#[test]
+fn mutated_scenarios_never_panic_abort_or_hang() {
+    let corpus = as_bytes(corpus(|t| {
+        laneplay::scenario::Scenario::from_str(t, None).is_ok()
+    }));
+    let (_, failures) = campaign(
+        "scenario",
+        &corpus,
+        cases(2000),
+        text_mutator,
+        laneplay_fuzz::scenario,
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
