@@ -1,4 +1,5 @@
-//! `laneplay inspect`: a log's metadata, attachments, topics and counts, from its summary alone.
+//! `laneplay inspect`: a log's metadata, attachments, topics and counts, from its summary alone
+//! (checked against its CRC); with `--verify`, every byte of the file checked instead.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -10,9 +11,26 @@ use crate::args::Outcome;
 #[derive(Args)]
 pub struct InspectArgs {
     log: PathBuf,
+    /// Check the whole file instead: every record's framing, every chunk (decompressed, against
+    /// its CRC), the data-section, summary and attachment CRCs, and the statistics and indexes
+    /// against the messages present. Prints "OK: ..." (exit 0) or each problem and where it is
+    /// (exit 1).
+    #[arg(long)]
+    verify: bool,
 }
 
 pub fn execute(args: InspectArgs) -> Outcome {
+    if args.verify {
+        let v = laneplay::log::verify::verify(&args.log).map_err(|e| e.to_string())?;
+        if v.ok() {
+            print!("{}", v.render());
+            return Ok(ExitCode::SUCCESS);
+        }
+        return Err(format!(
+            "{}  help: a damaged log cannot be repaired (`laneplay recover` only finishes a log whose writing was cut short); run the scenario again to make it anew",
+            v.render()
+        ));
+    }
     let overview = laneplay::log::inspect::overview(&args.log).map_err(|e| e.to_string())?;
     print!("{}", overview.render());
     Ok(ExitCode::SUCCESS)

@@ -2,7 +2,8 @@
 //! knows nothing of it. `format` names every topic, schema and metadata key once; `schema` is
 //! the generated protobuf; `viewer` and `write` turn what a run shows into messages, `sink` is
 //! where messages go and `file` the MCAP file that is one;
-//! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on;
+//! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on, and
+//! `verify` what it checks a file's bytes against (and `inspect --verify`);
 //! `recover` rebuilds a log from a file its process could not finish.
 //! docs/log-format.md describes the same for people.
 
@@ -16,6 +17,7 @@ pub mod recover;
 pub mod schema;
 pub mod sink;
 pub mod tracks;
+pub mod verify;
 mod viewer;
 pub mod write;
 
