@@ -207,10 +207,8 @@ fn a_log_damaged_inside_a_chunk_is_reported_not_replayed() {
     assert_eq!(o.status.code(), Some(1), "{out}\n{e}");
     assert!(!e.contains("panicked"), "{e}");
     assert!(
-        e.contains("is not a complete MCAP file")
-            && e.contains("messages up to t =")
-            && e.contains("could be read"),
-        "says how much could be read: {out}\n{e}"
+        e.contains("is damaged at byte") && e.contains("messages up to t =") && e.contains("could be read"),
+        "says where and how much could be read: {out}\n{e}"
     );
 }
 

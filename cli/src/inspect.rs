@@ -26,10 +26,15 @@ pub fn execute(args: InspectArgs) -> Outcome {
             print!("{}", v.render());
             return Ok(ExitCode::SUCCESS);
         }
-        return Err(format!(
-            "{}  help: a damaged log cannot be repaired (`laneplay recover` only finishes a log whose writing was cut short); run the scenario again to make it anew",
-            v.render()
-        ));
+        let help = if v.cut && v.problems.len() == 1 {
+            format!(
+                "`laneplay recover {}` turns a log whose writing was cut short back into a log",
+                args.log.display()
+            )
+        } else {
+            "a damaged log cannot be repaired (`laneplay recover` only finishes a log whose writing was cut short); run the scenario again to make it anew".into()
+        };
+        return Err(format!("{}  help: {help}", v.render()));
     }
     let overview = laneplay::log::inspect::overview(&args.log).map_err(|e| e.to_string())?;
     print!("{}", overview.render());

@@ -199,8 +199,9 @@ fn open_file(path: &Path) -> Result<File, LogError> {
 /// takes reading the whole file, which [`LogFile::open`] and `inspect --verify` do and this
 /// does not.
 pub fn summary(path: &Path) -> Result<LogSummary, LogError> {
-    let (summary, at) = checked_summary(path).map_err(|f| f.into_error(path))?;
+    // A file that cannot be opened at all is an I/O error, not a missing summary.
     let mut file = open_file(path)?;
+    let (summary, at) = checked_summary(path).map_err(|f| f.into_error(path))?;
     let damaged = |offset: u64, what: String| LogError::damaged(path, &Problem { offset, what }, None);
     let mut out = LogSummary {
         stats: summary.stats.as_ref().map(|s| Stats {
@@ -544,7 +545,11 @@ impl LogFile {
             let (read, in_chunk) = log.readable()?;
             // The data-section CRC says only that a byte changed; the chunk whose own CRC
             // fails says where.
-            return Err(in_chunk.unwrap_or_else(|| LogError::damaged(path, p, Some(read))));
+            let located = walk.chunks.iter().any(|c| c.offset == p.offset);
+            return Err(match in_chunk {
+                Some(e) if !located => e,
+                _ => LogError::damaged(path, p, Some(read)),
+            });
         }
         if let Some(cut) = &walk.cut {
             let cause = match summary(path) {

@@ -293,18 +293,6 @@ pub(super) fn walk(mut file: File, len: u64, decode: bool) -> io::Result<Walk> {
         } else {
             s.hash(&head);
         }
-        if rec_len > s.left() {
-            let p = problem(
-                at,
-                format!(
-                    "the {what} says it is {rec_len} bytes long, but the file has {} bytes after it",
-                    s.left()
-                ),
-            );
-            past_end(&mut w, p);
-            break;
-        }
-        let end = s.pos + rec_len;
         if w.requires_crcs && !(op::HEADER..=op::DATA_END).contains(&opcode) {
             // laneplay writes no other records, so no record starts here.
             let before = previous.as_ref().map_or(String::new(), |(at, what)| {
@@ -316,6 +304,24 @@ pub(super) fn walk(mut file: File, len: u64, decode: bool) -> io::Result<Walk> {
             ));
             break;
         }
+        if rec_len > s.left() {
+            let before = match &previous {
+                Some((p_at, p_what)) if complete => format!(
+                    " (or no record starts here, and the length of the {p_what} before it, at byte {p_at}, is damaged)"
+                ),
+                _ => String::new(),
+            };
+            let p = problem(
+                at,
+                format!(
+                    "the {what} says it is {rec_len} bytes long, but the file has {} bytes after it{before}",
+                    s.left()
+                ),
+            );
+            past_end(&mut w, p);
+            break;
+        }
+        let end = s.pos + rec_len;
         previous = Some((at, what.clone()));
         match opcode {
             op::HEADER => {
@@ -639,6 +645,8 @@ pub struct Verification {
     pub metadata: u64,
     /// Every damaged place, in file order; empty for a log that is intact.
     pub problems: Vec<Problem>,
+    /// The file was cut short (the last problem says where), which `laneplay recover` is for.
+    pub cut: bool,
 }
 
 impl Verification {
@@ -688,6 +696,7 @@ pub fn verify(path: &Path) -> Result<Verification, LogError> {
         attachments: d.attachments,
         metadata: d.metadata,
         problems: Vec::new(),
+        cut: w.cut.is_some(),
     };
     // The summary says what the data section holds; it is only compared with a data section
     // that could be walked to its end.
