@@ -212,7 +212,8 @@ fn a_cut_log_is_incomplete_not_damaged() {
 /// Every reader, in process, on a few hundred single-bit flips spread over a golden log.
 #[test]
 fn no_flipped_bit_makes_a_reader_panic_or_answer_wrongly() {
-    use laneplay::log::read::{read_all, summary};
+    use laneplay::log::inspect::read_all;
+    use laneplay::log::read::summary;
     let golden = repo_root().join("tests/golden/demo.mcap");
     let bytes = std::fs::read(&golden).unwrap();
     let clean = read_all(&golden).expect("the golden log reads");

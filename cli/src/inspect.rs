@@ -21,7 +21,7 @@ pub struct InspectArgs {
 
 pub fn execute(args: InspectArgs) -> Outcome {
     if args.verify {
-        let v = laneplay::log::verify::verify(&args.log).map_err(|e| e.to_string())?;
+        let v = laneplay::log::inspect::verify(&args.log).map_err(|e| e.to_string())?;
         if v.ok() {
             print!("{}", v.render());
             return Ok(ExitCode::SUCCESS);

@@ -3,7 +3,7 @@
 //! the generated protobuf; `viewer` and `write` turn what a run shows into messages, `sink` is
 //! where messages go and `file` the MCAP file that is one;
 //! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on, and
-//! `verify` what it checks a file's bytes against (and `inspect --verify`);
+//! `verify` what it checks a file's bytes against (`inspect` runs all of it: `--verify`);
 //! `recover` rebuilds a log from a file its process could not finish.
 //! docs/log-format.md describes the same for people.
 

@@ -92,7 +92,7 @@ impl LogError {
         }
     }
 
-    fn damaged(path: &Path, p: &Problem, read: Option<(u64, u64)>) -> LogError {
+    pub(super) fn damaged(path: &Path, p: &Problem, read: Option<(u64, u64)>) -> LogError {
         LogError::Damaged {
             path: path.display().to_string(),
             offset: p.offset,
@@ -707,61 +707,4 @@ pub fn sha256(path: &Path) -> Result<String, LogError> {
     let mut hasher = Sha256::new();
     std::io::copy(&mut file, &mut hasher).map_err(|e| LogError::io(path, e))?;
     Ok(format!("{:x}", hasher.finalize()))
-}
-
-/// What every reader made of a file: [`read_all`]'s answer.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ReadAll {
-    /// `laneplay inspect`'s output, from the summary alone.
-    pub inspect: String,
-    /// (messages, last log time in ns), streamed after [`LogFile::open`].
-    pub messages: (u64, u64),
-    /// sha256 over every message's topic, log time and data, in file order.
-    pub messages_sha256: String,
-    /// `laneplay inspect --verify`'s output.
-    pub verify: String,
-    /// Vehicles and last step of the log's tracks, as log-replay agents read them (or why
-    /// they cannot be).
-    pub tracks: Result<(usize, u64), String>,
-}
-
-/// The fuzzing entry: every path a command reads a log by (the summary as `inspect` reads
-/// it, [`LogFile::open`] and all its messages as `plot`, `replay` and `diff` do, `inspect
-/// --verify`, and the tracks log-replay agents read), run on the file at `path`, whatever its
-/// bytes. It must never panic, abort or hang, and it reserves memory only for lengths it has
-/// checked against the file.
-///
-/// Ok only when every reader read the file and found nothing wrong with it; the first error
-/// otherwise (every path is run even after one fails, so each is exercised). An Ok on a damaged
-/// file would be a quietly wrong answer: a fuzzer can assert that an Ok answer is that of the
-/// undamaged file.
-pub fn read_all(path: &Path) -> Result<ReadAll, LogError> {
-    let inspect = super::inspect::overview(path).map(|o| o.render());
-    let streamed = (|| {
-        let log = LogFile::open(path)?;
-        let mut hasher = Sha256::new();
-        let mut messages = log.messages()?;
-        for m in &mut messages {
-            let m = m?;
-            hasher.update(m.topic().as_bytes());
-            hasher.update(m.log_time_ns.to_le_bytes());
-            hasher.update((m.data.len() as u64).to_le_bytes());
-            hasher.update(&m.data);
-        }
-        Ok::<_, LogError>((messages.read_so_far(), format!("{:x}", hasher.finalize())))
-    })();
-    let verified = verify::verify(path);
-    let tracks = super::tracks::read(path, &mut |_| {}).map(|t| (t.tracks.len(), t.last_step));
-    let (messages, messages_sha256) = streamed?;
-    let verify = verified?;
-    if let Some(p) = verify.problems.first() {
-        return Err(LogError::damaged(path, p, None));
-    }
-    Ok(ReadAll {
-        inspect: inspect?,
-        messages,
-        messages_sha256,
-        verify: verify.render(),
-        tracks: tracks.map_err(|e| e.to_string()),
-    })
 }

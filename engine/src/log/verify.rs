@@ -1,5 +1,5 @@
-//! What a log's bytes are checked against before anything in them is used, and `laneplay
-//! inspect --verify`, which checks all of it at once.
+//! What a log's bytes are checked against before anything in them is used; `laneplay inspect
+//! --verify` (inspect.rs) runs all of it at once.
 //!
 //! MCAP protects its parts with CRC-32s: one per chunk (of its uncompressed records), one of the
 //! whole data section (in the Data End record), one of the summary section (in the footer), one
@@ -19,13 +19,10 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
-use std::path::Path;
 
 use crc32fast::Hasher;
 use mcap::records::{Record, op};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-
-use super::read::{self, LogError};
 
 /// A chunk that says it holds more than this uncompressed is refused as damaged before a byte
 /// is reserved for it: laneplay closes its chunks at 4 MiB (file.rs), and one flipped bit in
@@ -52,7 +49,7 @@ impl fmt::Display for Problem {
     }
 }
 
-fn problem(offset: u64, what: impl Into<String>) -> Problem {
+pub(super) fn problem(offset: u64, what: impl Into<String>) -> Problem {
     Problem {
         offset,
         what: what.into(),
@@ -623,178 +620,5 @@ pub(super) fn chunk_error(e: &mcap::McapError) -> String {
         }
         mcap::McapError::DecompressionError(d) => format!("it does not decompress ({d})"),
         other => format!("it cannot be read ({other})"),
-    }
-}
-
-fn counted(n: u64, what: &str) -> String {
-    if n == 1 {
-        format!("1 {what}")
-    } else {
-        format!("{n} {what}s")
-    }
-}
-
-/// What `laneplay inspect --verify` found.
-#[derive(Debug, Clone)]
-pub struct Verification {
-    pub path: String,
-    pub messages: u64,
-    pub chunks: u64,
-    pub channels: u64,
-    pub attachments: u64,
-    pub metadata: u64,
-    /// Every damaged place, in file order; empty for a log that is intact.
-    pub problems: Vec<Problem>,
-    /// The file was cut short (the last problem says where), which `laneplay recover` is for.
-    pub cut: bool,
-}
-
-impl Verification {
-    pub fn ok(&self) -> bool {
-        self.problems.is_empty()
-    }
-
-    /// "OK: ..." for an intact log, else one line per problem.
-    pub fn render(&self) -> String {
-        if self.ok() {
-            return format!(
-                "OK: {}, {}, {}, {}, {}: every record is framed, every chunk decompresses and matches its CRC, the data-section, summary and attachment CRCs match, and the indexes and statistics agree with the messages\n",
-                counted(self.messages, "message"),
-                counted(self.channels, "channel"),
-                counted(self.chunks, "chunk"),
-                counted(self.attachments, "attachment"),
-                counted(self.metadata, "metadata record"),
-            );
-        }
-        let mut s = format!(
-            "{} is damaged: {}\n",
-            self.path,
-            counted(self.problems.len() as u64, "problem")
-        );
-        for p in &self.problems {
-            s.push_str(&format!("  {p}\n"));
-        }
-        s
-    }
-}
-
-/// Check the whole of the file at `path`: magic, the framing of every record, every chunk
-/// (decompressed, against its CRC), the data-section, summary and attachment CRCs, and the
-/// statistics, chunk indexes and message indexes against the messages actually present. Err
-/// only when the file cannot be read or is not MCAP at all; every damage is a [`Problem`].
-pub fn verify(path: &Path) -> Result<Verification, LogError> {
-    let (file, len) = read::open_mcap(path)?;
-    let mut w = walk(file, len, true).map_err(|e| LogError::io(path, e))?;
-    let mut problems = std::mem::take(&mut w.problems);
-    problems.extend(w.cut.clone());
-    let d = &w.decoded;
-    let mut v = Verification {
-        path: path.display().to_string(),
-        messages: d.messages,
-        chunks: w.chunks.len() as u64,
-        channels: 0,
-        attachments: d.attachments,
-        metadata: d.metadata,
-        problems: Vec::new(),
-        cut: w.cut.is_some(),
-    };
-    // The summary says what the data section holds; it is only compared with a data section
-    // that could be walked to its end.
-    if problems.is_empty() {
-        match read::checked_summary(path) {
-            Ok((summary, at)) => {
-                v.channels = summary.channels.len() as u64;
-                consistency(&summary, at.summary_start, &w, &mut problems);
-            }
-            Err(f) => problems.push(f.into_problem()),
-        }
-    }
-    problems.sort_by_key(|p| p.offset);
-    problems.dedup();
-    v.problems = problems;
-    Ok(v)
-}
-
-/// The summary's statistics and indexes against the messages the walk counted.
-fn consistency(summary: &mcap::Summary, summary_start: u64, w: &Walk, problems: &mut Vec<Problem>) {
-    let d = &w.decoded;
-    let mut bad = |what: String| problems.push(problem(summary_start, what));
-    if let Some(stats) = &summary.stats {
-        if stats.message_count != d.messages {
-            bad(format!(
-                "the statistics count {} messages, the chunks hold {}",
-                stats.message_count, d.messages
-            ));
-        }
-        let counted: BTreeMap<u16, u64> = stats
-            .channel_message_counts
-            .iter()
-            .filter(|(_, n)| **n > 0)
-            .map(|(c, n)| (*c, *n))
-            .collect();
-        if counted != d.per_channel {
-            bad(format!(
-                "the statistics' message counts per channel {counted:?} are not those of the messages present {:?}",
-                d.per_channel
-            ));
-        }
-        if let Some((first, last)) = d.span
-            && (stats.message_start_time, stats.message_end_time) != (first, last)
-        {
-            bad(format!(
-                "the statistics give the time span {} .. {} ns, the messages span {first} .. {last} ns",
-                stats.message_start_time, stats.message_end_time
-            ));
-        }
-        if u64::from(stats.chunk_count) != w.chunks.len() as u64 {
-            bad(format!(
-                "the statistics count {} chunks, the file holds {}",
-                stats.chunk_count,
-                w.chunks.len()
-            ));
-        }
-        if stats.attachment_count as u64 != d.attachments {
-            bad(format!(
-                "the statistics count {} attachments, the file holds {}",
-                stats.attachment_count, d.attachments
-            ));
-        }
-        if stats.metadata_count as u64 != d.metadata {
-            bad(format!(
-                "the statistics count {} metadata records, the file holds {}",
-                stats.metadata_count, d.metadata
-            ));
-        }
-    } else if w.requires_crcs {
-        bad("the summary has no statistics record, which laneplay always writes".into());
-    }
-    if !summary.chunk_indexes.is_empty() || w.requires_crcs {
-        if summary.chunk_indexes.len() != w.chunks.len() {
-            bad(format!(
-                "the summary indexes {} chunks, the file holds {}",
-                summary.chunk_indexes.len(),
-                w.chunks.len()
-            ));
-        }
-        for (ix, c) in summary.chunk_indexes.iter().zip(&w.chunks) {
-            if (ix.chunk_start_offset, ix.message_start_time, ix.message_end_time)
-                != (c.offset, c.start_ns, c.end_ns)
-                || ix.chunk_start_offset + ix.chunk_length != c.end
-            {
-                problems.push(problem(
-                    c.offset,
-                    format!("{c}: its chunk index in the summary does not describe it"),
-                ));
-            }
-        }
-    }
-    if d.message_indexes > 0 && d.indexed != d.per_channel {
-        problems.push(problem(
-            summary_start,
-            format!(
-                "the message indexes list {:?} messages per channel, the chunks hold {:?}",
-                d.indexed, d.per_channel
-            ),
-        ));
     }
 }
