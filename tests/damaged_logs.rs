@@ -94,9 +94,9 @@ fn a_flipped_bit_inside_a_compressed_chunk_is_damage_in_that_chunk() {
     );
     let e = expect_one_error(&dir, &["plot", "d.mcap", "-o", "fig.png"], &[]);
     assert!(!e.contains(": 0 messages"), "the chunks before it read: {e}");
-    // The summary is intact, and plain inspect reads only the summary.
+    // The summary is intact, but inspect checks the whole file before it shows anything.
     let o = laneplay(&dir, &["inspect", "d.mcap"]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let o = laneplay(&dir, &["inspect", "--verify", "d.mcap"]);
     assert!(
         stderr(&o).contains(&format!("byte {at}: the chunk at byte {at}")),
@@ -218,11 +218,6 @@ fn no_flipped_bit_makes_a_reader_panic_or_answer_wrongly() {
     let bytes = std::fs::read(&golden).unwrap();
     let clean = read_all(&golden).expect("the golden log reads");
     let clean_overview = laneplay::log::inspect::overview(&golden).unwrap().render();
-    let metadata: Vec<_> = records(&bytes)
-        .into_iter()
-        .filter(|r| r.1 == 0x0c)
-        .map(|r| r.0 + 9..r.0 + 9 + r.2)
-        .collect();
     let dir = scratch("flip-loop");
     let path: PathBuf = dir.join("f.mcap");
     let step = bytes.len() / 300;
@@ -245,11 +240,7 @@ fn no_flipped_bit_makes_a_reader_panic_or_answer_wrongly() {
                 "bit {bit} of byte {at}: Ok, and not the undamaged answer"
             );
         }
-        // Plain inspect reads the summary alone; the data-section CRC that covers the metadata
-        // records takes reading the whole file, which every other reader does.
-        if let Ok(o) = overview
-            && !metadata.iter().any(|m| m.contains(&at))
-        {
+        if let Ok(o) = overview {
             assert_eq!(o, clean_overview, "inspect, bit {bit} of byte {at}");
         }
     }

@@ -50,6 +50,20 @@ pub fn scenario(data: &[u8]) -> Depth {
     }
 }
 
+/// A log file: every reader a command uses (`laneplay::log::inspect::read_all`: inspect, open,
+/// every message, verify, the agents' tracks) on `data` written to `path` (the readers read
+/// files, as the commands do).
+pub fn log(data: &[u8], path: &Path) -> Depth {
+    if std::fs::write(path, data).is_err() {
+        return Depth::Refused;
+    }
+    match laneplay::log::inspect::read_all(path) {
+        Ok(_) => Depth::Used,
+        Err(laneplay::log::LogError::NotMcap { .. }) => Depth::Refused,
+        Err(_) => Depth::Checked,
+    }
+}
+
 /// Values that break readers: zero, signs, the edges of the integer types, floats that are not
 /// numbers or not finite, and the very small and very large.
 const NUMBERS: &[&str] = &[

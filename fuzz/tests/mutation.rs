@@ -172,6 +172,41 @@ fn text_mutator(base: &[u8], other: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
     )
 }
 
+/// The golden logs, and the tests' own copy of a log cut at a chunk boundary would be the same
+/// bytes: the mutations cut and damage them.
+fn logs() -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let dir = root().join("tests/golden");
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    paths.sort();
+    for p in paths {
+        if p.extension().is_some_and(|e| e == "mcap")
+            && let Ok(b) = std::fs::read(&p)
+        {
+            out.push((p, b));
+        }
+    }
+    out
+}
+
+#[test]
+fn mutated_logs_never_panic_abort_or_hang() {
+    let dir = root().join("target/fuzz-scratch");
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    let path = dir.join(format!("log-{}.mcap", std::process::id()));
+    let (_, failures) = campaign(
+        "log",
+        &logs(),
+        cases(600),
+        |base, _, rng| laneplay_fuzz::mutate_bytes(base, rng),
+        |data| laneplay_fuzz::log(data, &path),
+    );
+    let _ = std::fs::remove_file(&path);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 #[test]
 fn mutated_scenarios_never_panic_abort_or_hang() {
     let corpus = as_bytes(corpus(|t| {

@@ -1,7 +1,8 @@
 //! A log's summary for people (`laneplay inspect`): metadata, attachments, topics with their
-//! schemas and message counts, and the time span. Uses only the summary section and the
-//! indexes, so it is instant on large files. `inspect --verify` ([`verify`]) checks the whole
-//! file instead; [`read_all`] runs every reader, for fuzzing.
+//! schemas and message counts, and the time span, from the summary section, once a walk of the
+//! file has found every CRC whole (nothing is decompressed). `inspect --verify` ([`verify`])
+//! also decompresses every chunk and checks the indexes; [`read_all`] runs every reader, for
+//! fuzzing.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -26,8 +27,11 @@ pub struct LogOverview {
     pub chunk_count: u32,
 }
 
+/// The overview of a log whose every CRC holds: the file is walked once first (a sequential
+/// read at disk speed, nothing decompressed), because the metadata records it shows lie in the
+/// data section, covered only by its CRC; a damaged log is never shown as if it were whole.
 pub fn overview(path: &Path) -> Result<LogOverview, LogError> {
-    let summary = read::summary(path)?;
+    let summary = read::LogFile::open(path)?.summary().clone();
     let Some(stats) = summary.stats else {
         return Err(LogError::Incomplete {
             path: path.display().to_string(),
