@@ -403,7 +403,6 @@ fn merge_refuses_other_sweeps_and_missing_or_repeated_runs() {
         ),
         (vec!["a1", "a1", "a2"], "is in both"),
         (vec!["a1", "whole"], "whole is not a shard output"),
-        (vec!["a1", "a2", "--out", "a1"], "is one of the shard folders"),
     ] {
         let mut all = vec!["merge"];
         all.extend(&args);
@@ -415,6 +414,13 @@ fn merge_refuses_other_sweeps_and_missing_or_repeated_runs() {
         assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
         assert!(err.contains(want), "{args:?}: want `{want}` in:\n{err}");
     }
+    let o = laneplay(&dir, &["merge", "a1", "a2", "--out", "a1"]);
+    assert_eq!(o.status.code(), Some(2), "an output on an input is a usage error");
+    assert!(
+        stderr(&o).contains("is one of the shard folders"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!dir.join("m").exists());
     let o = laneplay(&dir, &["merge", "a2", "a1", "--out", "m"]);
     assert!(o.status.success(), "shards in any order: {}", stderr(&o));

@@ -37,7 +37,7 @@ const PAPER_TABLE_2: [(&str, u64, u64); 2] = [("attentive", 1, 12), ("inattentiv
 
 /// Lane changes and those given up, over every run of `case` (the whole road).
 fn changes(runs_jsonl: &Path, case: &str) -> Result<(u64, u64), ReportError> {
-    let text = std::fs::read_to_string(runs_jsonl).map_err(|e| ReportError {
+    let text = crate::sweep::read_table(runs_jsonl).map_err(|e| ReportError {
         path: runs_jsonl.to_path_buf(),
         message: format!("cannot read it: {e}"),
     })?;

@@ -41,6 +41,23 @@ pub struct ReportArgs {
 }
 
 pub fn execute(args: ReportArgs) -> Outcome {
+    let inputs = [
+        ("--montecarlo", args.montecarlo.as_path()),
+        ("--traffic6", args.traffic6.as_path()),
+        ("--traffic8", args.traffic8.as_path()),
+    ]
+    .into_iter()
+    .chain(args.ablation.as_deref().map(|a| ("--ablation", a)));
+    let inputs: Vec<(&str, &Path)> = inputs.collect();
+    match check_inputs(&inputs, &args.out) {
+        Ok(()) => {}
+        Err(Refused::Usage(m)) => {
+            // usage error
+            eprintln!("error: {m}");
+            return Ok(ExitCode::from(2));
+        }
+        Err(Refused::Input(e)) => return Err(e.to_string()),
+    }
     write(
         &args.montecarlo,
         &args.traffic6,
@@ -54,10 +71,89 @@ pub fn execute(args: ReportArgs) -> Outcome {
     Ok(ExitCode::SUCCESS)
 }
 
-/// NHTSA 100-Car study (DOT HS 810 593): 82 crashes and 761 near crashes over about 2 million
-/// vehicle miles (docs/model.md, "Metrics").
-pub const NHTSA_CRASHES_PER_MVMT: f64 = 41.0;
-pub const NHTSA_NEAR_CRASHES_PER_MVMT: f64 = 380.5;
+/// Each flag and the sweep whose output it takes: (flag, the sweep's `name`, its file).
+const EXPECTED: [(&str, &str, &str); 4] = [
+    ("--montecarlo", "montecarlo", "scenarios/paper/montecarlo.toml"),
+    (
+        "--traffic6",
+        "traffic-density6",
+        "scenarios/paper/traffic-density6.toml",
+    ),
+    (
+        "--traffic8",
+        "traffic-density8",
+        "scenarios/paper/traffic-density8.toml",
+    ),
+    ("--ablation", "ablation", "scenarios/paper/ablation.toml"),
+];
+
+/// Why the report was not written before it started.
+#[derive(Debug)]
+pub enum Refused {
+    /// A folder given to the wrong flag, a shard, an output on an input: exit 2.
+    Usage(String),
+    /// A folder that is not a sweep's output at all: exit 1.
+    Input(ReportError),
+}
+
+/// Check that each folder is the whole output of the sweep its flag expects (its summary.json
+/// names the sweep) and that the document and its figures are written over none of them.
+pub fn check_inputs(inputs: &[(&str, &Path)], out: &Path) -> Result<(), Refused> {
+    let mut input_files = Vec::new();
+    for &(flag, dir) in inputs {
+        let Some(&(_, want, file)) = EXPECTED.iter().find(|(f, _, _)| *f == flag) else {
+            continue;
+        };
+        let summary = read_json(&dir.join("summary.json")).map_err(Refused::Input)?;
+        let name = summary.get("name").and_then(Value::as_str).unwrap_or("");
+        if dir.join("shard.json").exists() {
+            return Err(Refused::Usage(format!(
+                "{flag} {}: holds one shard of sweep `{name}`, not the whole sweep\n  help: join the shards with `laneplay merge DIR... --out DIR` and give that folder",
+                dir.display()
+            )));
+        }
+        if name != want {
+            let belongs = EXPECTED
+                .iter()
+                .find(|(_, n, _)| *n == name)
+                .map_or(String::new(), |(f, _, _)| format!("it is {f}'s; "));
+            return Err(Refused::Usage(format!(
+                "{flag} {}: holds the output of sweep `{name}`, but {flag} takes that of `{want}` ({file})\n  help: {belongs}give {flag} the folder of `laneplay sweep {file}`",
+                dir.display()
+            )));
+        }
+        input_files.extend(
+            ["summary.json", "runs.jsonl", "plot.png", "populations.png", "."]
+                .map(|n| (flag, dir, dir.join(n))),
+        );
+    }
+    let figures = out
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
+        .join("figures");
+    let outputs = [out.to_path_buf()]
+        .into_iter()
+        .chain(["montecarlo.png", "traffic6.png", "traffic8.png"].map(|n| figures.join(n)));
+    for output in outputs {
+        for (flag, dir, input) in &input_files {
+            if crate::sweep::same_path(&output, input) {
+                return Err(Refused::Usage(format!(
+                    "-o {}: the report would write {} over {}, an input ({flag} {})\n  help: write the document outside the sweeps' folders",
+                    out.display(),
+                    output.display(),
+                    input.display(),
+                    dir.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The NHTSA 100-Car rates the document compares with (defined beside the figure that draws
+/// them, since the report reads what sweeps write and not the other way round).
+pub use crate::sweep::{NHTSA_CRASHES_PER_MVMT, NHTSA_NEAR_CRASHES_PER_MVMT};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {message}")]
@@ -67,7 +163,7 @@ pub struct ReportError {
 }
 
 fn read_json(path: &Path) -> Result<Value, ReportError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ReportError {
+    let text = crate::sweep::read_table(path).map_err(|e| ReportError {
         path: path.to_path_buf(),
         message: format!("cannot read it ({e}); run the sweep first (scripts/reproduce.sh)"),
     })?;
@@ -129,7 +225,7 @@ fn verdict((holds, significant): (bool, bool)) -> &'static str {
 
 /// Mean peak I_col of v1-v2 for runs with separation below vs above the median, per case.
 fn montecarlo_halves(runs_jsonl: &Path) -> Result<Vec<(String, f64, f64, usize)>, ReportError> {
-    let text = std::fs::read_to_string(runs_jsonl).map_err(|e| ReportError {
+    let text = crate::sweep::read_table(runs_jsonl).map_err(|e| ReportError {
         path: runs_jsonl.to_path_buf(),
         message: format!("cannot read it ({e})"),
     })?;
@@ -178,9 +274,9 @@ pub fn write(
     let figures = out_dir.join("figures");
     let _ = std::fs::create_dir_all(&figures);
     let mc_png = montecarlo.join("plot.png");
-    let has_mc_plot = std::fs::copy(&mc_png, figures.join("montecarlo.png")).is_ok();
-    let has_t6_plot = std::fs::copy(traffic6.join("populations.png"), figures.join("traffic6.png")).is_ok();
-    let has_t8_plot = std::fs::copy(traffic8.join("populations.png"), figures.join("traffic8.png")).is_ok();
+    let has_mc_plot = copy(&mc_png, &figures.join("montecarlo.png"));
+    let has_t6_plot = copy(&traffic6.join("populations.png"), &figures.join("traffic6.png"));
+    let has_t8_plot = copy(&traffic8.join("populations.png"), &figures.join("traffic8.png"));
 
     let mut s = String::new();
     let _ = writeln!(
@@ -407,8 +503,13 @@ pub fn write(
          over the miles driven) are still above NHTSA's 41 per MVMT: far more miles would be \
          needed to tell whether they are below it."
     );
-    std::fs::write(out, s).map_err(|e| ReportError {
+    crate::sweep::write_atomic(out, s.as_bytes()).map_err(|message| ReportError {
         path: out.to_path_buf(),
-        message: format!("cannot write it: {e}"),
+        message,
     })
+}
+
+/// Copy a figure through a temporary file; false when there is none to copy.
+fn copy(from: &Path, to: &Path) -> bool {
+    std::fs::read(from).is_ok_and(|bytes| crate::sweep::write_atomic(to, &bytes).is_ok())
 }

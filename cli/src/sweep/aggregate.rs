@@ -401,8 +401,9 @@ fn lookup(v: &Json, path: &str) -> Option<f64> {
     }
 }
 
-/// The `[plot]` points per case and their fitted trends.
-pub(crate) fn plot_points(meta: &SweepMeta, runs: &[Run]) -> Result<Vec<CasePoints>, String> {
+/// The `[plot]` points per case and their fitted trends; `file` labels the sweep file, where
+/// an error points at the `[plot]` key.
+pub(crate) fn plot_points(meta: &SweepMeta, runs: &[Run], file: &str) -> Result<Vec<CasePoints>, String> {
     let Some(plot) = &meta.plot else {
         return Ok(Vec::new());
     };
@@ -419,9 +420,10 @@ pub(crate) fn plot_points(meta: &SweepMeta, runs: &[Run]) -> Result<Vec<CasePoin
     for r in runs {
         let value = |term: &str, which: &str| {
             run_value(r, term).ok_or_else(|| {
+                let (line, column) = if which == "x" { plot.x_at } else { plot.y_at };
                 format!(
-                    "[plot] {which} `{term}`: case `{}` run {} has no number there\n  help: x terms are [[vary]] keys, `run` or summary values; y is a path into a run's summary in runs.jsonl, e.g. pair_peak_icol.v1-v2",
-                    r.line.case, r.line.run
+                    "{file}:{line}:{column}: [plot] {which} `{term}`: case `{}` run {} (seed {}) has no number there\n  help: x terms are [[vary]] keys, `run` or summary values; y is a path into a run's summary in runs.jsonl, e.g. pair_peak_icol.v1-v2",
+                    r.line.case, r.line.run, r.line.seed
                 )
             })
         };

@@ -12,7 +12,11 @@ use plotters::prelude::*;
 
 use super::aggregate::Population;
 use crate::plot::canvas::{FONT, GlyphText, colour, encode_png, font, register_font};
-use crate::report::{NHTSA_CRASHES_PER_MVMT, NHTSA_NEAR_CRASHES_PER_MVMT};
+
+/// NHTSA 100-Car study (DOT HS 810 593): 82 crashes and 761 near crashes over about 2 million
+/// vehicle miles (docs/model.md, "Metrics").
+pub const NHTSA_CRASHES_PER_MVMT: f64 = 41.0;
+pub const NHTSA_NEAR_CRASHES_PER_MVMT: f64 = 380.5;
 
 const WIDTH: u32 = 1500;
 const HEIGHT: u32 = 720;

@@ -20,23 +20,42 @@
 
 mod aggregate;
 mod bars;
+mod files;
 mod output;
 mod overrides;
 mod plot;
 mod run;
+mod shard;
 mod spec;
+mod terms;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
 use laneplay::scenario::ScenarioError;
-use serde::{Deserialize, Serialize};
 
 use crate::args::Outcome;
 pub use run::Shard;
+use shard::{SHARD_FILE, ShardFile};
 use spec::{SweepMeta, SweepSpec};
+
+/// Reading and writing for `laneplay report`, which reads what sweeps write.
+pub use bars::{NHTSA_CRASHES_PER_MVMT, NHTSA_NEAR_CRASHES_PER_MVMT};
+pub use files::{same_path, write_atomic};
+
+/// A sweep output's runs.jsonl or summary.json: a regular file, in UTF-8, of bounded size.
+pub fn read_table(path: &Path) -> Result<String, String> {
+    files::read_text(path, files::MAX_TABLE_BYTES)
+}
+
+/// The most runs one `laneplay sweep` does without `--allow-large`: every run's line is held in
+/// memory until the files are written (about 1-3 KB each), and at a second or more per run
+/// this is already a day on a small machine. Shard a larger sweep, or say `--allow-large`.
+pub const MAX_RUNS: u64 = 100_000;
+
+/// The most runs even with `--allow-large`: beyond it the lines alone would not fit in memory.
+pub const MAX_RUNS_ALLOWED: u64 = 100_000_000;
 
 #[derive(Args)]
 pub struct SweepArgs {
@@ -58,6 +77,9 @@ pub struct SweepArgs {
     /// join the shards with `laneplay merge`.
     #[arg(long, value_name = "K/N", value_parser = |s: &str| s.parse::<Shard>())]
     shard: Option<Shard>,
+    /// Run more than 100 000 runs in this one invocation (up to 100 000 000).
+    #[arg(long)]
+    allow_large: bool,
 }
 
 #[derive(Args)]
@@ -78,17 +100,36 @@ pub fn execute_sweep(args: SweepArgs) -> Outcome {
         out: args.out,
         keep_logs: args.keep_logs,
         shard: args.shard,
+        allow_large: args.allow_large,
     };
-    let report = sweep(&args.sweep, &options).map_err(|e| e.to_string())?;
-    print!("{report}");
-    Ok(ExitCode::SUCCESS)
+    match sweep(&args.sweep, &options) {
+        Ok(report) => {
+            print!("{report}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(SweepError::Usage(m)) => {
+            // usage error
+            eprintln!("error: {m}");
+            Ok(ExitCode::from(2))
+        }
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// `laneplay merge`: join the shards, print the tables.
 pub fn execute_merge(args: MergeArgs) -> Outcome {
-    let report = merge(&args.dirs, &args.out).map_err(|e| e.to_string())?;
-    print!("{report}");
-    Ok(ExitCode::SUCCESS)
+    match merge(&args.dirs, &args.out) {
+        Ok(report) => {
+            print!("{report}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(SweepError::Usage(m)) => {
+            // usage error
+            eprintln!("error: {m}");
+            Ok(ExitCode::from(2))
+        }
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -98,6 +139,10 @@ pub enum SweepError {
     Located(#[from] ScenarioError),
     #[error("{0}")]
     Input(String),
+    /// A mistake on the command line that clap cannot see (an output on an input's path, too
+    /// many runs asked for with --runs): exit 2.
+    #[error("{0}")]
+    Usage(String),
 }
 
 /// `laneplay sweep`'s options besides the file.
@@ -111,6 +156,8 @@ pub struct SweepOptions {
     pub out: Option<PathBuf>,
     pub keep_logs: bool,
     pub shard: Option<Shard>,
+    /// Allow up to [`MAX_RUNS_ALLOWED`] runs rather than [`MAX_RUNS`].
+    pub allow_large: bool,
 }
 
 /// What a sweep or merge did, for the command line.
@@ -137,32 +184,129 @@ impl std::fmt::Display for SweepReport {
     }
 }
 
-/// `shard.json`: which sweep a shard output came from and which part of it it holds.
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ShardFile {
-    sweep: String,
-    /// sha256 of the sweep file.
-    sweep_sha256: String,
-    /// sha256 of the sweep file and every case's scenario text: a changed scenario is a
-    /// different sweep even when the sweep file is the same.
-    inputs_sha256: String,
-    engine_version: String,
-    shard: u64,
-    shards: u64,
-    total_runs: u64,
-    runs_in_shard: usize,
-    meta: SweepMeta,
+/// Every file a sweep or merge may write in its folder: none may be an input.
+const OUTPUT_FILES: [&str; 11] = [
+    "runs.jsonl",
+    "runs.csv",
+    "summary.json",
+    "league.csv",
+    "plot.png",
+    "plot.svg",
+    "populations.png",
+    "populations.svg",
+    SHARD_FILE,
+    "logs",
+    ".",
+];
+
+/// The fuzz entry for sweep files: everything `laneplay sweep` does with `text` (read from
+/// `path`, whose folder locates the case scenarios) before the first run: parsing, the cases,
+/// their scenarios with `set`, the `[[vary]]` keys at their ends and as drawn for each case's
+/// first run, the `[plot]` terms. Never panics, never allocates by a number in the text, never
+/// loops by one; scenario files are read only if regular and at most 64 MB. Plugins the
+/// scenarios name are loaded (to check their configs), as the sweep does.
+pub fn fuzz_read(text: &str, path: &Path) -> Result<(), String> {
+    let spec = SweepSpec::from_str(text, path).map_err(|e| e.to_string())?;
+    check_size(&spec, None, None, false).map_err(|e| e.to_string())?;
+    Ok(())
 }
 
-const SHARD_FILE: &str = "shard.json";
+/// The fuzz entry for shard folders: every check `laneplay merge` makes of one shard's
+/// shard.json and runs.jsonl, and when the shard is a whole sweep (1 of 1) every file the merge
+/// would write, rendered in memory. Never panics; work and memory grow with the texts only.
+pub fn fuzz_merge(shard_json: &str, runs_jsonl: &str) -> Result<(), String> {
+    let checked = shard::check("shard", shard_json, runs_jsonl)?;
+    let (file, lines) = shard::join(vec![checked])?;
+    let outputs = render(&file.meta, &lines, &file.sweep_file).map_err(|e| e.to_string())?;
+    outputs.plot_error.map_or(Ok(()), Err)
+}
+
+/// The runs this invocation does, refused past the limits: `runs` (from --runs) is a usage
+/// error, the file's `runs` an error at its key.
+fn check_size(
+    spec: &SweepSpec,
+    runs: Option<u64>,
+    shard: Option<Shard>,
+    allow_large: bool,
+) -> Result<u64, SweepError> {
+    let per_case = spec.meta.runs_per_case;
+    let cases = spec.cases.len() as u64;
+    let total = cases.saturating_mul(per_case);
+    let here = shard.map_or(total, |s| shard::runs_of_shard(total, s.k, s.n));
+    let limit = if allow_large { MAX_RUNS_ALLOWED } else { MAX_RUNS };
+    if here <= limit {
+        return Ok(here);
+    }
+    let what = format!(
+        "{cases} case(s) x {per_case} runs = {}{} is more than the {limit} runs one sweep does{}",
+        if total == u64::MAX {
+            "more than 2^64".into()
+        } else {
+            total.to_string()
+        },
+        shard.map_or(String::new(), |s| format!(" ({here} in shard {}/{})", s.k, s.n)),
+        if allow_large {
+            " even with --allow-large"
+        } else {
+            ""
+        }
+    );
+    let help = if allow_large {
+        "split it with --shard K/N and join the shards with `laneplay merge`".to_owned()
+    } else {
+        format!(
+            "split it with --shard K/N (and `laneplay merge`), or pass --allow-large to run up to {MAX_RUNS_ALLOWED}"
+        )
+    };
+    Err(match runs {
+        Some(r) => SweepError::Usage(format!("--runs {r}: {what}\n  help: {help}")),
+        None => SweepError::Located(ScenarioError {
+            file: spec.file.clone(),
+            line: spec.runs_at.0,
+            column: spec.runs_at.1,
+            message: what,
+            help: Some(help),
+        }),
+    })
+}
+
+/// Refuse an output folder whose files would be an input: the sweep file or a case's scenario.
+fn check_out(spec: &SweepSpec, sweep_file: &Path, out: &Path) -> Result<(), SweepError> {
+    let inputs = std::iter::once(sweep_file).chain(spec.cases.iter().map(|c| c.scenario_path.as_path()));
+    for input in inputs {
+        for name in OUTPUT_FILES {
+            let output = if name == "." {
+                out.to_path_buf()
+            } else {
+                out.join(name)
+            };
+            let clash = files::same_path(input, &output)
+                || (name == "logs" && input.parent().is_some_and(|p| files::same_path(p, &output)));
+            if clash {
+                return Err(SweepError::Usage(format!(
+                    "--out {}: the sweep would write {} over its input {}\n  help: give an output folder that holds no input of the sweep",
+                    out.display(),
+                    output.display(),
+                    input.display()
+                )));
+            }
+        }
+    }
+    if out.is_file() {
+        return Err(SweepError::Usage(format!(
+            "--out {}: is a file, not a folder\n  help: give a folder (it is created if missing)",
+            out.display()
+        )));
+    }
+    Ok(())
+}
 
 /// Run the sweep in `path`.
 pub fn sweep(path: &Path, options: &SweepOptions) -> Result<SweepReport, SweepError> {
     let mut spec = SweepSpec::from_file(path)?;
     if let Some(r) = options.runs {
         if r == 0 {
-            return Err(SweepError::Input(
+            return Err(SweepError::Usage(
                 "--runs 0: a case needs at least one run".into(),
             ));
         }
@@ -172,28 +316,29 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<SweepReport, SweepEr
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
-        return Err(SweepError::Input("--jobs 0: give at least one worker".into()));
+        return Err(SweepError::Usage("--jobs 0: give at least one worker".into()));
     }
+    let here = check_size(&spec, options.runs, options.shard, options.allow_large)?;
     let out = options.out.clone().unwrap_or_else(|| match options.shard {
         None => PathBuf::from(format!("sweep-{}", spec.meta.name)),
         Some(s) => PathBuf::from(format!("sweep-{}-{}of{}", spec.meta.name, s.k, s.n)),
     });
-    if out.is_file() {
-        return Err(SweepError::Input(format!(
-            "--out {}: is a file, not a folder",
-            out.display()
-        )));
-    }
+    check_out(&spec, path, &out)?;
+    let cases = spec.cases.len() as u64;
+    eprintln!(
+        "sweep `{}`: {cases} case(s) x {} runs = {} runs{}, on {jobs} worker thread(s)",
+        spec.meta.name,
+        spec.meta.runs_per_case,
+        cases.saturating_mul(spec.meta.runs_per_case),
+        options.shard.map_or(String::new(), |s| format!(
+            " ({here} of them in shard {}/{})",
+            s.k, s.n
+        ))
+    );
     let plan = run::plan(spec.cases.len(), spec.meta.runs_per_case, options.shard);
     let logs = options.keep_logs.then(|| out.join("logs"));
     let lines = run::execute(&spec, &plan, jobs, logs.as_deref())?;
-    let parsed = lines
-        .iter()
-        .enumerate()
-        .map(|(i, l)| aggregate::parse_line(&spec.meta, l, &format!("run {i}")))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(SweepError::Input)?;
-    let outputs = output::render(&spec.meta, &lines, &parsed).map_err(SweepError::Input)?;
+    let outputs = render(&spec.meta, &lines, &spec.file)?;
     let mut files = outputs
         .files
         .iter()
@@ -201,29 +346,42 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<SweepReport, SweepEr
         .collect::<Vec<_>>();
     match options.shard {
         Some(s) => {
-            let shard = ShardFile {
-                sweep: spec.meta.name.clone(),
-                sweep_sha256: spec.sha256.clone(),
-                inputs_sha256: spec.inputs_sha256.clone(),
-                engine_version: laneplay::VERSION.into(),
-                shard: s.k,
-                shards: s.n,
-                total_runs: spec.cases.len() as u64 * spec.meta.runs_per_case,
-                runs_in_shard: lines.len(),
-                meta: spec.meta.clone(),
-            };
+            let runs_jsonl = files.first().map_or(&[][..], |(_, b)| b.as_slice());
+            let shard = ShardFile::new(&spec, s, runs_jsonl, lines.len());
             let json = serde_json::to_string_pretty(&shard)
                 .map_err(|e| SweepError::Input(format!("cannot write {SHARD_FILE}: {e}")))?;
+            // Last, so a shard whose writing was cut short has runs that disagree with its
+            // shard.json (or none), and `merge` refuses it.
             files.push((SHARD_FILE, (json + "\n").into_bytes()));
         }
-        None => {
-            // A shard.json left from an earlier sharded run here would make this folder look
-            // like a shard to `merge`.
-            let _ = std::fs::remove_file(out.join(SHARD_FILE));
-        }
+        None => remove_shard_file(&out)?,
     }
     output::write(&out, &files).map_err(SweepError::Input)?;
     finish(out, &files, lines.len(), &outputs)
+}
+
+/// A shard.json left from an earlier sharded run in `out` would make the folder look like a
+/// shard to `merge`.
+fn remove_shard_file(out: &Path) -> Result<(), SweepError> {
+    match std::fs::remove_file(out.join(SHARD_FILE)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(SweepError::Input(format!(
+            "cannot remove the old {}: {e}",
+            out.join(SHARD_FILE).display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// The files of `lines` (runs.jsonl lines in (case, run) order); `file` labels the sweep file
+/// in errors found in the runs.
+fn render(meta: &SweepMeta, lines: &[String], file: &str) -> Result<output::Outputs, SweepError> {
+    let parsed = lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| aggregate::parse_line(meta, l, &format!("run {i}")))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(SweepError::Input)?;
+    output::render(meta, lines, &parsed, file).map_err(SweepError::Input)
 }
 
 fn finish(
@@ -248,153 +406,104 @@ fn finish(
 
 /// Merge shard outputs into the files of the whole sweep.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
-    let input = |m: String| SweepError::Input(m);
     if dirs.is_empty() {
-        return Err(input("give the shard folders to merge".into()));
+        return Err(SweepError::Usage("give the shard folders to merge".into()));
     }
-    let out_abs = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
-    let mut shards: Vec<(PathBuf, ShardFile)> = Vec::new();
     for d in dirs {
-        if std::path::absolute(d).is_ok_and(|a| a == out_abs) {
-            return Err(input(format!(
+        if files::same_path(d, out) {
+            return Err(SweepError::Usage(format!(
                 "--out {} is one of the shard folders; merge into a new folder",
                 out.display()
             )));
         }
+    }
+    if out.is_file() {
+        return Err(SweepError::Usage(format!(
+            "--out {}: is a file, not a folder",
+            out.display()
+        )));
+    }
+    let mut checked = Vec::new();
+    for d in dirs {
+        let label = d.display().to_string();
         let p = d.join(SHARD_FILE);
-        let text = std::fs::read_to_string(&p).map_err(|e| {
-            input(format!(
-                "{} is not a shard output: cannot read {}: {e}\n  help: shards are written by `laneplay sweep FILE --shard K/N`",
-                d.display(),
+        let shard_json = files::read_text(&p, files::MAX_TOML_BYTES).map_err(|e| {
+            SweepError::Input(format!(
+                "{label} is not a shard output: {}: {e}\n  help: shards are written by `laneplay sweep FILE --shard K/N`",
                 p.display()
             ))
         })?;
-        let s: ShardFile = serde_json::from_str(&text)
-            .map_err(|e| input(format!("{}: not a shard file: {e}", p.display())))?;
-        shards.push((d.clone(), s));
-    }
-    let (first_dir, first) = &shards[0];
-    for (d, s) in &shards[1..] {
-        let differs = |what: &str, a: &str, b: &str| {
-            input(format!(
-                "{} and {} are shards of different sweeps: {what} {a} vs {b}\n  help: merge only the shards of one sweep file, run with the same --runs and the same binaries",
-                first_dir.display(),
-                d.display()
-            ))
-        };
-        if s.sweep != first.sweep {
-            return Err(differs("sweep", &first.sweep, &s.sweep));
-        }
-        if s.sweep_sha256 != first.sweep_sha256 {
-            return Err(differs("sweep file sha256", &first.sweep_sha256, &s.sweep_sha256));
-        }
-        if s.inputs_sha256 != first.inputs_sha256 {
-            return Err(differs(
-                "sha256 of the sweep file and its scenarios",
-                &first.inputs_sha256,
-                &s.inputs_sha256,
-            ));
-        }
-        if s.engine_version != first.engine_version {
-            return Err(differs(
-                "engine version",
-                &first.engine_version,
-                &s.engine_version,
-            ));
-        }
-        if s.shards != first.shards {
-            return Err(differs(
-                "shard count N",
-                &first.shards.to_string(),
-                &s.shards.to_string(),
-            ));
-        }
-        if s.meta != first.meta {
-            return Err(differs(
-                "runs per case",
-                &first.meta.runs_per_case.to_string(),
-                &format!("{} (or another setting)", s.meta.runs_per_case),
-            ));
-        }
-    }
-    let meta = first.meta.clone();
-    let n = first.shards;
-    let runs_per_case = meta.runs_per_case;
-    // (case, run) -> (line, folder): every run exactly once, each in the shard that owns it.
-    let mut found: BTreeMap<(usize, u64), (String, &Path)> = BTreeMap::new();
-    for (d, s) in &shards {
         let p = d.join("runs.jsonl");
-        let text =
-            std::fs::read_to_string(&p).map_err(|e| input(format!("cannot read {}: {e}", p.display())))?;
-        for (i, line) in text.lines().enumerate() {
-            let at = format!("{}:{}", p.display(), i + 1);
-            let r = aggregate::parse_line(&meta, line, &at).map_err(input)?;
-            if r.line.run >= runs_per_case {
-                return Err(input(format!(
-                    "{at}: run {} of case `{}` is beyond the sweep's {runs_per_case} runs per case",
-                    r.line.run, r.line.case
-                )));
-            }
-            let global = r.case as u64 * runs_per_case + r.line.run;
-            if global % n != s.shard - 1 {
-                return Err(input(format!(
-                    "{at}: case `{}` run {} belongs to shard {} of {n}, but this folder is shard {}",
-                    r.line.case,
-                    r.line.run,
-                    global % n + 1,
-                    s.shard
-                )));
-            }
-            if let Some((_, other)) = found.insert((r.case, r.line.run), (line.to_owned(), d)) {
-                return Err(input(format!(
-                    "case `{}` run {} is in both {} and {}: give each shard once",
-                    r.line.case,
-                    r.line.run,
-                    other.display(),
-                    d.display()
-                )));
-            }
-        }
+        let runs_jsonl = files::read_text(&p, files::MAX_TABLE_BYTES)
+            .map_err(|e| SweepError::Input(format!("{}: {e}", p.display())))?;
+        checked.push(shard::check(&label, &shard_json, &runs_jsonl).map_err(SweepError::Input)?);
     }
-    let total = meta.cases.len() as u64 * runs_per_case;
-    if (found.len() as u64) < total {
-        let mut missing = Vec::new();
-        let mut missing_shards = std::collections::BTreeSet::new();
-        for (c, name) in meta.cases.iter().enumerate() {
-            for k in 0..runs_per_case {
-                if !found.contains_key(&(c, k)) {
-                    missing_shards.insert((c as u64 * runs_per_case + k) % n + 1);
-                    if missing.len() < 5 {
-                        missing.push(format!("case `{name}` run {k}"));
-                    }
-                }
-            }
-        }
-        return Err(input(format!(
-            "the shards cover {} of the sweep's {total} runs; missing e.g. {}\n  help: add the output of shard(s) {} of {n}",
-            found.len(),
-            missing.join(", "),
-            missing_shards
-                .iter()
-                .map(u64::to_string)
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    let lines: Vec<String> = found.into_values().map(|(l, _)| l).collect();
-    let parsed = lines
-        .iter()
-        .enumerate()
-        .map(|(i, l)| aggregate::parse_line(&meta, l, &format!("run {i}")))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(input)?;
-    let outputs = output::render(&meta, &lines, &parsed).map_err(input)?;
+    let (file, lines) = shard::join(checked).map_err(SweepError::Input)?;
+    let outputs = render(&file.meta, &lines, &file.sweep_file)?;
     let files = outputs
         .files
         .iter()
         .map(|(n, b)| (*n, b.clone()))
         .collect::<Vec<_>>();
-    let _ = std::fs::remove_file(out.join(SHARD_FILE));
-    output::write(out, &files).map_err(input)?;
+    remove_shard_file(out)?;
+    output::write(out, &files).map_err(SweepError::Input)?;
     finish(out.to_path_buf(), &files, lines.len(), &outputs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Texts a fuzzer finds first: none may panic, hang or allocate by its numbers.
+    #[test]
+    fn fuzz_entries_refuse_hostile_text_quickly() {
+        let path = Path::new("/nonexistent/fuzz.toml");
+        for text in [
+            "",
+            "runs = 9223372036854775807\n[[case]]\nname = \"a\"\nscenario = \"/dev/zero\"\n",
+            "[[case]]\nname = \"a\"\nscenario = \"/proc/self/fd/0\"\n",
+            "[[case]]\nname = \"a\"\nscenario = \"/\"\n",
+            "seed = -1\n",
+            "runs = 0\n",
+            "[[vary]]\nkey = \"a\"\nchoice = []\n",
+            "[[vary]]\nkey = \"\\\"\"\nuniform = [1e308, -1e308]\n",
+            "[plot]\nx = \" - \"\ny = \"\"\n",
+            "name = \"../x\"\n",
+        ] {
+            assert!(fuzz_read(text, path).is_err(), "{text}");
+        }
+        let mut x: u64 = 1;
+        for _ in 0..300 {
+            let bytes: Vec<u8> = (0..64)
+                .map(|_| {
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    b"[]=\"\n.abc1 {},#"[(x >> 60) as usize % 15]
+                })
+                .collect();
+            let text = String::from_utf8_lossy(&bytes);
+            let _ = fuzz_read(&text, path);
+            let _ = fuzz_merge(&text, &text);
+        }
+        let huge = r#"{"format": 2, "sweep": "s", "sweep_file": "s.toml", "sweep_sha256": "", "inputs_sha256": "",
+            "engine_version": "0", "shard": 1, "shards": 18446744073709551615, "total_runs": 1000000000000000000,
+            "runs_in_shard": 0, "runs_sha256": "", "sha256": "",
+            "meta": {"name": "s", "description": "", "seed": 0, "runs_per_case": 1000000000000000000,
+                     "cases": ["a"], "seed_cases": [0], "vary": [], "plot": null}}"#;
+        let err = fuzz_merge(huge, "").unwrap_err();
+        assert!(err.contains("holds 0 of shard 1's 1 runs"), "{err}");
+        let err = fuzz_merge(
+            &huge.replace("\"shards\": 18446744073709551615", "\"shards\": 1"),
+            "",
+        )
+        .unwrap_err();
+        assert!(
+            err.contains("missing case `a` run 0, case `a` run 1, case `a` run 2"),
+            "{err}"
+        );
+        for bad in ["{}", "[]", "{\"format\": 2}", "{\"format\": \"2\"}", "null"] {
+            assert!(fuzz_merge(bad, "").is_err(), "{bad}");
+        }
+    }
 }

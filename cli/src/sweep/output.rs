@@ -57,11 +57,16 @@ struct PlotSummary<'a> {
 }
 
 /// Render every file. `lines` are the runs.jsonl lines of this output, in (case, run) order;
-/// `runs` the same lines parsed.
-pub(crate) fn render(meta: &SweepMeta, lines: &[String], runs: &[Run]) -> Result<Outputs, String> {
+/// `runs` the same lines parsed; `file` labels the sweep file in the `[plot]`'s errors.
+pub(crate) fn render(
+    meta: &SweepMeta,
+    lines: &[String],
+    runs: &[Run],
+    file: &str,
+) -> Result<Outputs, String> {
     let populations = aggregate::populations(meta, runs);
     let league = aggregate::league(meta, runs);
-    let (points, plot_error) = match aggregate::plot_points(meta, runs) {
+    let (points, plot_error) = match aggregate::plot_points(meta, runs, file) {
         Ok(p) => (p, None),
         Err(e) => (Vec::new(), Some(e)),
     };
@@ -129,12 +134,11 @@ pub(crate) fn render(meta: &SweepMeta, lines: &[String], runs: &[Run]) -> Result
     })
 }
 
-/// Write `files` into `dir`, creating it.
+/// Write `files` into `dir`, creating it; each through a temporary file renamed into place.
 pub(crate) fn write(dir: &Path, files: &[(&str, Vec<u8>)]) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     for (name, bytes) in files {
-        let path = dir.join(name);
-        std::fs::write(&path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        super::files::write_atomic(&dir.join(name), bytes)?;
     }
     Ok(())
 }

@@ -13,16 +13,14 @@ use std::path::Path;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use laneplay::log::write::{self, RecordOptions};
-use laneplay::sim::{SimOptions, Simulation, Summary, derive_seed};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use laneplay::sim::{SimOptions, Simulation};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::Value as Json;
 
 use super::SweepError;
-use super::overrides::Override;
-use super::spec::SweepSpec;
+use super::spec::{Located, SweepSpec, draws, realize_error, run_seed};
+use super::terms::pure_summary;
 
 /// `--shard K/N`: run the runs whose global index i has i % N == K - 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -70,26 +68,6 @@ pub(crate) fn plan(cases: usize, runs: u64, shard: Option<Shard>) -> Vec<Planned
     out
 }
 
-pub(crate) fn run_seed(sweep_seed: u64, case: usize, run: u64) -> u64 {
-    derive_seed(derive_seed(sweep_seed, case as u64 + 1), run + 1)
-}
-
-/// Summary fields that depend on the machine or the invocation, not on the inputs: left out of
-/// `runs.jsonl` so every output of a sweep is a pure function of its inputs.
-pub const WALL_CLOCK_FIELDS: [&str; 4] = ["wall_time_s", "vehicle_steps_per_s", "peak_rss_mb", "log"];
-
-/// `summary` as JSON without [`WALL_CLOCK_FIELDS`].
-pub fn pure_summary(summary: &Summary) -> Result<Json, String> {
-    let mut v =
-        serde_json::to_value(summary).map_err(|e| format!("cannot write the summary as JSON: {e}"))?;
-    if let Some(map) = v.as_object_mut() {
-        for f in WALL_CLOCK_FIELDS {
-            map.remove(f);
-        }
-    }
-    Ok(v)
-}
-
 #[derive(Serialize)]
 struct Line<'a> {
     case: &'a str,
@@ -134,35 +112,15 @@ pub(crate) fn execute(
 fn one(spec: &SweepSpec, p: Planned, logs: Option<&Path>) -> Result<String, SweepError> {
     let case = &spec.cases[p.case];
     let seed = run_seed(spec.meta.seed, case.seed_case, p.run);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let overrides: Vec<Override> = spec
-        .vary
-        .iter()
-        .map(|v| Override {
-            path: &v.path,
-            value: v.dist.draw(&mut rng),
-        })
-        .collect();
-    let (_, scenario) = case.realize(&overrides).map_err(|e| {
-        let (line, column) = spec
-            .vary
-            .get(e.index)
-            .map_or((0, 0), |v| laneplay::scenario::line_col(&spec.text, v.span.start));
-        let what = match (spec.vary.get(e.index), overrides.get(e.index)) {
-            (Some(v), Some(o)) => format!(" vary `{}` = {}:", v.key, o.value),
-            _ => String::new(),
-        };
-        SweepError::Located(laneplay::scenario::ScenarioError {
-            file: spec.file.clone(),
-            line,
-            column,
-            message: format!(
-                "case `{}` run {} (seed {seed}):{what} {}",
-                case.name, p.run, e.message
-            ),
-            help: Some("narrow the [[vary]] range so every drawn value gives a valid scenario".into()),
-        })
-    })?;
+    let overrides = draws(&spec.vary, seed);
+    let at = Located {
+        file: &spec.file,
+        text: &spec.text,
+        vary: &spec.vary,
+    };
+    let (_, scenario) = case
+        .realize(&overrides)
+        .map_err(|e| realize_error(&at, case, p.run, seed, &overrides, e))?;
     let rewritten = format!("{}:", case.scenario_path.display());
     let failed = |e: String| {
         // Scenario positions in engine errors point into the text rewritten with this run's
@@ -175,9 +133,10 @@ fn one(spec: &SweepSpec, p: Planned, logs: Option<&Path>) -> Result<String, Swee
         } else {
             String::new()
         };
+        let (line, column) = laneplay::scenario::line_col(&spec.text, case.span.start);
         SweepError::Input(format!(
-            "case `{}` run {} (seed {seed}): {e}{note}",
-            case.name, p.run
+            "{}:{line}:{column}: case `{}` run {} (seed {seed}): {e}{note}",
+            spec.file, case.name, p.run
         ))
     };
     let options = SimOptions {

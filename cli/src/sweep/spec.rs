@@ -19,14 +19,16 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use laneplay::scenario::{Scenario, ScenarioError, line_col};
-use laneplay::sim::{SimOptions, Simulation};
-use rand::{Rng as _, RngCore};
+use laneplay::sim::{SimOptions, Simulation, derive_seed};
+use rand::{Rng as _, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use toml::{Spanned, Value};
 
+use super::files::{MAX_TOML_BYTES, read_text};
 use super::overrides::{Override, OverrideError, key_path, realize};
+use super::terms;
 
 /// What `laneplay merge` needs besides the runs themselves to write the same files as the
 /// sweep; stored in every shard's `shard.json`.
@@ -37,6 +39,9 @@ pub(crate) struct SweepMeta {
     pub seed: u64,
     pub runs_per_case: u64,
     pub cases: Vec<String>,
+    /// Per case, whose run seeds it uses (`Case::seed_case`): `merge` recomputes every run's
+    /// seed from these and the sweep seed.
+    pub seed_cases: Vec<usize>,
     pub vary: Vec<String>,
     pub plot: Option<PlotSpec>,
 }
@@ -50,6 +55,10 @@ pub(crate) struct PlotSpec {
     pub y_label: String,
     pub title: String,
     pub trend: Trend,
+    /// Line and column of x's and y's values in the sweep file, for errors found after the
+    /// runs (a merge has no sweep file to find them in).
+    pub x_at: (usize, usize),
+    pub y_at: (usize, usize),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -73,6 +82,8 @@ pub(crate) struct SweepSpec {
     /// shards are merged only when both agree.
     pub sha256: String,
     pub inputs_sha256: String,
+    /// Line and column of `runs` (1:1 without it), where a sweep too large is reported.
+    pub runs_at: (usize, usize),
 }
 
 /// One `[[case]]`: a scenario with its `set` overrides applied.
@@ -85,6 +96,8 @@ pub(crate) struct Case {
     /// Whose run seeds the case uses: its own index, or that of the case its `seeds` names
     /// (an ablation compares variants on the same runs).
     pub seed_case: usize,
+    /// Byte range of the case's name in the sweep file: where its run errors point.
+    pub span: Range<usize>,
 }
 
 #[derive(Debug)]
@@ -229,7 +242,13 @@ fn finite(ctx: &Ctx, span: Range<usize>, what: &str, x: f64) -> Result<f64, Scen
 
 impl SweepSpec {
     pub fn from_file(path: &Path) -> Result<SweepSpec, ScenarioError> {
-        let text = laneplay::scenario::read_toml_file(path, "sweep")?;
+        let text = read_text(path, MAX_TOML_BYTES).map_err(|e| ScenarioError {
+            file: path.display().to_string(),
+            line: 0,
+            column: 0,
+            message: format!("cannot read the sweep file: {e}"),
+            help: Some("check the path and that the file is readable".into()),
+        })?;
         SweepSpec::from_str(&text, path)
     }
 
@@ -379,7 +398,7 @@ impl SweepSpec {
             }
             let scenario_path = base_dir.join(c.scenario.get_ref());
             let at_scenario = |m: String, h: Option<&str>| ctx.err(c.scenario.span(), m, h);
-            let stext = std::fs::read_to_string(&scenario_path).map_err(|e| {
+            let stext = read_text(&scenario_path, MAX_TOML_BYTES).map_err(|e| {
                 at_scenario(
                     format!(
                         "case `{cname}`: cannot read scenario {}: {e}",
@@ -461,6 +480,7 @@ impl SweepSpec {
                 scenario_path,
                 doc,
                 seed_case: cases.len(),
+                span: c.name.span(),
             };
             for v in &vary {
                 for probe in v.dist.probes() {
@@ -504,6 +524,19 @@ impl SweepSpec {
             };
             cases[i].seed_case = cases[j].seed_case;
         }
+        // The first run of each case, as it will run: a draw can break a scenario that both
+        // ends of the range did not (a normal's tail, two keys together).
+        let at = Located {
+            file: &ctx.file,
+            text,
+            vary: &vary,
+        };
+        for case in &cases {
+            let run_seed = run_seed(seed, case.seed_case, 0);
+            let o = draws(&vary, run_seed);
+            case.realize(&o)
+                .map_err(|e| realize_error(&at, case, 0, run_seed, &o, e))?;
+        }
 
         let plot = match &raw.plot {
             None => None,
@@ -524,21 +557,35 @@ impl SweepSpec {
                         ));
                     }
                 };
-                let terms = split_difference(p.x.get_ref());
-                if terms.iter().any(|t| t.is_empty()) || p.y.get_ref().trim().is_empty() {
+                let x_terms = split_difference(p.x.get_ref());
+                if x_terms.iter().any(|t| t.is_empty()) || p.y.get_ref().trim().is_empty() {
                     return Err(ctx.err(
                         p.x.span(),
                         "plot needs x (a run column, or `a - b`) and y (a summary value)",
                         None,
                     ));
                 }
-                for (term, span) in terms
+                let vary_terms: Vec<terms::VaryTerm> = vary
+                    .iter()
+                    .map(|v| terms::VaryTerm {
+                        key: &v.key,
+                        choices: match &v.dist {
+                            Dist::Choice(c) => Some(c),
+                            _ => None,
+                        },
+                    })
+                    .collect();
+                let case_terms: Vec<(&str, &Scenario)> = cases
+                    .iter()
+                    .map(|c| c.name.as_str())
+                    .zip(&scenarios_for_plot)
+                    .collect();
+                for (term, span) in x_terms
                     .iter()
                     .map(|t| (*t, p.x.span()))
                     .chain([(p.y.get_ref().trim(), p.y.span())])
                 {
-                    check_plot_term(term, &vary, &cases, &scenarios_for_plot)
-                        .map_err(|m| ctx.err(span, m, None))?;
+                    terms::check(term, &vary_terms, &case_terms).map_err(|m| ctx.err(span, m, None))?;
                 }
                 Some(PlotSpec {
                     x: p.x.get_ref().clone(),
@@ -550,6 +597,8 @@ impl SweepSpec {
                         _ => name.clone(),
                     }),
                     trend,
+                    x_at: line_col(text, p.x.span().start),
+                    y_at: line_col(text, p.y.span().start),
                 })
             }
         };
@@ -561,6 +610,7 @@ impl SweepSpec {
                 seed,
                 runs_per_case: runs,
                 cases: cases.iter().map(|c| c.name.clone()).collect(),
+                seed_cases: cases.iter().map(|c| c.seed_case).collect(),
                 vary: vary.iter().map(|v| v.key.clone()).collect(),
                 plot,
             },
@@ -570,6 +620,10 @@ impl SweepSpec {
             text: text.to_owned(),
             sha256: hex(&Sha256::digest(text.as_bytes())),
             inputs_sha256: hex(&hasher.finalize()),
+            runs_at: raw
+                .runs
+                .as_ref()
+                .map_or((1, 1), |r| line_col(text, r.span().start)),
         })
     }
 }
@@ -583,55 +637,65 @@ pub(crate) fn split_difference(x: &str) -> Vec<&str> {
     }
 }
 
-/// The checks that can be made before any run: override-looking terms must be varied, and
-/// tracked pairs and vehicle ids must exist in every case. Other summary paths are checked
-/// against the runs' summaries once they exist.
-fn check_plot_term(term: &str, vary: &[Vary], cases: &[Case], scenarios: &[Scenario]) -> Result<(), String> {
-    if vary.iter().any(|v| v.key == term) || term == "run" {
-        return Ok(());
-    }
-    let varied = || vary.iter().map(|v| v.key.as_str()).collect::<Vec<_>>().join(", ");
-    if term.starts_with("vehicle.") || term.starts_with("prop.") {
-        return Err(format!(
-            "plot term `{term}` is not a run column: only [[vary]] keys are (here: {})",
-            if vary.is_empty() { "none".into() } else { varied() }
-        ));
-    }
-    for (case, s) in cases.iter().zip(scenarios) {
-        if let Some(pair) = term.strip_prefix("pair_peak_icol.") {
-            let tracked: Vec<String> = s
-                .record
-                .track_pairs
-                .iter()
-                .map(|(a, b)| format!("{a}-{b}"))
-                .collect();
-            if !tracked.iter().any(|t| t == pair) {
-                return Err(format!(
-                    "plot term `{term}`: case `{}` does not track pair `{pair}` (its [record] track_pairs: {})\n  help: add it in the case's set: \"record.track_pairs\" = [[\"a\", \"b\"]]",
-                    case.name,
-                    if tracked.is_empty() {
-                        "none".into()
-                    } else {
-                        tracked.join(", ")
-                    }
-                ));
-            }
+/// The seed of run `run` of the case whose seeds are `case`'s (docs/experiments.md, "Seeds").
+pub(crate) fn run_seed(sweep_seed: u64, case: usize, run: u64) -> u64 {
+    derive_seed(derive_seed(sweep_seed, case as u64 + 1), run + 1)
+}
+
+/// A run's `[[vary]]` values, drawn in order from a ChaCha8 stream seeded with its seed.
+pub(crate) fn draws(vary: &[Vary], seed: u64) -> Vec<Override<'_>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    vary.iter()
+        .map(|v| Override {
+            path: &v.path,
+            value: v.dist.draw(&mut rng),
+        })
+        .collect()
+}
+
+/// A case's scenario that does not validate with one run's drawn values, located at the
+/// `[[vary]]` key whose value broke it (or at the case, when no single one did).
+pub(crate) fn realize_error(
+    at: &Located,
+    case: &Case,
+    run: u64,
+    seed: u64,
+    overrides: &[Override],
+    e: OverrideError,
+) -> ScenarioError {
+    let span = at.vary.get(e.index).map_or(case.span.start, |v| v.span.start);
+    let what = match (at.vary.get(e.index), overrides.get(e.index)) {
+        (Some(v), Some(o)) => format!(" vary `{}` = {}:", v.key, o.value),
+        _ => String::new(),
+    };
+    at.err(
+        span,
+        format!(
+            "case `{}` run {run} (seed {seed}):{what} {}",
+            case.name, e.message
+        ),
+        Some("narrow the [[vary]] range so every drawn value gives a valid scenario"),
+    )
+}
+
+/// What a located error needs: the sweep file's label and text, and the vary keys.
+pub(crate) struct Located<'a> {
+    pub file: &'a str,
+    pub text: &'a str,
+    pub vary: &'a [Vary],
+}
+
+impl Located<'_> {
+    pub fn err(&self, offset: usize, message: String, help: Option<&str>) -> ScenarioError {
+        let (line, column) = laneplay::scenario::line_col(self.text, offset);
+        ScenarioError {
+            file: self.file.to_owned(),
+            line,
+            column,
+            message,
+            help: help.map(str::to_owned),
         }
-        if let Some(id) = term.strip_prefix("peak_icol.") {
-            let known = s
-                .vehicles
-                .iter()
-                .map(|v| &v.id)
-                .chain(s.props.iter().map(|p| &p.id));
-            if !known.clone().any(|k| k == id) {
-                return Err(format!(
-                    "plot term `{term}`: case `{}` has no vehicle `{id}`",
-                    case.name
-                ));
-            }
-        }
     }
-    Ok(())
 }
 
 pub(crate) fn hex(bytes: &[u8]) -> String {
@@ -644,7 +708,6 @@ mod tests {
 
     #[test]
     fn draws_stay_in_range_and_are_seeded() {
-        use rand::SeedableRng;
         let u = Dist::Uniform {
             low: 100.0,
             high: 150.0,

@@ -1,0 +1,370 @@
+//! `shard.json` and the checks `laneplay merge` makes of each shard folder before it joins the
+//! runs: that the folder is what `laneplay sweep --shard K/N` wrote and nothing since. A shard
+//! records the sha256 of its runs.jsonl bytes and of its own fields; every line's run must
+//! belong to the shard, appear once, and carry the seed the sweep seed gives its (case, run);
+//! the lines must be all of the shard's runs. Whatever is edited, dropped, repeated or moved is
+//! refused with the folder, the file and line, and what differs. These checks read only the two
+//! texts, so the fuzz harness calls them directly ([`super::fuzz_merge`]).
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+use sha2::{Digest, Sha256};
+
+use super::aggregate;
+use super::spec::run_seed;
+use super::spec::{SweepMeta, SweepSpec, hex};
+
+pub(crate) const SHARD_FILE: &str = "shard.json";
+
+/// The shard.json format. 1 (no `format` key): before the digests; such a shard is refused
+/// with a request to re-run it, since nothing in it can be checked.
+pub(crate) const FORMAT: u64 = 2;
+
+const RERUN: &str =
+    "re-run the shard with `laneplay sweep FILE --shard K/N`: a shard is only merged as the sweep wrote it";
+
+/// `shard.json`: which sweep a shard output came from, which part of it it holds, and digests
+/// of both.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct ShardFile {
+    pub format: u64,
+    pub sweep: String,
+    /// The sweep file as `laneplay sweep` was given it: errors found after the runs point
+    /// into it. Not compared between shards (machines name it differently).
+    pub sweep_file: String,
+    /// sha256 of the sweep file.
+    pub sweep_sha256: String,
+    /// sha256 of the sweep file and every case's scenario text: a changed scenario is a
+    /// different sweep even when the sweep file is the same.
+    pub inputs_sha256: String,
+    pub engine_version: String,
+    pub shard: u64,
+    pub shards: u64,
+    pub total_runs: u64,
+    pub runs_in_shard: u64,
+    /// sha256 of the shard's runs.jsonl, byte for byte.
+    pub runs_sha256: String,
+    pub meta: SweepMeta,
+    /// sha256 of this file's fields with this one empty (compact JSON in field order): an
+    /// edited count or setting is found even when the runs agree with it.
+    pub sha256: String,
+}
+
+impl ShardFile {
+    pub fn new(spec: &SweepSpec, shard: super::Shard, runs_jsonl: &[u8], runs: usize) -> ShardFile {
+        let mut s = ShardFile {
+            format: FORMAT,
+            sweep: spec.meta.name.clone(),
+            sweep_file: spec.file.clone(),
+            sweep_sha256: spec.sha256.clone(),
+            inputs_sha256: spec.inputs_sha256.clone(),
+            engine_version: laneplay::VERSION.into(),
+            shard: shard.k,
+            shards: shard.n,
+            total_runs: spec.cases.len() as u64 * spec.meta.runs_per_case,
+            runs_in_shard: runs as u64,
+            runs_sha256: hex(&Sha256::digest(runs_jsonl)),
+            meta: spec.meta.clone(),
+            sha256: String::new(),
+        };
+        s.sha256 = s.own_digest();
+        s
+    }
+
+    fn own_digest(&self) -> String {
+        let mut copy = self.clone();
+        copy.sha256 = String::new();
+        // Serializing plain strings, integers and lists cannot fail; an empty digest would
+        // then simply not match.
+        let bytes = serde_json::to_vec(&copy).unwrap_or_default();
+        hex(&Sha256::digest(&bytes))
+    }
+}
+
+/// The number of runs of shard `k` of `n` among `total`: the global indices i < total with
+/// i % n == k - 1 (1 <= k <= n).
+pub(crate) fn runs_of_shard(total: u64, k: u64, n: u64) -> u64 {
+    if total >= k { (total - k) / n + 1 } else { 0 }
+}
+
+/// One shard folder, checked: its file and its lines with their global index.
+#[derive(Debug)]
+pub(crate) struct Checked {
+    pub dir: String,
+    pub file: ShardFile,
+    pub lines: Vec<(u64, String)>,
+}
+
+/// Check a shard folder's two files; `dir` names the folder in messages.
+pub(crate) fn check(dir: &str, shard_json: &str, runs_jsonl: &str) -> Result<Checked, String> {
+    let at_file = format!("{dir}/{SHARD_FILE}");
+    let edited = |what: String| format!("{at_file}: {what}\n  help: {RERUN}");
+    let json: Json =
+        serde_json::from_str(shard_json).map_err(|e| format!("{at_file}: not a shard file: {e}"))?;
+    match json.get("format").map(Json::as_u64) {
+        None => {
+            return Err(format!(
+                "{at_file}: written by an older laneplay, without the digests `merge` checks a shard against\n  help: {RERUN}"
+            ));
+        }
+        Some(Some(FORMAT)) => {}
+        Some(other) => {
+            return Err(format!(
+                "{at_file}: format {}, but this laneplay reads format {FORMAT}\n  help: {RERUN}",
+                other.map_or("(not a number)".into(), |f| f.to_string())
+            ));
+        }
+    }
+    let file: ShardFile =
+        serde_json::from_value(json).map_err(|e| format!("{at_file}: not a shard file: {e}"))?;
+    let meta = &file.meta;
+    if file.shards == 0 || file.shard == 0 || file.shard > file.shards {
+        return Err(edited(format!(
+            "shard {} of {} does not exist",
+            file.shard, file.shards
+        )));
+    }
+    if meta.runs_per_case == 0 || meta.cases.is_empty() {
+        return Err(edited(format!(
+            "{} cases of {} runs: a sweep has at least one of each",
+            meta.cases.len(),
+            meta.runs_per_case
+        )));
+    }
+    if meta.cases.iter().collect::<BTreeSet<_>>().len() != meta.cases.len() {
+        return Err(edited("two cases have one name".into()));
+    }
+    if meta.seed_cases.len() != meta.cases.len() || meta.seed_cases.iter().any(|&c| c >= meta.cases.len()) {
+        return Err(edited("its cases' seeds do not match its cases".into()));
+    }
+    let total = (meta.cases.len() as u64).checked_mul(meta.runs_per_case);
+    if total != Some(file.total_runs) {
+        return Err(edited(format!(
+            "total_runs = {}, but its {} cases of {} runs make {}",
+            file.total_runs,
+            meta.cases.len(),
+            meta.runs_per_case,
+            total.map_or("more than 2^64".into(), |t| t.to_string())
+        )));
+    }
+    let (total, k, n) = (file.total_runs, file.shard, file.shards);
+    let runs_file = format!("{dir}/runs.jsonl");
+
+    let mut lines = Vec::new();
+    let mut seen: BTreeMap<(usize, u64), usize> = BTreeMap::new();
+    for (i, text) in runs_jsonl.lines().enumerate() {
+        let at = format!("{runs_file}:{}", i + 1);
+        let edited_line = |what: String| format!("{at}: {what}\n  help: {RERUN}");
+        let r = aggregate::parse_line(meta, text, &at)?;
+        let (case, run) = (r.line.case.as_str(), r.line.run);
+        if run >= meta.runs_per_case {
+            return Err(edited_line(format!(
+                "run {run} of case `{case}` is beyond the sweep's {} runs per case",
+                meta.runs_per_case
+            )));
+        }
+        let global = r.case as u64 * meta.runs_per_case + run;
+        if global % n != k - 1 {
+            return Err(format!(
+                "{at}: case `{case}` run {run} belongs to shard {} of {n}, but this folder is shard {k}\n  help: merge the folders as the sweep wrote them; {RERUN}",
+                global % n + 1
+            ));
+        }
+        let want = run_seed(meta.seed, meta.seed_cases[r.case], run);
+        if r.line.seed != want {
+            return Err(edited_line(format!(
+                "case `{case}` run {run} has seed {}, but the sweep seed {} gives it {want}",
+                r.line.seed, meta.seed
+            )));
+        }
+        if r.line.summary.get("seed").and_then(Json::as_u64) != Some(want) {
+            return Err(edited_line(format!(
+                "case `{case}` run {run}: its summary's seed is {}, not the run's {want}",
+                r.line
+                    .summary
+                    .get("seed")
+                    .map_or("missing".into(), Json::to_string)
+            )));
+        }
+        let mut keys: Vec<&String> = r.line.vary.keys().collect();
+        keys.sort();
+        let mut want_keys: Vec<&String> = meta.vary.iter().collect();
+        want_keys.sort();
+        if keys != want_keys {
+            return Err(edited_line(format!(
+                "case `{case}` run {run}: its vary keys are {keys:?}, the sweep's {want_keys:?}"
+            )));
+        }
+        if let Some(first) = seen.insert((r.case, run), i + 1) {
+            return Err(format!(
+                "{at}: case `{case}` run {run} is also on line {first}: a run is given once\n  help: {RERUN}"
+            ));
+        }
+        lines.push((global, text.to_owned()));
+    }
+
+    let expected = runs_of_shard(total, k, n);
+    if (lines.len() as u64) < expected {
+        // Every line is one of the shard's runs, once: some are missing. The first few are
+        // found among the shard's first runs, so the search is bounded by the lines there are.
+        let mut missing = Vec::new();
+        let mut global = k - 1;
+        while global < total && missing.len() < 3 {
+            let (case, run) = (
+                (global / meta.runs_per_case) as usize,
+                global % meta.runs_per_case,
+            );
+            if !seen.contains_key(&(case, run)) {
+                missing.push(format!("case `{}` run {run}", meta.cases[case]));
+            }
+            global = match global.checked_add(n) {
+                Some(g) => g,
+                None => break,
+            };
+        }
+        return Err(format!(
+            "{runs_file}: holds {} of shard {k}'s {expected} runs; missing {}\n  help: {RERUN}",
+            lines.len(),
+            missing.join(", ")
+        ));
+    }
+    if file.runs_in_shard != lines.len() as u64 {
+        return Err(edited(format!(
+            "runs_in_shard = {}, but {runs_file} holds {} runs (all of the shard's)",
+            file.runs_in_shard,
+            lines.len()
+        )));
+    }
+    let runs_sha256 = hex(&Sha256::digest(runs_jsonl.as_bytes()));
+    if runs_sha256 != file.runs_sha256 {
+        return Err(format!(
+            "{runs_file}: changed since the sweep wrote it: its sha256 is {runs_sha256}, {at_file} records {}\n  help: {RERUN}",
+            file.runs_sha256
+        ));
+    }
+    let own = file.own_digest();
+    if own != file.sha256 {
+        return Err(edited(format!(
+            "changed since the sweep wrote it: the sha256 of its fields is {own}, its `sha256` says {}",
+            file.sha256
+        )));
+    }
+    Ok(Checked {
+        dir: dir.to_owned(),
+        file,
+        lines,
+    })
+}
+
+/// Check that `shards` are the parts of one sweep, given once each, and together all of it;
+/// their lines in (case, run) order.
+pub(crate) fn join(shards: Vec<Checked>) -> Result<(ShardFile, Vec<String>), String> {
+    let Some(first) = shards.first() else {
+        return Err("give the shard folders to merge".into());
+    };
+    let mut given: BTreeMap<u64, &str> = BTreeMap::new();
+    for s in &shards {
+        let (a, b) = (&first.file, &s.file);
+        let differs = |what: &str, x: &str, y: &str| {
+            format!(
+                "{} and {} are shards of different sweeps: {what} {x} vs {y}\n  help: merge only the shards of one sweep file, run with the same --runs and the same binaries",
+                first.dir, s.dir
+            )
+        };
+        let checks = [
+            ("sweep", &a.sweep, &b.sweep),
+            ("sweep file sha256", &a.sweep_sha256, &b.sweep_sha256),
+            (
+                "sha256 of the sweep file and its scenarios",
+                &a.inputs_sha256,
+                &b.inputs_sha256,
+            ),
+            ("engine version", &a.engine_version, &b.engine_version),
+        ];
+        for (what, x, y) in checks {
+            if x != y {
+                return Err(differs(what, x, y));
+            }
+        }
+        if a.shards != b.shards {
+            return Err(differs(
+                "shard count N",
+                &a.shards.to_string(),
+                &b.shards.to_string(),
+            ));
+        }
+        if a.meta != b.meta {
+            return Err(differs(
+                "runs per case",
+                &a.meta.runs_per_case.to_string(),
+                &format!("{} (or another setting)", b.meta.runs_per_case),
+            ));
+        }
+        if let Some(other) = given.insert(b.shard, &s.dir) {
+            return Err(format!(
+                "shard {} of {} is in both {other} and {}: give each shard once",
+                b.shard, b.shards, s.dir
+            ));
+        }
+    }
+    let (total, n) = (first.file.total_runs, first.file.shards);
+    let found: u64 = shards.iter().map(|s| s.lines.len() as u64).sum();
+    if found < total {
+        // Each shard given is whole (checked), so the runs missing are those of shards not
+        // given: the first few of those, found without walking all N.
+        let mut absent = Vec::new();
+        let mut k = 1;
+        // Shards past the total hold no runs, so the walk stops there.
+        while k <= n.min(total) && absent.len() < 5 {
+            if !given.contains_key(&k) && runs_of_shard(total, k, n) > 0 {
+                absent.push(k);
+            }
+            k += 1;
+        }
+        let per_case = first.file.meta.runs_per_case;
+        let mut globals: Vec<u64> = absent
+            .iter()
+            .flat_map(|&k| (0..5).map(move |j| (k - 1).saturating_add(n.saturating_mul(j))))
+            .filter(|&g| g < total)
+            .collect();
+        globals.sort_unstable();
+        let missing: Vec<String> = globals
+            .iter()
+            .take(5)
+            .map(|g| {
+                format!(
+                    "case `{}` run {}",
+                    first.file.meta.cases[(g / per_case) as usize],
+                    g % per_case
+                )
+            })
+            .collect();
+        return Err(format!(
+            "the shards cover {found} of the sweep's {total} runs; missing e.g. {}\n  help: add the output of shard(s) {}{} of {n}",
+            missing.join(", "),
+            absent.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
+            if absent.len() == 5 { ", ..." } else { "" }
+        ));
+    }
+    let file = first.file.clone();
+    let mut lines: Vec<(u64, String)> = shards.into_iter().flat_map(|s| s.lines).collect();
+    lines.sort_unstable_by_key(|(g, _)| *g);
+    Ok((file, lines.into_iter().map(|(_, l)| l).collect()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shard_sizes() {
+        let total = 7;
+        let sizes: Vec<u64> = (1..=3).map(|k| runs_of_shard(total, k, 3)).collect();
+        assert_eq!(sizes, [3, 2, 2]);
+        assert_eq!(runs_of_shard(2, 3, 5), 0);
+        assert_eq!(runs_of_shard(u64::MAX, 1, 1), u64::MAX);
+    }
+}
