@@ -412,14 +412,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
     for d in dirs {
         if files::same_path(d, out) {
             return Err(SweepError::Usage(format!(
-                "--out {} is one of the shard folders; merge into a new folder",
+                "--out {} is one of the shard folders: the merge would write over its input\n  help: merge into a new folder",
                 out.display()
             )));
         }
     }
     if out.is_file() {
         return Err(SweepError::Usage(format!(
-            "--out {}: is a file, not a folder",
+            "--out {}: is a file, not a folder\n  help: give a folder (it is created if missing)",
             out.display()
         )));
     }

@@ -158,7 +158,7 @@ pub(crate) fn check(dir: &str, shard_json: &str, runs_jsonl: &str) -> Result<Che
     for (i, text) in runs_jsonl.lines().enumerate() {
         let at = format!("{runs_file}:{}", i + 1);
         let edited_line = |what: String| format!("{at}: {what}\n  help: {RERUN}");
-        let r = aggregate::parse_line(meta, text, &at)?;
+        let r = aggregate::parse_line(meta, text, &at).map_err(|e| format!("{e}\n  help: {RERUN}"))?;
         let (case, run) = (r.line.case.as_str(), r.line.run);
         if run >= meta.runs_per_case {
             return Err(edited_line(format!(
