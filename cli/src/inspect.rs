@@ -23,7 +23,7 @@ pub fn execute(args: InspectArgs) -> Outcome {
     if args.verify {
         let v = laneplay::log::inspect::verify(&args.log).map_err(|e| e.to_string())?;
         if v.ok() {
-            print!("{}", v.render());
+            out!("{}", v.render());
             return Ok(ExitCode::SUCCESS);
         }
         let help = if v.cut && v.problems.len() == 1 {

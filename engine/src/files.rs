@@ -32,14 +32,67 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
 }
 
-/// The same file, whether or not it exists yet (an output usually does not): compared by
-/// canonical path where it exists, else by absolute path.
+/// The same file or folder, whether or not it exists yet (an output usually does not).
 pub fn same_file(a: &Path, b: &Path) -> bool {
-    let resolve = |p: &Path| p.canonicalize().or_else(|_| std::path::absolute(p));
     match (resolve(a), resolve(b)) {
-        (Ok(x), Ok(y)) => x == y,
+        (Some(x), Some(y)) => x == y,
         _ => a == b,
     }
+}
+
+/// `p` with symbolic links, `.` and `..` resolved as far as it exists: a path that does not
+/// exist yet is its existing ancestor resolved, with the rest appended.
+fn resolve(p: &Path) -> Option<PathBuf> {
+    let abs = std::path::absolute(p).ok()?;
+    let mut rest = Vec::new();
+    let mut head = abs.as_path();
+    loop {
+        if let Ok(c) = head.canonicalize() {
+            let mut out = c;
+            for part in rest.iter().rev() {
+                out.push(part);
+            }
+            return Some(out);
+        }
+        rest.push(head.file_name()?.to_owned());
+        head = head.parent()?;
+    }
+}
+
+/// The text of `path`, which must be a regular file (a FIFO or /dev/zero would block or never
+/// end) of at most `max` bytes, in UTF-8. The error says which of these failed, without the
+/// path (callers put it where their messages put places).
+pub fn read_text(path: &Path, max: u64) -> Result<String, String> {
+    String::from_utf8(read_bytes(path, max)?)
+        .map_err(|e| format!("it is not valid UTF-8 (byte {})", e.utf8_error().valid_up_to()))
+}
+
+/// The bytes of `path`, a regular file of at most `max` bytes (see [`read_text`]).
+pub fn read_bytes(path: &Path, max: u64) -> Result<Vec<u8>, String> {
+    use std::io::Read as _;
+    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let meta = file.metadata().map_err(|e| format!("cannot read it: {e}"))?;
+    if meta.is_dir() {
+        return Err("it is a folder".into());
+    }
+    if !meta.is_file() {
+        return Err("it is not a regular file".into());
+    }
+    if meta.len() > max {
+        return Err(format!(
+            "it is {} bytes, more than the {max} read at most",
+            meta.len()
+        ));
+    }
+    let mut bytes = Vec::new();
+    // The file may grow between the size check and the read.
+    file.take(max + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read it: {e}"))?;
+    if bytes.len() as u64 > max {
+        return Err(format!("it is more than the {max} bytes read at most"));
+    }
+    Ok(bytes)
 }
 
 /// The first output that is an input, or two outputs on one path, as a usage message; None when
@@ -84,6 +137,28 @@ mod tests {
             .map(|e| e.expect("entry").file_name())
             .collect();
         assert_eq!(names.len(), 2, "{names:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn only_small_regular_files_are_read_and_paths_compare_resolved() {
+        assert!(
+            read_text(Path::new("/dev/zero"), 10)
+                .unwrap_err()
+                .contains("not a regular file")
+        );
+        let dir = std::env::temp_dir().join(format!("laneplay-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let f = dir.join("a.txt");
+        write_atomic(&f, b"hello").expect("write");
+        assert_eq!(read_text(&f, 5).expect("read"), "hello");
+        assert!(read_text(&f, 4).unwrap_err().contains("more than"));
+        assert!(same_file(&f, &dir.join(".").join("a.txt")));
+        assert!(same_file(
+            &dir.join("new/x"),
+            &dir.join(".").join("new").join("x")
+        ));
+        assert!(!same_file(&f, &dir.join("b.txt")));
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -64,6 +64,39 @@ pub fn log(data: &[u8], path: &Path) -> Depth {
     }
 }
 
+/// A sweep file at `path` (whose folder locates its case scenarios): everything `laneplay sweep`
+/// checks before its first run (`laneplay_cli::sweep::fuzz_read`).
+pub fn sweep_file(data: &[u8], path: &Path) -> Depth {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return Depth::Refused;
+    };
+    match laneplay_cli::sweep::fuzz_read(text, path) {
+        Ok(()) => Depth::Used,
+        Err(_) => Depth::Checked,
+    }
+}
+
+/// A shard folder's two files, as one input: shard.json, a NUL byte, runs.jsonl. Every check
+/// `laneplay merge` makes (`laneplay_cli::sweep::fuzz_merge`).
+pub fn shard_parts(data: &[u8]) -> Option<(&str, &str)> {
+    let cut = data.iter().position(|&b| b == 0)?;
+    Some((
+        std::str::from_utf8(&data[..cut]).ok()?,
+        std::str::from_utf8(&data[cut + 1..]).ok()?,
+    ))
+}
+
+/// [`shard_parts`] through every check of `laneplay merge`.
+pub fn shard(data: &[u8]) -> Depth {
+    let Some((shard_json, runs_jsonl)) = shard_parts(data) else {
+        return Depth::Refused;
+    };
+    match laneplay_cli::sweep::fuzz_merge(shard_json, runs_jsonl) {
+        Ok(_) => Depth::Used,
+        Err(_) => Depth::Checked,
+    }
+}
+
 /// Values that break readers: zero, signs, the edges of the integer types, floats that are not
 /// numbers or not finite, and the very small and very large.
 const NUMBERS: &[&str] = &[

@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use rand::SeedableRng as _;
+use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 
 /// Longest a single case may take before it counts as a hang.
@@ -70,13 +70,20 @@ struct Running {
     since_ms: AtomicU64,
 }
 
-/// Run `total` mutated cases of `corpus` through `entry`; returns (cases run, panicking cases).
+/// Run `total` mutated cases of `corpus` through `entry`; returns (cases run, failures).
+/// Whether two inputs mean the same to the reader.
+type Same = fn(&[u8], &[u8]) -> bool;
+
+/// `same`, for a file whose every change is damage (a log: CRCs cover every byte; a shard:
+/// digests cover its runs and its record): whether an input means what its base does. An input
+/// that does not, taken all the way ([`laneplay_fuzz::Depth::Used`]), is a wrong answer.
 fn campaign(
     target: &str,
+    same: Option<Same>,
     corpus: &[(PathBuf, Vec<u8>)],
     total: u64,
     mutate: impl Fn(&[u8], &[u8], &mut ChaCha8Rng) -> Vec<u8>,
-    entry: impl Fn(&[u8]) -> laneplay_fuzz::Depth,
+    entry: impl Fn(&[u8], &Path) -> laneplay_fuzz::Depth,
 ) -> (u64, Vec<String>) {
     let mut depths = std::collections::BTreeMap::<laneplay_fuzz::Depth, u64>::new();
     assert!(!corpus.is_empty(), "{target}: no corpus files");
@@ -113,7 +120,7 @@ fn campaign(
     let mut failures = Vec::new();
     for case in 0..total {
         let mut rng = ChaCha8Rng::seed_from_u64(seed() ^ (case << 8) ^ hash(target));
-        let (_, base) = &corpus[(case % corpus.len() as u64) as usize];
+        let (base_path, base) = &corpus[(case % corpus.len() as u64) as usize];
         let (_, other) = &corpus[((case / 7 + 3) % corpus.len() as u64) as usize];
         let input = mutate(base, other, &mut rng);
         if let Ok(mut c) = current.lock() {
@@ -123,8 +130,17 @@ fn campaign(
         running
             .since_ms
             .store(started.elapsed().as_millis().max(1) as u64, Ordering::SeqCst);
-        match catch_unwind(AssertUnwindSafe(|| entry(&input))) {
-            Ok(depth) => *depths.entry(depth).or_default() += 1,
+        match catch_unwind(AssertUnwindSafe(|| entry(&input, base_path))) {
+            Ok(depth) => {
+                *depths.entry(depth).or_default() += 1;
+                if depth == laneplay_fuzz::Depth::Used && same.is_some_and(|same| !same(&input, base)) {
+                    let path = save(target, case, "accepted", &input);
+                    failures.push(format!(
+                        "{target} case {case}: an edited file was taken as whole; input saved to {}",
+                        path.display()
+                    ));
+                }
+            }
             Err(_) => {
                 let path = save(target, case, "panic", &input);
                 failures.push(format!(
@@ -138,7 +154,7 @@ fn campaign(
     running.since_ms.store(u64::MAX, Ordering::SeqCst);
     let _ = watch.join();
     eprintln!(
-        "{target}: {total} cases from {} corpus files in {:.1} s: {depths:?}, {} panicked",
+        "{target}: {total} cases from {} corpus files in {:.1} s: {depths:?}, {} failed",
         corpus.len(),
         started.elapsed().as_secs_f64(),
         failures.len()
@@ -198,10 +214,11 @@ fn mutated_logs_never_panic_abort_or_hang() {
     let path = dir.join(format!("log-{}.mcap", std::process::id()));
     let (_, failures) = campaign(
         "log",
+        Some(|a, b| a == b),
         &logs(),
         cases(600),
         |base, _, rng| laneplay_fuzz::mutate_bytes(base, rng),
-        |data| laneplay_fuzz::log(data, &path),
+        |data, _| laneplay_fuzz::log(data, &path),
     );
     let _ = std::fs::remove_file(&path);
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -212,12 +229,110 @@ fn mutated_scenarios_never_panic_abort_or_hang() {
     let corpus = as_bytes(corpus(|t| {
         laneplay::scenario::Scenario::from_str(t, None).is_ok()
     }));
+    let (_, failures) = campaign("scenario", None, &corpus, cases(2000), text_mutator, |data, _| {
+        laneplay_fuzz::scenario(data)
+    });
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn mutated_sweep_files_never_panic_abort_or_hang() {
+    let corpus = as_bytes(
+        corpus(|t| laneplay::scenario::Scenario::from_str(t, None).is_err())
+            .into_iter()
+            .collect(),
+    );
+    // Only the files the sweep reader takes as they are (it needs their paths: the case
+    // scenarios are relative to them).
+    let corpus: Vec<_> = corpus
+        .into_iter()
+        .filter(|(p, b)| laneplay_fuzz::sweep_file(b, p) == laneplay_fuzz::Depth::Used)
+        .collect();
     let (_, failures) = campaign(
-        "scenario",
+        "sweep_file",
+        None,
         &corpus,
-        cases(2000),
+        cases(400),
         text_mutator,
-        laneplay_fuzz::scenario,
+        laneplay_fuzz::sweep_file,
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The shard.json and runs.jsonl of two small real sweeps (one shard of two, and a whole
+/// sweep as shard 1 of 1), joined by a NUL byte as the shard target takes them.
+fn shards() -> Vec<(PathBuf, Vec<u8>)> {
+    let dir = root().join("target/fuzz-scratch/shards");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    let demo = root().join("scenarios/demo.toml");
+    let spec = dir.join("tiny.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "name = \"tiny\"\nruns = 3\nseed = 5\n[[case]]\nname = \"a\"\nscenario = \"{}\"\nset = {{ duration = 0.5 }}\n[[case]]\nname = \"b\"\nscenario = \"{}\"\nset = {{ duration = 0.5, seed = 2 }}\n",
+            demo.display(),
+            demo.display()
+        ),
+    )
+    .expect("sweep file");
+    let mut out = Vec::new();
+    for (k, n) in [(1, 2), (1, 1)] {
+        let folder = dir.join(format!("s{k}of{n}"));
+        let options = laneplay_cli::sweep::SweepOptions {
+            runs: None,
+            jobs: Some(1),
+            out: Some(folder.clone()),
+            keep_logs: false,
+            shard: Some(laneplay_cli::sweep::Shard { k, n }),
+            allow_large: false,
+        };
+        laneplay_cli::sweep::sweep(&spec, &options).expect("the tiny sweep runs");
+        let mut joined = std::fs::read(folder.join("shard.json")).expect("shard.json");
+        joined.push(0);
+        joined.extend(std::fs::read(folder.join("runs.jsonl")).expect("runs.jsonl"));
+        if n == 1 {
+            // A whole sweep merges on its own; shard 1 of 2 passes its checks and then lacks
+            // shard 2.
+            assert_eq!(
+                laneplay_fuzz::shard(&joined),
+                laneplay_fuzz::Depth::Used,
+                "{k}/{n} merges"
+            );
+        }
+        out.push((folder, joined));
+    }
+    out
+}
+
+/// The same merge: every file `merge` would write from the one shard equal (an edit of
+/// something merge does not use, such as an unknown key, changes nothing).
+fn same_shard(a: &[u8], b: &[u8]) -> bool {
+    let merged =
+        |d: &[u8]| laneplay_fuzz::shard_parts(d).map(|(j, r)| laneplay_cli::sweep::fuzz_merge(j, r).ok());
+    merged(a) == merged(b)
+}
+
+#[test]
+fn mutated_shards_never_panic_abort_or_hang() {
+    let (_, failures) = campaign(
+        "shard",
+        Some(same_shard),
+        &shards(),
+        cases(1500),
+        |base, other, rng| {
+            // Text edits of either file, or byte edits of both.
+            if rng.random_bool(0.7) {
+                laneplay_fuzz::mutate_text(
+                    &String::from_utf8_lossy(base),
+                    &String::from_utf8_lossy(other),
+                    rng,
+                )
+            } else {
+                laneplay_fuzz::mutate_bytes(base, rng)
+            }
+        },
+        |data, _| laneplay_fuzz::shard(data),
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

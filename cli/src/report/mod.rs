@@ -67,7 +67,7 @@ pub fn execute(args: ReportArgs) -> Outcome {
         "bash scripts/reproduce.sh",
     )
     .map_err(|e| e.to_string())?;
-    println!("wrote {}", args.out.display());
+    outln!("wrote {}", args.out.display());
     Ok(ExitCode::SUCCESS)
 }
 

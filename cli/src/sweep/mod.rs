@@ -104,7 +104,7 @@ pub fn execute_sweep(args: SweepArgs) -> Outcome {
     };
     match sweep(&args.sweep, &options) {
         Ok(report) => {
-            print!("{report}");
+            out!("{report}");
             Ok(ExitCode::SUCCESS)
         }
         Err(SweepError::Usage(m)) => {
@@ -120,7 +120,7 @@ pub fn execute_sweep(args: SweepArgs) -> Outcome {
 pub fn execute_merge(args: MergeArgs) -> Outcome {
     match merge(&args.dirs, &args.out) {
         Ok(report) => {
-            print!("{report}");
+            out!("{report}");
             Ok(ExitCode::SUCCESS)
         }
         Err(SweepError::Usage(m)) => {
@@ -213,12 +213,21 @@ pub fn fuzz_read(text: &str, path: &Path) -> Result<(), String> {
 
 /// The fuzz entry for shard folders: every check `laneplay merge` makes of one shard's
 /// shard.json and runs.jsonl, and when the shard is a whole sweep (1 of 1) every file the merge
-/// would write, rendered in memory. Never panics; work and memory grow with the texts only.
-pub fn fuzz_merge(shard_json: &str, runs_jsonl: &str) -> Result<(), String> {
+/// would write, rendered in memory: returned as (name, bytes), so a fuzzer can tell an edit
+/// that changed nothing merge uses from a quietly wrong merge. Never panics; work and memory
+/// grow with the texts only.
+pub fn fuzz_merge(shard_json: &str, runs_jsonl: &str) -> Result<Vec<(String, Vec<u8>)>, String> {
     let checked = shard::check("shard", shard_json, runs_jsonl)?;
     let (file, lines) = shard::join(vec![checked])?;
     let outputs = render(&file.meta, &lines, &file.sweep_file).map_err(|e| e.to_string())?;
-    outputs.plot_error.map_or(Ok(()), Err)
+    match outputs.plot_error {
+        Some(e) => Err(e),
+        None => Ok(outputs
+            .files
+            .into_iter()
+            .map(|(n, b)| (n.to_owned(), b))
+            .collect()),
+    }
 }
 
 /// The runs this invocation does, refused past the limits: `runs` (from --runs) is a usage

@@ -63,11 +63,16 @@ pub fn line_col(text: &str, byte_offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// The largest scenario or sweep file read: far above any real one (a scenario of thousands of
+/// vehicles is a few MB), far below what would exhaust memory.
+pub const MAX_TOML_BYTES: u64 = 64 << 20;
+
 /// The text of a TOML file (a scenario or a sweep: `what`), or an error that says why it cannot
 /// be read, and for text that is not UTF-8, where.
 pub fn read_toml_file(path: &Path, what: &str) -> Result<String, ScenarioError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| ScenarioError {
+    // A regular file of a bounded size: /dev/zero or a FIFO would never end or block.
+    let bytes = crate::files::read_bytes(path, MAX_TOML_BYTES).map_err(|e| ScenarioError {
         file: file.clone(),
         line: 0,
         column: 0,

@@ -90,7 +90,7 @@ pub mod generated;
 
 use std::path::Path;
 
-pub use located::{ScenarioError, line_col, read_toml_file};
+pub use located::{MAX_TOML_BYTES, ScenarioError, line_col, read_toml_file};
 pub use types::*;
 
 use located::{Ctx, line_starts};
