@@ -171,8 +171,9 @@ fn usage_errors_exit_2() {
         let out = laneplay(&dir, args);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
     }
+    // A negative duration is refused by its parser (issue 12: it used to be exit 1).
     let out = laneplay(&dir, &["run", "--duration=-3"]);
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
 
 #[test]
@@ -182,7 +183,8 @@ fn corrupt_logs_are_reported_not_panicked() {
     expect_error(
         &dir,
         &["inspect", "junk.mcap"],
-        &["junk.mcap is not a complete MCAP file"],
+        // inspect opens the file as every reader does, magic bytes first.
+        &["junk.mcap is not an MCAP file (it does not begin with the MCAP magic bytes)"],
     );
     expect_error(&dir, &["inspect", "nope.mcap"], &["cannot read nope.mcap"]);
 }

@@ -47,6 +47,7 @@ fn demo(dir: &Path) -> Vec<u8> {
 /// Every reader refuses `name` (written into `dir`) with one message holding `needles`.
 fn every_reader_refuses(dir: &Path, name: &str, needles: &[&str]) {
     for args in [
+        vec!["inspect", name],
         vec!["plot", name, "-o", "fig.png"],
         vec!["replay", name],
         vec!["diff", "a.mcap", name],
@@ -94,9 +95,6 @@ fn a_flipped_bit_inside_a_compressed_chunk_is_damage_in_that_chunk() {
     );
     let e = expect_one_error(&dir, &["plot", "d.mcap", "-o", "fig.png"], &[]);
     assert!(!e.contains(": 0 messages"), "the chunks before it read: {e}");
-    // The summary is intact, but inspect checks the whole file before it shows anything.
-    let o = laneplay(&dir, &["inspect", "d.mcap"]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let o = laneplay(&dir, &["inspect", "--verify", "d.mcap"]);
     assert!(
         stderr(&o).contains(&format!("byte {at}: the chunk at byte {at}")),
@@ -145,11 +143,6 @@ fn a_flipped_bit_in_an_attachment_length_is_damage() {
             "the length of the attachment record before it, at byte {at}"
         )],
     );
-    expect_one_error(
-        &dir,
-        &["inspect", "d.mcap"],
-        &[&format!("is damaged at byte {at}: attachment ")],
-    );
 }
 
 #[test]
@@ -168,7 +161,6 @@ fn a_flipped_bit_in_the_summary_is_refused_by_inspect() {
         std::fs::write(dir.join(name), flipped(&bytes, at + 9 + 2, 0)).unwrap();
         let needles =
             [&format!("is damaged at byte {summary_start}: the summary section does not match its CRC")[..]];
-        expect_one_error(&dir, &["inspect", name], &needles);
         every_reader_refuses(&dir, name, &needles);
     }
 }

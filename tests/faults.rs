@@ -428,9 +428,9 @@ fn recover_rebuilds_a_cut_log_up_to_its_last_complete_chunk() {
             }
         }
     }
-    // It never overwrites.
+    // It never overwrites: a usage error.
     let o = laneplay(&dir, &["recover", "cut1.mcap.partial"]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("exists already"), "{}", stderr(&o));
     // A file that is not MCAP is refused.
     std::fs::write(dir.join("junk.partial"), b"not a log").unwrap();

@@ -52,11 +52,15 @@ pub fn scenario(data: &[u8]) -> Depth {
 
 /// A log file: every reader a command uses (`laneplay::log::inspect::read_all`: inspect, open,
 /// every message, verify, the agents' tracks) on `data` written to `path` (the readers read
-/// files, as the commands do).
+/// files, as the commands do), and `laneplay recover`, which takes a file cut anywhere, into
+/// `path` with `.recovered` appended.
 pub fn log(data: &[u8], path: &Path) -> Depth {
     if std::fs::write(path, data).is_err() {
         return Depth::Refused;
     }
+    let recovered = path.with_extension("recovered");
+    let _ = std::fs::remove_file(&recovered);
+    let _ = laneplay::log::recover::recover(path, &recovered);
     match laneplay::log::inspect::read_all(path) {
         Ok(_) => Depth::Used,
         Err(laneplay::log::LogError::NotMcap { .. }) => Depth::Refused,

@@ -51,11 +51,7 @@ pub fn execute(args: ReportArgs) -> Outcome {
     let inputs: Vec<(&str, &Path)> = inputs.collect();
     match check_inputs(&inputs, &args.out) {
         Ok(()) => {}
-        Err(Refused::Usage(m)) => {
-            // usage error
-            eprintln!("error: {m}");
-            return Ok(ExitCode::from(2));
-        }
+        Err(Refused::Usage(m)) => return Ok(crate::args::usage(m)),
         Err(Refused::Input(e)) => return Err(e.to_string()),
     }
     write(

@@ -102,34 +102,24 @@ pub fn execute_sweep(args: SweepArgs) -> Outcome {
         shard: args.shard,
         allow_large: args.allow_large,
     };
-    match sweep(&args.sweep, &options) {
+    finish_command(sweep(&args.sweep, &options))
+}
+
+/// Print what a sweep or merge did, or its error: usage errors exit 2.
+fn finish_command(result: Result<SweepReport, SweepError>) -> Outcome {
+    match result {
         Ok(report) => {
             out!("{report}");
             Ok(ExitCode::SUCCESS)
         }
-        Err(SweepError::Usage(m)) => {
-            // usage error
-            eprintln!("error: {m}");
-            Ok(ExitCode::from(2))
-        }
+        Err(SweepError::Usage(m)) => Ok(crate::args::usage(m)),
         Err(e) => Err(e.to_string()),
     }
 }
 
 /// `laneplay merge`: join the shards, print the tables.
 pub fn execute_merge(args: MergeArgs) -> Outcome {
-    match merge(&args.dirs, &args.out) {
-        Ok(report) => {
-            out!("{report}");
-            Ok(ExitCode::SUCCESS)
-        }
-        Err(SweepError::Usage(m)) => {
-            // usage error
-            eprintln!("error: {m}");
-            Ok(ExitCode::from(2))
-        }
-        Err(e) => Err(e.to_string()),
-    }
+    finish_command(merge(&args.dirs, &args.out))
 }
 
 #[derive(Debug, thiserror::Error)]

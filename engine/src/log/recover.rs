@@ -45,7 +45,29 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
         });
     }
     let mut file = File::open(input).map_err(|e| io(input, &e))?;
-    let out = File::create(output).map_err(|e| io(output, &e))?;
+    // Written under a temporary name and renamed once finished: a recovery that fails leaves
+    // nothing that could be taken for a log.
+    let tmp = crate::files::temporary_path(output);
+    let result = recover_into(input, &mut file, &tmp, output);
+    match result {
+        Ok(saved) => {
+            std::fs::rename(&tmp, output).map_err(|e| io(output, &e))?;
+            Ok(saved)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// [`recover`] into `tmp`; `output` is the name in messages and the recovered record.
+fn recover_into(input: &Path, file: &mut File, tmp: &Path, output: &Path) -> Result<Recovered, LogError> {
+    let io = |p: &Path, e: &dyn std::fmt::Display| LogError::Io {
+        path: p.display().to_string(),
+        cause: e.to_string(),
+    };
+    let out = File::create(tmp).map_err(|e| io(output, &e))?;
     let mut writer = write_options()
         .create(BufWriter::new(out))
         .map_err(|e| io(output, &e))?;
@@ -53,7 +75,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
-            .with_skip_end_magic(false),
+            .with_skip_end_magic(false)
+            // A length read from a damaged file is refused, not allocated.
+            .with_record_length_limit(super::verify::MAX_CHUNK_UNCOMPRESSED as usize),
     );
     let mut saved = Recovered {
         out: output.to_path_buf(),
@@ -78,7 +102,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
         };
         match event {
             LinearReadEvent::ReadRequest(need) => {
-                let n = read_some(&mut file, reader.insert(need)).map_err(|e| io(input, &e))?;
+                let n = read_some(file, reader.insert(need)).map_err(|e| io(input, &e))?;
                 reader.notify_read(n);
             }
             LinearReadEvent::Record { opcode, data } => {
