@@ -291,6 +291,7 @@ fn no_module_forms_an_import_loop() {
         "engine/src",
         "cli/src",
         "plugins/abi/src",
+        "plugins/features/src",
         "plugins/idm/src",
         "plugins/stackelberg/src",
     ] {
@@ -310,6 +311,7 @@ fn source_dirs() -> Vec<PathBuf> {
         "engine/src",
         "cli/src",
         "plugins/abi/src",
+        "plugins/features/src",
         "plugins/idm/src",
         "plugins/stackelberg/src",
     ]
