@@ -30,6 +30,7 @@ macro_rules! out {
 pub mod args;
 pub mod bench;
 pub mod diff;
+pub mod export;
 pub mod inspect;
 pub mod plot;
 pub mod plugins;
@@ -85,6 +86,10 @@ enum Command {
     /// Turn a log whose process died before finishing it (NAME.mcap.partial) back into an
     /// indexed log, up to its last complete chunk.
     Recover(recover::RecoverArgs),
+    /// Write every decision of logs (or of sweep folders made with --keep-logs) as parquet
+    /// rows: the observation encoded as laneplay.features.v1 (docs/features.md), the decision
+    /// taken and the acceleration that followed.
+    Export(export::ExportArgs),
     /// Re-run a log from its scenario attachment, seed, duration and plugins, and diff the new
     /// run against it. Exit 0 when identical, 1 with the first divergence otherwise.
     Replay(replay::ReplayArgs),
@@ -103,6 +108,7 @@ pub fn main() -> ExitCode {
         Command::Report(a) => report::execute(a),
         Command::Diff(a) => diff::execute(a),
         Command::Replay(a) => replay::execute(a),
+        Command::Export(a) => export::execute(a),
         Command::Recover(a) => recover::execute(a),
         Command::ValidatePlugin(a) => validate::execute(a),
     };

@@ -1,0 +1,387 @@
+//! `laneplay export LOG.mcap... --out FILE.parquet`: every logged decision as one row of
+//! training data for a learned policy, with its observation encoded by `laneplay_features`.
+//!
+//! The features are not recomputed from the log in a way of their own: the logged observation
+//! (the one the plugin was given, value for value) and the road of the run's scenario are put
+//! back into an `LpObservation` and handed to `laneplay_features::encode`, the call a learned
+//! policy's plugin makes at run time, so training and inference cannot disagree. The columns
+//! are docs/features.md's; logs are read only through `laneplay::log::read::LogFile`, so a
+//! damaged or foreign log gets the message `replay` gives it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use arrow_array::builder::{
+    BooleanBuilder, Float32Builder, Float64Builder, Int8Builder, StringBuilder, UInt64Builder,
+};
+use arrow_array::{ArrayRef, RecordBatch};
+use arrow_schema::{DataType, Field, Schema};
+use clap::Args;
+use laneplay::log::format::{self, metadata, topic};
+use laneplay::log::read::LogFile;
+use laneplay::log::schema as pb;
+use laneplay::scenario::Scenario;
+use laneplay::world::road::Road;
+use laneplay_abi::ffi::{
+    LP_MERGING_SLOTS, LP_NEIGHBOR_CHANGING_LEFT, LP_NEIGHBOR_CHANGING_RIGHT, LP_NEIGHBOR_PRESENT,
+    LP_NEIGHBOR_SLOTS, LP_OBS_LANE_CHANGE_ACTIVE, LP_OBS_RETURNING, LpNeighbor, LpObservation,
+};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::WriterProperties;
+use prost::Message as _;
+
+use crate::args::{self, Outcome};
+
+#[derive(Args)]
+pub struct ExportArgs {
+    /// Logs, or sweep folders made with `laneplay sweep --keep-logs` (every .mcap in their
+    /// logs/ folder).
+    #[arg(required = true, value_name = "LOG.mcap|SWEEP")]
+    inputs: Vec<PathBuf>,
+    /// The parquet file to write (through a temporary name, renamed once complete).
+    #[arg(long, value_name = "FILE.parquet")]
+    out: PathBuf,
+}
+
+pub fn execute(args: ExportArgs) -> Outcome {
+    let logs = expand(&args.inputs)?;
+    let inputs: Vec<(&str, &Path)> = logs.iter().map(|p| ("an input log", p.as_path())).collect();
+    if let Some(message) = laneplay::files::clash(&inputs, &[("--out", &args.out)]) {
+        return Ok(args::usage(message));
+    }
+    let tmp = laneplay::files::temporary_path(&args.out);
+    let written = write(&logs, &tmp).and_then(|rows| {
+        std::fs::rename(&tmp, &args.out)
+            .map(|()| rows)
+            .map_err(|e| format!("cannot write {}: {e}", args.out.display()))
+    });
+    match written {
+        Ok(rows) => {
+            outln!(
+                "wrote {} ({rows} decisions from {} logs, features {})",
+                args.out.display(),
+                logs.len(),
+                laneplay_features::VERSION
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// The logs the inputs name: a file as it is, a sweep folder as the .mcap files of its logs/
+/// folder (or of the folder itself, when it is that logs/ folder), in name order.
+fn expand(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
+    let mut logs = Vec::new();
+    for input in inputs {
+        if !input.is_dir() {
+            logs.push(input.clone());
+            continue;
+        }
+        let dir = if input.join("logs").is_dir() {
+            input.join("logs")
+        } else {
+            input.clone()
+        };
+        let entries =
+            std::fs::read_dir(&dir).map_err(|e| format!("cannot read the folder {}: {e}", dir.display()))?;
+        let mut found: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap") && p.is_file())
+            .collect();
+        if found.is_empty() {
+            return Err(format!(
+                "{} has no .mcap logs\n  help: give log files, or a sweep folder made with `laneplay sweep --keep-logs` (its logs are in <folder>/logs/)",
+                dir.display()
+            ));
+        }
+        found.sort();
+        logs.extend(found);
+    }
+    Ok(logs)
+}
+
+/// Write the rows of every log in `logs` to `path`, one row group per log; the number of rows.
+fn write(logs: &[PathBuf], path: &Path) -> Result<usize, String> {
+    let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::default()))
+        .set_key_value_metadata(Some(vec![parquet::file::metadata::KeyValue::new(
+            "laneplay.features".to_string(),
+            laneplay_features::VERSION.to_string(),
+        )]))
+        .build();
+    let schema = schema();
+    let mut writer = ArrowWriter::try_new(file, schema.clone(), Some(props))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let mut rows = 0;
+    for log in logs {
+        let mut table = Table::default();
+        read_log(log, &mut table)?;
+        rows += table.len;
+        let batch = table
+            .finish(&schema)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        writer
+            .write(&batch)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let file = writer
+        .into_inner()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    file.sync_all()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    Ok(rows)
+}
+
+/// The parquet schema: docs/features.md, "Training data".
+pub fn schema() -> Arc<Schema> {
+    let mut fields = vec![
+        Field::new("log", DataType::Utf8, false),
+        Field::new("seed", DataType::UInt64, false),
+        Field::new("step", DataType::UInt64, false),
+        Field::new("t", DataType::Float64, false),
+        Field::new("vehicle", DataType::Utf8, false),
+        Field::new("plugin", DataType::Utf8, false),
+        Field::new("q", DataType::Float64, false),
+    ];
+    fields.extend(
+        laneplay_features::NAMES
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Field::new(format!("f{i:02}_{n}"), DataType::Float32, false)),
+    );
+    fields.extend([
+        Field::new("lane_action", DataType::Int8, false),
+        Field::new("abort_lane_change", DataType::Boolean, false),
+        Field::new("long_mode", DataType::Utf8, false),
+        Field::new("long_value", DataType::Float64, false),
+        Field::new("lane_change_duration", DataType::Float64, false),
+        Field::new("next_accel", DataType::Float64, true),
+    ]);
+    Arc::new(Schema::new(fields))
+}
+
+/// The columns of one log's rows as they are built.
+#[derive(Default)]
+struct Table {
+    len: usize,
+    log: StringBuilder,
+    seed: UInt64Builder,
+    step: UInt64Builder,
+    t: Float64Builder,
+    vehicle: StringBuilder,
+    plugin: StringBuilder,
+    q: Float64Builder,
+    features: Vec<Float32Builder>,
+    lane_action: Int8Builder,
+    abort: BooleanBuilder,
+    long_mode: StringBuilder,
+    long_value: Float64Builder,
+    duration: Float64Builder,
+    /// Filled in when the vehicles message of the step after the decision is read.
+    next_accel: Vec<Option<f64>>,
+}
+
+impl Table {
+    fn finish(mut self, schema: &Arc<Schema>) -> Result<RecordBatch, arrow_schema::ArrowError> {
+        let mut columns: Vec<ArrayRef> = vec![
+            Arc::new(self.log.finish()),
+            Arc::new(self.seed.finish()),
+            Arc::new(self.step.finish()),
+            Arc::new(self.t.finish()),
+            Arc::new(self.vehicle.finish()),
+            Arc::new(self.plugin.finish()),
+            Arc::new(self.q.finish()),
+        ];
+        self.features
+            .resize_with(laneplay_features::LEN, Float32Builder::new);
+        columns.extend(self.features.iter_mut().map(|b| Arc::new(b.finish()) as ArrayRef));
+        columns.push(Arc::new(self.lane_action.finish()));
+        columns.push(Arc::new(self.abort.finish()));
+        columns.push(Arc::new(self.long_mode.finish()));
+        columns.push(Arc::new(self.long_value.finish()));
+        columns.push(Arc::new(self.duration.finish()));
+        columns.push(Arc::new(arrow_array::Float64Array::from(self.next_accel)));
+        RecordBatch::try_new(schema.clone(), columns)
+    }
+}
+
+/// Add the rows of `path` to `table`.
+fn read_log(path: &Path, table: &mut Table) -> Result<(), String> {
+    let p = path.display().to_string();
+    let log = LogFile::open(path).map_err(|e| e.to_string())?;
+    let head = log.summary();
+    let meta = head
+        .run_metadata(path, &mut |n| eprintln!("notice: {n}"))
+        .map_err(|e| e.to_string())?;
+    let seed: u64 = format::metadata_number(meta, metadata::run::SEED, path)?;
+    let Some((name, data)) = head.scenario_attachment() else {
+        return Err(format!(
+            "{p} has no scenario attachment (an {} attachment holding the scenario file): the road's lane count and width, which the features need, are not known",
+            format::SCENARIO_MEDIA_TYPE
+        ));
+    };
+    let text = std::str::from_utf8(data)
+        .map_err(|_| format!("{p}: the scenario attachment {name} is not UTF-8 text"))?;
+    let scenario = Scenario::from_str(text, None)
+        .map_err(|e| e.with_file(format!("{p} (attachment {name})")).to_string())?;
+    let road = Road {
+        lanes: scenario.road.lanes,
+        lane_width_m: scenario.road.lane_width_m,
+        length_m: scenario.road.length_m,
+    };
+    let file_name = path
+        .file_name()
+        .map_or_else(|| p.clone(), |n| n.to_string_lossy().into_owned());
+    table
+        .features
+        .resize_with(laneplay_features::LEN, Float32Builder::new);
+
+    // Rows waiting for the acceleration of the step after their decision: step -> (row, vehicle).
+    let mut waiting: BTreeMap<u64, Vec<(usize, String)>> = BTreeMap::new();
+    let mut features = [0.0f32; laneplay_features::LEN];
+    for message in log.messages().map_err(|e| e.to_string())? {
+        let message = message.map_err(|e| e.to_string())?;
+        match message.topic() {
+            topic::DECISIONS => {
+                let tick = pb::DecisionTick::decode(message.data.as_slice()).map_err(|e| {
+                    format!(
+                        "{p}: a {} message at {} ns cannot be decoded: {e}",
+                        topic::DECISIONS,
+                        message.log_time_ns
+                    )
+                })?;
+                for d in &tick.decisions {
+                    let Some(o) = &d.observation else {
+                        return Err(format!(
+                            "{p}: step {}: the decision of {} has no observation\n  help: the log was not written by `laneplay run`",
+                            tick.step, d.vehicle
+                        ));
+                    };
+                    let obs = observation(o, &road, tick.t);
+                    laneplay_features::encode(&obs, &mut features);
+                    table.log.append_value(&file_name);
+                    table.seed.append_value(seed);
+                    table.step.append_value(tick.step);
+                    table.t.append_value(tick.t);
+                    table.vehicle.append_value(&d.vehicle);
+                    table.plugin.append_value(&d.plugin);
+                    table.q.append_value(o.q);
+                    for (b, &f) in table.features.iter_mut().zip(&features) {
+                        b.append_value(f);
+                    }
+                    table.lane_action.append_value(match d.target_lane.cmp(&o.lane) {
+                        std::cmp::Ordering::Less => -1,
+                        std::cmp::Ordering::Equal => 0,
+                        std::cmp::Ordering::Greater => 1,
+                    });
+                    table.abort.append_value(d.abort_lane_change);
+                    table
+                        .long_mode
+                        .append_value(match pb::decision::LongMode::try_from(d.long_mode) {
+                            Ok(pb::decision::LongMode::Speed) => "speed",
+                            _ => "accel",
+                        });
+                    table.long_value.append_value(d.long_value);
+                    table.duration.append_value(d.lane_change_duration);
+                    table.next_accel.push(None);
+                    waiting
+                        .entry(tick.step + 1)
+                        .or_default()
+                        .push((table.len, d.vehicle.clone()));
+                    table.len += 1;
+                }
+            }
+            topic::VEHICLES if !waiting.is_empty() => {
+                let states = pb::VehicleStates::decode(message.data.as_slice()).map_err(|e| {
+                    format!(
+                        "{p}: a {} message at {} ns cannot be decoded: {e}",
+                        topic::VEHICLES,
+                        message.log_time_ns
+                    )
+                })?;
+                // Steps before this one that had no vehicles message keep their null.
+                let mut later = waiting.split_off(&states.step);
+                if let Some(rows) = later.remove(&states.step) {
+                    let accel: BTreeMap<&str, f64> =
+                        states.vehicles.iter().map(|v| (v.id.as_str(), v.accel)).collect();
+                    for (row, vehicle) in rows {
+                        table.next_accel[row] = accel.get(vehicle.as_str()).copied();
+                    }
+                }
+                waiting = later;
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// The `LpObservation` the plugin was given, from the logged observation and the road: every
+/// field `laneplay_features::encode` reads. What the log does not carry (lateral speed, yaw
+/// rate, the lengths and widths, the numeric vehicle ids) is left 0; v1 does not use it.
+fn observation(o: &pb::Observation, road: &Road, t_s: f64) -> LpObservation {
+    let mut obs = LpObservation {
+        struct_size: std::mem::size_of::<LpObservation>() as u32,
+        flags: if o.lane_change_active {
+            LP_OBS_LANE_CHANGE_ACTIVE
+        } else {
+            0
+        } | if o.returning { LP_OBS_RETURNING } else { 0 },
+        lane: o.lane,
+        target_lane: o.target_lane,
+        lane_count: road.lanes,
+        t_s,
+        x_m: o.x,
+        y_m: o.y,
+        heading_rad: o.heading,
+        speed_mps: o.speed,
+        accel_mps2: o.accel,
+        disposition_q: o.q,
+        desired_speed_mps: o.desired_speed,
+        lane_width_m: road.lane_width_m,
+        lane_center_y_m: road.lane_center_y(o.lane),
+        visibility_m: o.visibility,
+        ..Default::default()
+    };
+    fill(&mut obs.neighbors, &o.neighbors, LP_NEIGHBOR_SLOTS);
+    fill(&mut obs.merging, &o.merging, LP_MERGING_SLOTS);
+    obs
+}
+
+/// The logged present neighbours back in their slots (a slot number out of range is skipped:
+/// a newer log's slot this encoding does not know).
+fn fill(slots: &mut [LpNeighbor], logged: &[pb::Neighbor], count: usize) {
+    for n in logged {
+        let Some(slot) = usize::try_from(n.slot).ok().filter(|&s| s < count) else {
+            continue;
+        };
+        slots[slot] = LpNeighbor {
+            flags: LP_NEIGHBOR_PRESENT
+                | if n.changing_left {
+                    LP_NEIGHBOR_CHANGING_LEFT
+                } else {
+                    0
+                }
+                | if n.changing_right {
+                    LP_NEIGHBOR_CHANGING_RIGHT
+                } else {
+                    0
+                },
+            lane: n.lane,
+            gap_m: n.gap,
+            rel_x_m: n.rel_x,
+            rel_y_m: n.rel_y,
+            speed_mps: n.speed,
+            accel_mps2: n.accel,
+            ..Default::default()
+        };
+    }
+}
