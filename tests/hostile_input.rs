@@ -260,22 +260,33 @@ fn usage_errors_exit_2_with_the_accepted_range() {
     }
 }
 
+/// A pipe whose read end is already closed: every write to the other end fails with EPIPE, so
+/// the test does not race laneplay's first write against closing the reader.
+fn closed_pipe() -> std::fs::File {
+    use std::os::fd::FromRawFd as _;
+    let mut fds = [0; 2];
+    // SAFETY: pipe fills both descriptors on success; each is owned exactly once below.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0, "pipe");
+    // SAFETY: fds[0] is the read end just created, closed at once.
+    unsafe { libc::close(fds[0]) };
+    // SAFETY: fds[1] is the write end just created, owned by the File from here.
+    unsafe { std::fs::File::from_raw_fd(fds[1]) }
+}
+
 #[test]
 fn a_closed_pipe_ends_quietly() {
     let dir = scratch("hostile-pipe");
     let golden = repo_root().join("tests/golden/demo.mcap");
     let golden = golden.to_str().unwrap();
     for args in [&["plugins"][..], &["inspect", golden][..]] {
-        let mut child = Command::new(laneplay_bin())
+        // `laneplay ... | head -c 0`, with the reader gone before laneplay writes.
+        let out = Command::new(laneplay_bin())
             .current_dir(&dir)
             .args(args)
-            .stdout(Stdio::piped())
+            .stdout(Stdio::from(closed_pipe()))
             .stderr(Stdio::piped())
-            .spawn()
+            .output()
             .unwrap();
-        // The reader goes away before laneplay writes: `| head -c 0`.
-        drop(child.stdout.take());
-        let out = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(141), "{args:?}: {err}");
         assert!(err.is_empty(), "{args:?}: nothing on stderr, got {err}");
