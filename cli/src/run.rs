@@ -214,9 +214,6 @@ fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
     let duration_s = args.duration.unwrap_or(scenario.duration_s);
     let work = Work::of(&scenario, duration_s);
     let progress = Arc::new(AtomicU64::new(0));
-    if !work.is_ordinary() && args.allow_large {
-        eprintln!("notice: a large run: {}", work.describe(log.is_some()));
-    }
     let options = SimOptions {
         seed: args.seed,
         duration_s: args.duration,
@@ -227,6 +224,11 @@ fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
         allow_large: args.allow_large,
         progress: Some(Arc::clone(&progress)),
     };
+    // After the signal handlers are in place: a caller that reacts to this line with SIGINT
+    // (the tests do) must find them.
+    if !work.is_ordinary() && args.allow_large {
+        eprintln!("notice: a large run: {}", work.describe(log.is_some()));
+    }
     let sim = match agents {
         None => Simulation::new(&scenario, &options),
         Some(log) => Simulation::with_replay_agents(&scenario, &options, log, &args.ego, notice),
