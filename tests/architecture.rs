@@ -294,6 +294,7 @@ fn no_module_forms_an_import_loop() {
         "plugins/features/src",
         "plugins/idm/src",
         "plugins/stackelberg/src",
+        "plugins/onnx/src",
     ] {
         for (dir, g) in sibling_graphs(&root.join(src)) {
             if let Some(c) = find_cycle(&g) {
@@ -314,6 +315,7 @@ fn source_dirs() -> Vec<PathBuf> {
         "plugins/features/src",
         "plugins/idm/src",
         "plugins/stackelberg/src",
+        "plugins/onnx/src",
     ]
     .iter()
     .map(|d| root.join(d))
