@@ -30,6 +30,10 @@ pub struct BenchArgs {
     /// The plugin that drives every vehicle (a bundled name or a path).
     #[arg(long, default_value = "idm")]
     plugin: String,
+    /// The plugin's config for every vehicle, as the inside of a TOML inline table, e.g.
+    /// `--plugin onnx --config 'model = "bc"'`.
+    #[arg(long, value_name = "TOML")]
+    config: Option<String>,
     /// Seconds a plugin call may take (default 30: each instance on its watchdog thread; 0:
     /// called on the simulation's thread, no watchdog), to measure what the watchdog costs.
     #[arg(long, value_name = "SECONDS", value_parser = crate::args::seconds)]
@@ -53,6 +57,7 @@ pub fn execute(args: BenchArgs) -> Outcome {
             n,
             args.seconds,
             &args.plugin,
+            args.config.as_deref(),
             &dir,
             args.decide_timeout,
         )?);
@@ -84,10 +89,11 @@ fn run_size(
     n: usize,
     seconds: f64,
     plugin: &str,
+    config: Option<&str>,
     dir: &Path,
     decide_timeout_s: Option<f64>,
 ) -> Result<BenchRow, String> {
-    let text = generated::highway_with(n, seconds, plugin);
+    let text = generated::highway_with(n, seconds, plugin, config);
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
     let opts = SimOptions {
         decide_timeout_s,

@@ -9,12 +9,13 @@ use std::fmt::Write as _;
 /// of 39.5 m at 25 m/s, so the road starts in steady traffic), with desired speeds in a fixed
 /// 24-30 m/s pattern so drivers interact; `seconds` long.
 pub fn highway(n: usize, seconds: f64) -> String {
-    highway_with(n, seconds, "idm")
+    highway_with(n, seconds, "idm", None)
 }
 
 /// The same road driven by `plugin`, with dispositions cycling through 0, 0.25 .. 1 so a
-/// game-theoretic model meets every kind of driver.
-pub fn highway_with(n: usize, seconds: f64, plugin: &str) -> String {
+/// game-theoretic model meets every kind of driver. `config`, when given, is the inside of the
+/// TOML inline table every vehicle gets as `config = { ... }` (e.g. `model = "bc"`).
+pub fn highway_with(n: usize, seconds: f64, plugin: &str, config: Option<&str>) -> String {
     let per_lane = n.div_ceil(3);
     let length = per_lane as f64 * 50.0 + 100.0 + seconds * 40.0;
     let mut s = String::new();
@@ -29,8 +30,12 @@ pub fn highway_with(n: usize, seconds: f64, plugin: &str) -> String {
         let q = (i % 5) as f64 * 0.25;
         let _ = writeln!(
             s,
-            "[[vehicle]]\nid = \"v{i}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\ndesired_speed = {desired}\nq = {q}\nplugin = \"{plugin}\"\n"
+            "[[vehicle]]\nid = \"v{i}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\ndesired_speed = {desired}\nq = {q}\nplugin = \"{plugin}\""
         );
+        if let Some(config) = config {
+            let _ = writeln!(s, "config = {{ {config} }}");
+        }
+        s.push('\n');
     }
     s
 }
