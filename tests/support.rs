@@ -29,6 +29,15 @@ pub fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The path of a file in `scenarios/paper/`, as text for a sweep file or a command line.
+pub fn paper(file: &str) -> String {
+    repo_root()
+        .join("scenarios/paper")
+        .join(file)
+        .display()
+        .to_string()
+}
+
 /// A fresh scratch folder for one test.
 pub fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("laneplay-e2e-{}-{name}", std::process::id()));

@@ -9,14 +9,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-fn paper(file: &str) -> String {
-    repo_root()
-        .join("scenarios/paper")
-        .join(file)
-        .display()
-        .to_string()
-}
-
 /// A small sweep over two unit-test scenarios, cut to `duration` s, with three kinds of vary.
 fn small_sweep(dir: &Path, seed: u64, runs: u64, duration: f64) -> PathBuf {
     let text = format!(

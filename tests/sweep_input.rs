@@ -8,14 +8,6 @@ use laneplay_tests::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-fn paper(file: &str) -> String {
-    repo_root()
-        .join("scenarios/paper")
-        .join(file)
-        .display()
-        .to_string()
-}
-
 /// A 2-case sweep of 2 runs of 1 s each (4 runs), with `extra` appended.
 fn sweep_file(dir: &Path, name: &str, extra: &str) -> PathBuf {
     let text = format!(
