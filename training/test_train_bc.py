@@ -128,5 +128,10 @@ def test_data_that_is_not_an_export_is_refused(tmp_path, capsys):
     bad = tmp_path / "bad.parquet"
     pq.write_table(pa.table({"x": [1.0, 2.0]}), bad)
     assert train_bc.main([str(bad), "--out-dir", str(tmp_path / "out")]) == 1
-    assert "feature columns" in capsys.readouterr().err
+    assert "give a file `laneplay export` wrote" in capsys.readouterr().err
+    # An export of another encoding version is refused by name.
+    other = tmp_path / "other.parquet"
+    pq.write_table(pa.table({"x": [1.0]}).replace_schema_metadata({"laneplay.features": "laneplay.features.v0"}), other)
+    assert train_bc.main([str(other), "--out-dir", str(tmp_path / "out")]) == 1
+    assert "laneplay.features.v0" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()

@@ -86,11 +86,15 @@ def load(paths: list[Path], plugin: str) -> dict[str, np.ndarray]:
     tables = []
     for path in paths:
         try:
+            meta = pq.ParquetFile(path).metadata.metadata or {}
             table = pq.read_table(path)
         except (OSError, ValueError) as e:
             raise DataError(f"{path}: cannot read it as parquet: {e}") from e
-        version = (table.schema.metadata or {}).get(b"laneplay.features")
-        if version is not None and version.decode() != FEATURES_VERSION:
+        # `laneplay export` names its encoding in the file's key-value metadata.
+        version = meta.get(b"laneplay.features")
+        if version is None:
+            raise DataError(f"{path}: no `laneplay.features` in its metadata; give a file `laneplay export` wrote")
+        if version.decode() != FEATURES_VERSION:
             raise DataError(f"{path}: its features are {version.decode()}, this script trains {FEATURES_VERSION}")
         tables.append((path, table))
     xs, actions, accels, runs = [], [], [], []
