@@ -50,10 +50,15 @@ def export(tmp_path_factory) -> Path:
     return work / "teacher.parquet"
 
 
+def train(export: Path, out: Path, *extra: str) -> int:
+    """train_bc.py with the tests' small budget."""
+    return train_bc.main([str(export), "--out-dir", str(out), "--max-iter", str(EPOCHS), "--hidden", "32,32", *extra])
+
+
 @pytest.fixture(scope="module")
 def trained(export, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("model")
-    assert train_bc.main([str(export), "--out-dir", str(out), "--max-iter", str(EPOCHS), "--hidden", "32,32"]) == 0
+    assert train(export, out) == 0
     return out
 
 
@@ -83,10 +88,10 @@ def test_the_model_carries_its_contract(trained):
 
 def test_training_is_deterministic_for_a_seed(export, trained, tmp_path):
     again = tmp_path / "again"
-    assert train_bc.main([str(export), "--out-dir", str(again), "--max-iter", str(EPOCHS), "--hidden", "32,32"]) == 0
+    assert train(export, again) == 0
     assert (again / "bc.onnx").read_bytes() == (trained / "bc.onnx").read_bytes()
     other = tmp_path / "other"
-    assert train_bc.main([str(export), "--out-dir", str(other), "--max-iter", str(EPOCHS), "--hidden", "32,32", "--seed", "8"]) == 0
+    assert train(export, other, "--seed", "8") == 0
     assert (other / "bc.onnx").read_bytes() != (trained / "bc.onnx").read_bytes()
 
 

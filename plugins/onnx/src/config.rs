@@ -96,18 +96,14 @@ pub fn resolve(key: &str, reference: &str) -> Result<PathBuf, String> {
         }
         return Ok(path);
     }
-    let places = bundled_places();
-    if let Some(path) = places
+    let candidates: Vec<PathBuf> = bundled_places()
         .iter()
         .map(|dir| bundled_model(dir, reference))
-        .find(|p| p.is_file())
-    {
-        return Ok(path);
-    }
-    let looked: Vec<String> = places
-        .iter()
-        .map(|dir| bundled_model(dir, reference).display().to_string())
         .collect();
+    if let Some(path) = candidates.iter().find(|p| p.is_file()) {
+        return Ok(path.clone());
+    }
+    let looked: Vec<String> = candidates.iter().map(|p| p.display().to_string()).collect();
     Err(format!(
         "config key `{key}`: bundled model `{reference}` not found: looked for {} (a name \
          without `/` or `.onnx` is a bundled model); put the file there, or give a path \
