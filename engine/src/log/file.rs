@@ -1,18 +1,22 @@
 //! The MCAP file a run writes (the `mcap` crate): zstd chunks, chunk and message indexes, a
 //! summary and statistics, so viewers seek instantly and `laneplay replay` needs nothing else.
 //! Header, metadata and the scenario attachment are written on creation, then the channels and
-//! messages the recorder hands over, then the summary at the end. zstd runs with a fixed worker
-//! count, so the same run gives the same bytes. The file is written as `NAME.partial` and
-//! renamed when it is finished, whether the run completed, failed or was interrupted (its
-//! `laneplay.outcome` metadata says which); a `.partial` left behind means the process itself
-//! died (`laneplay recover` turns it into a log). The recorder closes a chunk every simulated
-//! second (and the header is written out at once), so such a file loses at most the last second.
+//! messages the recorder hands over, then the summary at the end, all on the file's own writer
+//! thread (`McapFile`). zstd runs on that thread with no workers of its own, so the same run
+//! gives the same bytes on every machine. The file is written as `NAME.partial` and renamed when
+//! it is finished, whether the run completed, failed or was interrupted (its `laneplay.outcome`
+//! metadata says which); a `.partial` left behind means the process itself died (`laneplay
+//! recover` turns it into a log). The recorder closes a chunk every simulated second and waits
+//! until it is written (and the header is written out at once), so such a file loses at most
+//! the last second.
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::sync::{Arc, Mutex};
 
 use mcap::records::{MessageHeader, Metadata};
@@ -26,8 +30,9 @@ pub fn write_options() -> mcap::WriteOptions {
     mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_level(1)
-        // A fixed worker count keeps the compressed bytes identical on every machine.
-        .compression_threads(1)
+        // zstd on the writer thread itself (no zstd workers): the bytes are the same on every
+        // machine, and each message costs no hand-over to a zstd worker.
+        .compression_threads(0)
         .chunk_size(Some(4 * 1024 * 1024))
         .library(format::library())
 }
@@ -35,26 +40,158 @@ pub fn write_options() -> mcap::WriteOptions {
 /// An MCAP log file: header, metadata and the scenario attachment on creation, then the
 /// channels and messages, and the summary and indexes at the end.
 ///
-/// The file is behind a lock so that another thread can finish it through a [`FileHandle`]:
-/// the watchdog does, when a plugin call hangs and the run's own thread cannot.
+/// The file is written by a thread of its own: the run's thread hands each encoded message over
+/// and goes on simulating while the writer thread indexes and compresses (zstd is most of what
+/// logging costs). The hand-over is a bounded queue of [`QUEUE_MESSAGES`] messages, so a disk
+/// slower than the simulation holds the simulation back instead of filling memory, and the
+/// message buffers travel back to be reused, so a steady run allocates nothing for them. The
+/// writer thread takes the records in the order they were handed over, so the file's bytes are
+/// exactly those of writing them in turn on one thread.
+///
+/// Another thread can finish the file through a [`FileHandle`]: the watchdog does, when a plugin
+/// call hangs and the run's own thread cannot. Its records go through the same queue, after
+/// everything the run handed over.
 pub struct McapFile {
     handle: FileHandle,
+    /// Buffers the writer thread is done with.
+    spare: Receiver<Vec<u8>>,
 }
+
+/// Messages the run may be ahead of the writer thread by: at 1000 vehicles a second of
+/// simulated time is about 100 messages, each at most about 120 bytes a vehicle.
+pub const QUEUE_MESSAGES: usize = 64;
 
 /// The open file, shared: what writes to it and what finishes it.
 #[derive(Clone)]
 pub struct FileHandle {
-    state: Arc<Mutex<State>>,
+    queue: SyncSender<Record>,
+    /// The first error the writer thread met: every later call says it.
+    failed: Arc<Mutex<Option<String>>>,
+    /// The latest log time handed over.
+    last_log_time_ns: Arc<AtomicU64>,
     final_path: PathBuf,
-    partial_path: PathBuf,
 }
 
-struct State {
+/// What the run's thread hands the writer thread, in order.
+enum Record {
+    Message {
+        channel: u16,
+        log_time_ns: u64,
+        data: Vec<u8>,
+    },
+    Metadata(Metadata),
+    Channel {
+        spec: OwnedChannel,
+        reply: SyncSender<Result<u16, String>>,
+    },
+    /// Close the chunk under way and write it out, then reply.
+    Flush(SyncSender<Result<(), String>>),
+    /// Write the summary and indexes and move the file into place.
+    Finish(SyncSender<Result<PathBuf, String>>),
+}
+
+struct OwnedChannel {
+    topic: String,
+    schema_name: String,
+    schema_encoding: String,
+    schema: Vec<u8>,
+    message_encoding: String,
+}
+
+/// The writer thread's side: the file, and per channel id the last message sequence number.
+struct Writer {
     writer: Option<mcap::Writer<BufWriter<File>>>,
-    /// Per channel id, the last message sequence number.
     sequence: BTreeMap<u16, u32>,
-    /// The latest log time written.
-    last_log_time_ns: u64,
+    final_path: PathBuf,
+    partial_path: PathBuf,
+    failed: Arc<Mutex<Option<String>>>,
+    spare: SyncSender<Vec<u8>>,
+}
+
+impl Writer {
+    fn run(mut self, queue: Receiver<Record>) {
+        for record in queue {
+            let result = match record {
+                Record::Message {
+                    channel,
+                    log_time_ns,
+                    data,
+                } => {
+                    let r = self.message(channel, log_time_ns, &data);
+                    // The run's thread reuses it; when it has enough, the buffer is dropped.
+                    let _ = self.spare.try_send(data);
+                    r
+                }
+                Record::Metadata(m) => self.with(|w| w.write_metadata(&m)),
+                Record::Channel { spec, reply } => {
+                    let id = self.with(|w| {
+                        let schema = w.add_schema(&spec.schema_name, &spec.schema_encoding, &spec.schema)?;
+                        w.add_channel(schema, &spec.topic, &spec.message_encoding, &BTreeMap::new())
+                    });
+                    let _ = reply.send(id.clone());
+                    id.map(|_| ())
+                }
+                Record::Flush(reply) => {
+                    let r = self.with(|w| w.flush());
+                    let _ = reply.send(r.clone());
+                    r
+                }
+                Record::Finish(reply) => {
+                    let r = self.finish();
+                    let _ = reply.send(r.clone());
+                    r.map(|_| ())
+                }
+            };
+            if let Err(e) = result {
+                let mut failed = self.failed.lock().unwrap_or_else(|e| e.into_inner());
+                failed.get_or_insert(e);
+            }
+        }
+    }
+
+    fn with<T>(
+        &mut self,
+        f: impl FnOnce(&mut mcap::Writer<BufWriter<File>>) -> Result<T, mcap::McapError>,
+    ) -> Result<T, String> {
+        if let Some(e) = self.failed.lock().unwrap_or_else(|e| e.into_inner()).clone() {
+            return Err(e);
+        }
+        let w = self.writer.as_mut().ok_or("the log is already finished")?;
+        f(w).map_err(|e| e.to_string())
+    }
+
+    fn message(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), String> {
+        let seq = self.sequence.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.with(|w| w.write_to_known_channel(&header, data))
+    }
+
+    /// Finishing twice is finishing once. A file whose writing failed is still finished as far
+    /// as it goes: what was written before the failure is kept.
+    fn finish(&mut self) -> Result<PathBuf, String> {
+        let path = self.final_path.clone();
+        let Some(mut writer) = self.writer.take() else {
+            return Ok(path);
+        };
+        crate::plugin::log_opened(false);
+        writer.finish().map_err(|e| e.to_string())?;
+        let file = writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| e.error().to_string())?;
+        file.sync_all().map_err(|e| e.to_string())?;
+        std::fs::rename(&self.partial_path, &path).map_err(|e| e.to_string())?;
+        match self.failed.lock().unwrap_or_else(|e| e.into_inner()).clone() {
+            Some(e) => Err(e),
+            None => Ok(path),
+        }
+    }
 }
 
 impl McapFile {
@@ -128,34 +265,42 @@ impl McapFile {
         // On disk at once: a process that dies later leaves a file `laneplay recover` can read.
         writer.flush().map_err(|e| err(path, e))?;
         crate::plugin::log_opened(true);
+        let failed = Arc::new(Mutex::new(None));
+        let (queue, records) = sync_channel(QUEUE_MESSAGES);
+        let (spare_tx, spare) = sync_channel(QUEUE_MESSAGES + 2);
+        let thread = Writer {
+            writer: Some(writer),
+            sequence: BTreeMap::new(),
+            final_path: path.to_path_buf(),
+            partial_path,
+            failed: Arc::clone(&failed),
+            spare: spare_tx,
+        };
+        std::thread::Builder::new()
+            .name("laneplay-log".into())
+            .spawn(move || thread.run(records))
+            .map_err(|e| err(path, format!("cannot start the log's writer thread: {e}")))?;
         Ok(McapFile {
             handle: FileHandle {
-                state: Arc::new(Mutex::new(State {
-                    writer: Some(writer),
-                    sequence: BTreeMap::new(),
-                    last_log_time_ns: 0,
-                })),
+                queue,
+                failed,
+                last_log_time_ns: Arc::new(AtomicU64::new(0)),
                 final_path: path.to_path_buf(),
-                partial_path,
             },
+            spare,
         })
     }
 }
 
 impl FileHandle {
-    /// Run `f` on the writer, if the file is not finished yet.
-    fn with<T>(
-        &self,
-        f: impl FnOnce(&mut State, &mut mcap::Writer<BufWriter<File>>) -> Result<T, mcap::McapError>,
-    ) -> Result<T, RecordError> {
-        let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
-        let mut writer = state
-            .writer
-            .take()
-            .ok_or_else(|| err(&self.final_path, "the log is already finished"))?;
-        let r = f(&mut state, &mut writer);
-        state.writer = Some(writer);
-        r.map_err(|e| err(&self.final_path, e))
+    /// Hand `record` to the writer thread (waiting while its queue is full).
+    fn send(&self, record: Record) -> Result<(), RecordError> {
+        if let Some(e) = self.failed.lock().unwrap_or_else(|e| e.into_inner()).clone() {
+            return Err(err(&self.final_path, e));
+        }
+        self.queue
+            .send(record)
+            .map_err(|_| err(&self.final_path, "the log's writer thread has stopped"))
     }
 
     pub fn path(&self) -> &Path {
@@ -164,52 +309,44 @@ impl FileHandle {
 
     /// The latest log time written, ns.
     pub fn last_log_time_ns(&self) -> u64 {
-        self.state
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .last_log_time_ns
+        self.last_log_time_ns.load(Ordering::Relaxed)
     }
 
-    pub fn write(&self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
-        self.with(|state, w| {
-            let seq = state.sequence.entry(channel).or_insert(0);
-            *seq += 1;
-            state.last_log_time_ns = state.last_log_time_ns.max(log_time_ns);
-            let header = MessageHeader {
-                channel_id: channel,
-                sequence: *seq,
-                log_time: log_time_ns,
-                publish_time: log_time_ns,
-            };
-            w.write_to_known_channel(&header, data)
+    fn write_owned(&self, channel: u16, log_time_ns: u64, data: Vec<u8>) -> Result<(), RecordError> {
+        self.last_log_time_ns.fetch_max(log_time_ns, Ordering::Relaxed);
+        self.send(Record::Message {
+            channel,
+            log_time_ns,
+            data,
         })
     }
 
-    pub fn metadata(&self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
-        let record = Metadata {
-            name: name.to_string(),
-            metadata: entries.clone(),
-        };
-        self.with(|_, w| w.write_metadata(&record))
+    pub fn write(&self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        self.write_owned(channel, log_time_ns, data.to_vec())
     }
 
-    /// Write the summary and indexes, then move the file into place. Finishing twice is
-    /// finishing once.
+    pub fn metadata(&self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        self.send(Record::Metadata(Metadata {
+            name: name.to_string(),
+            metadata: entries.clone(),
+        }))
+    }
+
+    /// Wait for a reply of the writer thread.
+    fn reply<T>(&self, rx: Receiver<Result<T, String>>) -> Result<T, RecordError> {
+        rx.recv()
+            .map_err(|_| err(&self.final_path, "the log's writer thread has stopped"))?
+            .map_err(|e| err(&self.final_path, e))
+    }
+
+    /// Write everything handed over, the summary and indexes, then move the file into place.
+    /// Finishing twice is finishing once.
     pub fn finish(&self) -> Result<PathBuf, RecordError> {
-        let path = self.final_path.clone();
-        let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
-        let Some(mut writer) = state.writer.take() else {
-            return Ok(path);
-        };
-        crate::plugin::log_opened(false);
-        writer.finish().map_err(|e| err(&path, e))?;
-        let file = writer
-            .into_inner()
-            .into_inner()
-            .map_err(|e| err(&path, e.error()))?;
-        file.sync_all().map_err(|e| err(&path, e))?;
-        std::fs::rename(&self.partial_path, &path).map_err(|e| err(&path, e))?;
-        Ok(path)
+        let (tx, rx) = sync_channel(1);
+        self.queue
+            .send(Record::Finish(tx))
+            .map_err(|_| err(&self.final_path, "the log's writer thread has stopped"))?;
+        self.reply(rx)
     }
 }
 
@@ -219,14 +356,24 @@ impl MessageSink for McapFile {
     }
 
     fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError> {
-        self.handle.with(|_, w| {
-            let schema = w.add_schema(spec.schema_name, spec.schema_encoding, spec.schema)?;
-            w.add_channel(schema, spec.topic, spec.message_encoding, &BTreeMap::new())
-        })
+        let (reply, rx) = sync_channel(1);
+        let spec = OwnedChannel {
+            topic: spec.topic.into(),
+            schema_name: spec.schema_name.into(),
+            schema_encoding: spec.schema_encoding.into(),
+            schema: spec.schema.to_vec(),
+            message_encoding: spec.message_encoding.into(),
+        };
+        self.handle.send(Record::Channel { spec, reply })?;
+        self.handle.reply(rx)
     }
 
     fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
-        self.handle.write(channel, log_time_ns, data)
+        // A buffer back from the writer thread, else a new one (only until enough are in use).
+        let mut buf = self.spare.try_recv().unwrap_or_default();
+        buf.clear();
+        buf.extend_from_slice(data);
+        self.handle.write_owned(channel, log_time_ns, buf)
     }
 
     fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
@@ -237,9 +384,12 @@ impl MessageSink for McapFile {
         self.handle.metadata(name, entries)
     }
 
-    /// Close the chunk under way and write it out.
+    /// Close the chunk under way and write it out, and wait until it is: what was shown up to
+    /// here survives the process dying (a plugin's crash in process), as the module promises.
     fn flush(&mut self) -> Result<(), RecordError> {
-        self.handle.with(|_, w| w.flush())
+        let (reply, rx) = sync_channel(1);
+        self.handle.send(Record::Flush(reply))?;
+        self.handle.reply(rx)
     }
 
     fn shared(&self) -> Option<Arc<dyn SharedSink>> {

@@ -160,16 +160,20 @@ fn start_watching() {
 }
 
 fn watch() {
+    // Reused, with room for 64 instances from the start, so that a steady run allocates nothing
+    // here either (engine/tests/alloc_free_step.rs counts every thread's allocations).
+    let mut live: Vec<Arc<CallSlot>> = Vec::with_capacity(64);
     loop {
         std::thread::sleep(Duration::from_millis(50));
-        let live: Vec<Arc<CallSlot>> = slots()
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .iter()
-            .filter_map(Weak::upgrade)
-            .collect();
+        live.extend(
+            slots()
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .iter()
+                .filter_map(Weak::upgrade),
+        );
         let now = now_ns();
-        for slot in live {
+        for slot in live.drain(..) {
             if let Some(reason) = slot.overdue(now) {
                 hung(&slot, &reason);
             }
