@@ -43,6 +43,38 @@ pub fn duration(s: &str) -> Result<f64, String> {
 }
 
 /// A usage error found after parsing (clap finds the others): printed as clap would, exit 2.
+/// `--threads`: 1 to 1024.
+pub fn threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=1024).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "`{s}` is not a thread count: give a whole number from 1 to 1024"
+        )),
+    }
+}
+
+/// Run `f` with a run's stages on `threads` threads (default: one per core). On more than one,
+/// `f` itself runs on one of a rayon pool's threads, so the run's own thread does its share of
+/// every parallel stage (a thread outside the pool would only wait for it). Whatever the count,
+/// the run's results and log are the same (`laneplay::sim::parallel`).
+pub fn on_threads<T: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce(laneplay::sim::Threads) -> Result<T, String> + Send,
+) -> Result<T, String> {
+    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from));
+    if n <= 1 {
+        return f(laneplay::sim::Threads::Serial);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        // The main thread's stack, for what the run does on it (reading deep TOML, say).
+        .stack_size(8 << 20)
+        .thread_name(|i| format!("laneplay-{i}"))
+        .build()
+        .map_err(|e| format!("cannot start {n} threads: {e}\n  help: give fewer with --threads"))?;
+    pool.install(|| f(laneplay::sim::Threads::Ambient))
+}
+
 pub fn usage(message: impl std::fmt::Display) -> std::process::ExitCode {
     eprintln!("error: {message}");
     std::process::ExitCode::from(2)

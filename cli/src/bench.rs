@@ -12,7 +12,7 @@ use std::time::Instant;
 use clap::Args;
 use laneplay::log::write::{self, RecordOptions};
 use laneplay::scenario::{Scenario, generated};
-use laneplay::sim::{RunFailed, SimError, SimOptions, Simulation};
+use laneplay::sim::{RunFailed, SimError, SimOptions, Simulation, Threads};
 
 use crate::args::Outcome;
 
@@ -38,6 +38,9 @@ pub struct BenchArgs {
     /// called on the simulation's thread, no watchdog), to measure what the watchdog costs.
     #[arg(long, value_name = "SECONDS", value_parser = crate::args::seconds)]
     decide_timeout: Option<f64>,
+    /// Threads for each run's stages (default: one per core), as `laneplay run --threads`.
+    #[arg(long, value_name = "N", value_parser = crate::args::threads)]
+    threads: Option<usize>,
 }
 
 /// `--sizes`: vehicle counts from 1 to 100 000 (the highway is 50 m a vehicle per lane).
@@ -50,20 +53,35 @@ fn vehicles(s: &str) -> Result<usize, String> {
 
 pub fn execute(args: BenchArgs) -> Outcome {
     let dir = args.dir.unwrap_or_else(std::env::temp_dir);
-    let mut rows = Vec::new();
-    for n in args.sizes {
-        eprintln!("bench: {n} {} vehicles, {} s ...", args.plugin, args.seconds);
-        rows.push(run_size(
-            n,
-            args.seconds,
-            &args.plugin,
-            args.config.as_deref(),
-            &dir,
-            args.decide_timeout,
-        )?);
-    }
+    let threads = args.threads;
+    let rows = crate::args::on_threads(threads, |threads| {
+        let mut rows = Vec::new();
+        for &n in &args.sizes {
+            eprintln!("bench: {n} {} vehicles, {} s ...", args.plugin, args.seconds);
+            let size = Size {
+                n,
+                seconds: args.seconds,
+                plugin: &args.plugin,
+                config: args.config.as_deref(),
+                decide_timeout_s: args.decide_timeout,
+                threads,
+            };
+            rows.push(run_size(&size, &dir)?);
+        }
+        Ok(rows)
+    })?;
     out!("{}", render(&rows));
     Ok(ExitCode::SUCCESS)
+}
+
+/// One row of the bench: its road and how it runs.
+struct Size<'a> {
+    n: usize,
+    seconds: f64,
+    plugin: &'a str,
+    config: Option<&'a str>,
+    decide_timeout_s: Option<f64>,
+    threads: Threads,
 }
 
 #[derive(Debug, Clone)]
@@ -85,18 +103,20 @@ struct BenchRow {
 }
 
 /// Run one size with logging off and on; the log goes to `dir` and is deleted afterwards.
-fn run_size(
-    n: usize,
-    seconds: f64,
-    plugin: &str,
-    config: Option<&str>,
-    dir: &Path,
-    decide_timeout_s: Option<f64>,
-) -> Result<BenchRow, String> {
+fn run_size(size: &Size<'_>, dir: &Path) -> Result<BenchRow, String> {
+    let Size {
+        n,
+        seconds,
+        plugin,
+        config,
+        decide_timeout_s,
+        threads,
+    } = *size;
     let text = generated::highway_with(n, seconds, plugin, config);
     let scenario = Scenario::from_str(&text, None).map_err(|e| e.to_string())?;
     let opts = SimOptions {
         decide_timeout_s,
+        threads,
         ..Default::default()
     };
     let e = |e: SimError| e.to_string();
@@ -107,6 +127,7 @@ fn run_size(
         .map_err(failed)?;
     let isolate = SimOptions {
         isolate: true,
+        threads,
         ..Default::default()
     };
     let isolated = Simulation::new(&scenario, &isolate)
@@ -123,7 +144,14 @@ fn run_size(
     let run_wall = loading.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64;
     let started = Instant::now();
-    let replayed = laneplay::replay::replay(&path, &Default::default(), |_| {});
+    let replayed = laneplay::replay::replay(
+        &path,
+        &laneplay::replay::ReplayOptions {
+            threads,
+            ..Default::default()
+        },
+        |_| {},
+    );
     let replay_wall = started.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&path);
     let replayed = replayed.map_err(|e| e.to_string())?;

@@ -21,16 +21,23 @@ pub struct ReplayArgs {
     /// the run was given it).
     #[arg(long, value_name = "LOG.mcap")]
     agents: Option<PathBuf>,
+    /// Threads for the re-run's stages (default: one per core); any count gives the same run.
+    #[arg(long, value_name = "N", value_parser = crate::args::threads)]
+    threads: Option<usize>,
 }
 
 pub fn execute(args: ReplayArgs) -> Outcome {
-    let options = ReplayOptions {
-        plugin_overrides: args.plugins.into_iter().collect(),
-        tolerance: args.tolerance,
-        agents: args.agents,
-    };
     let log = &args.log;
-    let outcome = replay(log, &options, |n| eprintln!("notice: {n}")).map_err(|e| e.to_string())?;
+    let (plugin_overrides, agents) = (args.plugins.into_iter().collect(), args.agents);
+    let outcome = crate::args::on_threads(args.threads, |threads| {
+        let options = ReplayOptions {
+            plugin_overrides,
+            tolerance: args.tolerance,
+            agents,
+            threads,
+        };
+        replay(log, &options, |n| eprintln!("notice: {n}")).map_err(|e| e.to_string())
+    })?;
     outln!(
         "replayed {} (scenario {}, seed {}, {} s)",
         log.display(),

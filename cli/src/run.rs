@@ -69,6 +69,10 @@ pub struct RunArgs {
     /// each plugin's `decide_timeout`, else 30.
     #[arg(long, value_name = "SECONDS", value_parser = args::seconds)]
     decide_timeout: Option<f64>,
+    /// Threads for the run's stages (default: one per core). Any count gives the same run and
+    /// a byte-identical log; 1 runs every stage on one thread.
+    #[arg(long, value_name = "N", value_parser = args::threads)]
+    threads: Option<usize>,
 }
 
 pub fn execute(args: RunArgs) -> args::Outcome {
@@ -101,7 +105,10 @@ pub fn execute(args: RunArgs) -> args::Outcome {
             }
         }));
     }
-    let (result, code) = match simulate(args, log.as_deref()) {
+    let threads = args.threads;
+    let simulated = args::on_threads(threads, |t| Ok(simulate(args, log.as_deref(), t)))
+        .unwrap_or_else(|e| Err(Stopped::Before(e)));
+    let (result, code) = match simulated {
         Ok(summary) => (Ok(summary), ExitCode::SUCCESS),
         Err(Stopped::Before(message)) => (Err((message, None)), ExitCode::FAILURE),
         Err(Stopped::Usage(message)) => (Err((message, None)), ExitCode::from(2)),
@@ -177,7 +184,7 @@ enum Stopped {
     During(RunFailed),
 }
 
-fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
+fn simulate(args: RunArgs, log: Option<&Path>, threads: laneplay::sim::Threads) -> Result<Summary, Stopped> {
     let before = |e: String| Stopped::Before(e);
     let mut notice = |n: String| eprintln!("notice: {n}");
     let agents = match &args.replay_agents {
@@ -223,6 +230,7 @@ fn simulate(args: RunArgs, log: Option<&Path>) -> Result<Summary, Stopped> {
         decide_timeout_s: args.decide_timeout,
         allow_large: args.allow_large,
         progress: Some(Arc::clone(&progress)),
+        threads,
     };
     // After the signal handlers are in place: a caller that reacts to this line with SIGINT
     // (the tests do) must find them.

@@ -43,6 +43,8 @@ pub struct ReplayOptions {
     pub tolerance: f64,
     /// `--agents PATH`: where the agent log of a `--replay-agents` run is now.
     pub agents: Option<PathBuf>,
+    /// `--threads 1`: the re-run on one thread (any count gives the same run).
+    pub threads: crate::sim::Threads,
 }
 
 /// The run a replay re-created, and how it compares with the log.
@@ -237,6 +239,7 @@ pub fn replay(
         // The log's run was made once already, with --allow-large if it needed it; re-running
         // it is what replay is asked to do.
         allow_large: true,
+        threads: options.threads,
         ..Default::default()
     };
     let sim = match head.metadata.get(metadata::REPLAY_AGENTS) {

@@ -138,11 +138,15 @@ fn pose(x: f64, y: f64, z: f64, yaw: f64) -> fg::Pose {
 }
 
 const VEHICLE_HEIGHT_M: f64 = 1.5;
+/// Roads up to this long have dashed lane lines in the viewer.
+const DASHED_UP_TO_M: f64 = 100_000.0;
 
 pub(super) fn road_scene(road: &Road) -> fg::SceneUpdate {
     let lane_line = |y: f64, dashed: bool| -> fg::LinePrimitive {
         let mut points = Vec::new();
-        if dashed {
+        // Beyond `DASHED_UP_TO_M` the lines are solid: a dash every 12 m of a 1000 km road would
+        // be 330 000 points in every `/road` message.
+        if dashed && road.length_m <= DASHED_UP_TO_M {
             // 3 m dashes every 12 m, the usual highway pattern.
             let mut x = 0.0;
             while x < road.length_m {

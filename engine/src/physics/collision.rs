@@ -109,7 +109,7 @@ fn axis_gap_norm(a: &Rect, b_corners: &[Vector2<f64>; 4]) -> f64 {
 }
 
 /// The collision possibility index of a pair, with its two gap norms.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PairIndex {
     pub icol: f64,
     pub d_col_v_m: f64,

@@ -34,12 +34,13 @@ fn lateral_system(p: &VehicleParams, speed_mps: f64) -> (Matrix2<f64>, Vector2<f
 /// linear-parameter-varying in v; freezing it over 10 ms is the usual discretisation).
 fn dynamic_derivative(
     s: &Vector6<f64>,
+    sin_cos: (f64, f64),
     a_sys: &Matrix2<f64>,
     b_sys: &Vector2<f64>,
     accel_mps2: f64,
     steer_rad: f64,
 ) -> Vector6<f64> {
-    let (sin, cos) = s[2].sin_cos();
+    let (sin, cos) = sin_cos;
     let lat = a_sys * Vector2::new(s[4], s[5]) + b_sys * steer_rad;
     Vector6::new(
         s[3] * cos - s[4] * sin,
@@ -55,6 +56,19 @@ fn dynamic_derivative(
 /// held constant (zero-order hold). RK4 for the dynamic model; the kinematic bicycle below
 /// `KINEMATIC_BELOW_MPS`.
 pub fn integrate(p: &VehicleParams, s: &mut VehicleState, accel_mps2: f64, steer_rad: f64, dt_s: f64) {
+    integrate_from(p, s, accel_mps2, steer_rad, dt_s, s.heading_rad.sin_cos());
+}
+
+/// [`integrate`], given the sine and cosine of the starting heading (the step has them from the
+/// vehicle's body), so the first RK4 stage does no trigonometry.
+pub fn integrate_from(
+    p: &VehicleParams,
+    s: &mut VehicleState,
+    accel_mps2: f64,
+    steer_rad: f64,
+    dt_s: f64,
+    heading_sin_cos: (f64, f64),
+) {
     let (steer, dt) = (steer_rad, dt_s);
     // A vehicle at rest cannot brake into reverse.
     let accel = if s.speed_mps <= 0.0 && accel_mps2 < 0.0 {
@@ -74,10 +88,11 @@ pub fn integrate(p: &VehicleParams, s: &mut VehicleState, accel_mps2: f64, steer
             s.lateral_speed_mps,
             s.yaw_rate_radps,
         );
-        let k1 = dynamic_derivative(&x0, &a_sys, &b_sys, accel, steer);
-        let k2 = dynamic_derivative(&(x0 + k1 * (dt / 2.0)), &a_sys, &b_sys, accel, steer);
-        let k3 = dynamic_derivative(&(x0 + k2 * (dt / 2.0)), &a_sys, &b_sys, accel, steer);
-        let k4 = dynamic_derivative(&(x0 + k3 * dt), &a_sys, &b_sys, accel, steer);
+        let stage = |x: Vector6<f64>| dynamic_derivative(&x, x[2].sin_cos(), &a_sys, &b_sys, accel, steer);
+        let k1 = dynamic_derivative(&x0, heading_sin_cos, &a_sys, &b_sys, accel, steer);
+        let k2 = stage(x0 + k1 * (dt / 2.0));
+        let k3 = stage(x0 + k2 * (dt / 2.0));
+        let k4 = stage(x0 + k3 * dt);
         let x1 = x0 + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
         s.x_m = x1[0];
         s.y_m = x1[1];

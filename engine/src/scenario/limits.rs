@@ -58,7 +58,13 @@ pub const DURATION: Limit = limit(
 );
 pub const LANES: Limit = limit("[road] lanes", 1.0, 16.0, "", "no highway has more lanes one way");
 pub const LANE_WIDTH: Limit = limit("[road] lane_width", 1.0, 10.0, "m", "lanes are 2.5 m to 4 m wide");
-pub const ROAD_LENGTH: Limit = limit("[road] length", 10.0, 100_000.0, "m", "a road of up to 100 km");
+pub const ROAD_LENGTH: Limit = limit(
+    "[road] length",
+    10.0,
+    1_000_000.0,
+    "m",
+    "a corridor of up to 1000 km (10 000 vehicles 50 m apart on 3 lanes need 170 km)",
+);
 pub const SPEED: Limit = limit(
     "speeds (speed, desired_speed, spawn_speed)",
     0.0,

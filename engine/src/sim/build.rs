@@ -188,6 +188,8 @@ impl Simulation {
             sweep_order: Vec::with_capacity(n),
             xs: Vec::with_capacity(n),
             candidates: Vec::with_capacity(4 * n),
+            narrow: Vec::with_capacity(4 * n),
+            threads: options.threads,
             pairs: Vec::with_capacity(n),
             events: Vec::new(),
             counter: EventCounter::default(),

@@ -30,22 +30,34 @@ impl Simulation {
                 candidates.push((on_road[a as usize], on_road[b as usize]));
             }
         });
-        // Deterministic pair order, independent of how the sweep visited them.
-        self.candidates.sort_unstable();
+        // Deterministic pair order, independent of how the sweep visited them (the pairs are
+        // distinct, so every sort gives this order).
+        self.threads.sort(&mut self.candidates);
         self.pairs.clear();
         for &i in &self.world.on_road {
             self.world.vehicles[i as usize].icol = 0.0;
         }
         self.step_max_icol = 0.0;
         let t = self.clock.t_s();
-        for &(a, b) in &self.candidates {
-            let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
-            if !(ba.active && bb.active) {
+        // The narrow phase of every candidate pair in parallel chunks (each reads two bodies);
+        // what follows counts and gathers in pair order.
+        let bodies = &self.world.bodies;
+        self.threads
+            .map_into(&self.candidates, &mut self.narrow, &|&(a, b)| {
+                let (ba, bb) = (&bodies[a as usize], &bodies[b as usize]);
+                if !(ba.active && bb.active) {
+                    return None;
+                }
+                let (ra, rb) = (Rect::of(ba), Rect::of(bb));
+                let idx = collision::collision_index(&ra, &rb);
+                let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
+                Some((idx, contact))
+            });
+        for (&(a, b), narrow) in self.candidates.iter().zip(&self.narrow) {
+            let Some((idx, contact)) = *narrow else {
                 continue;
-            }
-            let (ra, rb) = (Rect::of(&ba), Rect::of(&bb));
-            let idx = collision::collision_index(&ra, &rb);
-            let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
+            };
+            let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
             let icol = if contact { 1.0 } else { idx.icol };
             // A pair counts in the summary where its midpoint is (`[measure]`).
             let counted = self.measure.is_none_or(|m| m.counts(t, (ba.x_m + bb.x_m) / 2.0));

@@ -32,26 +32,30 @@ impl Simulation {
             events,
             lane_changes,
             warnings,
+            threads,
             ..
         } = self;
         lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
         let want_traces = observer.is_some();
         for slot in slots.iter_mut() {
-            for (k, &vi) in slot.vehicles.iter().enumerate() {
-                let v = &world.vehicles[vi as usize];
-                let obs = &mut slot.observations[k];
-                fill_own_state(obs, v, vi, &world.road, t, perception.visibility_m);
+            // Every driver's observation in parallel chunks: each reads the bodies and its own
+            // vehicle, and draws from its own noise stream (`sim::parallel`).
+            let (seen, lane_index, perception) = (&*world, &*lane_index, &*perception);
+            let observe = |vi: u32, rng: &mut _, obs: &mut LpObservation| {
+                let v = &seen.vehicles[vi as usize];
+                fill_own_state(obs, v, vi, &seen.road, t, perception.visibility_m);
                 perception::observe_neighbors(
-                    &world.road,
+                    &seen.road,
                     lane_index,
-                    &world.bodies,
+                    &seen.bodies,
                     vi as usize,
                     v.disposition.q,
                     perception,
-                    &mut perception_rngs[vi as usize],
+                    rng,
                     obs,
                 );
-            }
+            };
+            threads.for_each_at(perception_rngs, &slot.vehicles, &mut slot.observations, &observe);
             let plugin = slot.instance.plugin;
             let called = slot
                 .instance

@@ -23,6 +23,7 @@ mod collide;
 mod decide;
 mod motion;
 mod observer;
+pub mod parallel;
 mod seeds;
 mod summary;
 mod traffic;
@@ -50,6 +51,7 @@ pub use observer::{
     DecisionBatch, Ending, EventKind, EventRecord, Frame, Observer, ObserverError, Outcome, PairRecord,
     PluginInfo, ReplayAgentsInfo, RunInfo,
 };
+pub use parallel::Threads;
 pub use seeds::derive_seed;
 pub use summary::{LaneChangeSummary, Summary, peak_rss_mb};
 
@@ -176,6 +178,9 @@ pub struct SimOptions {
     pub allow_large: bool,
     /// Set to the number of the step just finished after every step, for a progress display.
     pub progress: Option<Arc<AtomicU64>>,
+    /// `--threads 1`: every stage on the run's own thread. Any thread count gives the same
+    /// result (`parallel`).
+    pub threads: Threads,
 }
 
 /// The name of a signal number, for messages.
@@ -197,6 +202,10 @@ pub struct Simulation {
     sweep_order: Vec<u32>,
     xs: Vec<f64>,
     candidates: Vec<(u32, u32)>,
+    /// Per candidate pair, its I_col and contact (None: one of the two is off the road).
+    narrow: Vec<Option<(crate::physics::collision::PairIndex, bool)>>,
+    /// Where the stages of a step run (`parallel`).
+    threads: Threads,
     pairs: Vec<PairRecord>,
     events: Vec<EventRecord>,
     counter: EventCounter,
@@ -393,7 +402,7 @@ impl Simulation {
         self.agents_step();
         self.update_lanes();
         self.agents_lane_change_ends();
-        self.world.refresh_bodies();
+        self.refresh_bodies();
         self.traffic_step();
         self.agents_leave_and_enter();
         self.collide();

@@ -6,16 +6,18 @@ use laneplay_abi::ffi::LP_LONG_ACCEL;
 
 use super::{EventKind, EventRecord, Simulation};
 use crate::physics::control::{self, LeaderGap};
-use crate::physics::dynamics::integrate;
-use crate::world::World;
+use crate::physics::dynamics::integrate_from;
+use crate::scenario::MeasureSpec;
 use crate::world::driver::{Driver, LaneChange, PropPath};
 use crate::world::road::Road;
 use crate::world::vehicle::VehicleState;
+use crate::world::{Vehicle, World};
 
 impl Simulation {
     pub(super) fn control_and_integrate(&mut self, t: f64, dt: f64) {
         let measure = self.measure;
         let emergency_braking = self.control.emergency_braking;
+        let (lateral, longitudinal) = (self.lateral, self.longitudinal);
         let World {
             road,
             vehicles,
@@ -23,71 +25,86 @@ impl Simulation {
             on_road,
             ..
         } = &mut self.world;
-        for &vi in on_road.iter() {
+        let (road, bodies) = (&*road, &*bodies);
+        // Plugin-driven vehicles in parallel chunks: each reads the bodies of the step before
+        // and its own standing command, and writes only itself (`sim::parallel`).
+        self.threads.for_each_of(vehicles, on_road, &|vi, v| {
+            let Driver::Plugin(d) = &v.driver else {
+                return;
+            };
             let i = vi as usize;
-            let v = &mut vehicles[i];
-            match &mut v.driver {
-                Driver::Plugin(d) => {
-                    let y_ref = match &v.lane_change {
-                        Some(lc) => control::lane_change_reference(lc, t),
-                        None => (road.lane_center_y(v.lane), 0.0, 0.0),
-                    };
-                    let steer =
-                        control::lateral_steer(&v.params, v.disposition, &self.lateral, &v.state, y_ref);
-                    let accel = if d.long_mode == LP_LONG_ACCEL {
-                        control::physical_accel(&v.params, d.long_value)
-                    } else {
-                        let leader = d.leader.and_then(|l| {
-                            let b = bodies[l as usize];
-                            let gap = b.x_m - v.state.x_m - (b.length_m + v.params.length_m) / 2.0;
-                            // A leader that fell behind (we passed it) or left the road is no
-                            // longer followed.
-                            (b.active && b.x_m > v.state.x_m && l as usize != i).then_some(LeaderGap {
-                                gap_m: gap,
-                                speed_mps: b.speed_x_mps,
-                            })
-                        });
-                        let comfort = control::longitudinal_accel(
-                            &v.params,
-                            v.disposition,
-                            &self.longitudinal,
-                            v.state.speed_mps,
-                            d.long_value,
-                            leader,
-                        );
-                        let emergency = leader.filter(|_| emergency_braking).and_then(|l| {
-                            control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, l)
-                        });
-                        emergency.map_or(comfort, |e| comfort.min(e))
-                    };
-                    integrate(&v.params, &mut v.state, accel, steer, dt);
-                }
-                Driver::Prop(path) => {
-                    if advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
-                        && let Some(lc) = v.lane_change
-                    {
-                        let step = self.clock.step;
-                        let e = EventRecord::vehicle(
-                            step,
-                            EventKind::LaneChangeStart,
-                            vi,
-                            lc.from_lane,
-                            lc.to_lane,
-                        );
-                        self.events.push(e);
-                    }
-                }
-                // Moved to its logged pose after the clock advances (`agents_step`).
-                Driver::Replay(_) => continue,
-            }
-            // The step counts where it ends: after the warm-up, inside the section.
-            if measure.is_none_or(|m| m.counts(t + dt, v.state.x_m)) {
-                let (vx, _) = v.state.world_velocity();
-                v.stats.step(vx, v.state.accel_mps2, dt);
+            let y_ref = match &v.lane_change {
+                Some(lc) => control::lane_change_reference(lc, t),
+                None => (road.lane_center_y(v.lane), 0.0, 0.0),
+            };
+            let steer = control::lateral_steer(&v.params, v.disposition, &lateral, &v.state, y_ref);
+            let accel = if d.long_mode == LP_LONG_ACCEL {
+                control::physical_accel(&v.params, d.long_value)
             } else {
-                v.stats.pause();
+                let leader = d.leader.and_then(|l| {
+                    let b = bodies[l as usize];
+                    let gap = b.x_m - v.state.x_m - (b.length_m + v.params.length_m) / 2.0;
+                    // A leader that fell behind (we passed it) or left the road is no longer
+                    // followed.
+                    (b.active && b.x_m > v.state.x_m && l as usize != i).then_some(LeaderGap {
+                        gap_m: gap,
+                        speed_mps: b.speed_x_mps,
+                    })
+                });
+                let comfort = control::longitudinal_accel(
+                    &v.params,
+                    v.disposition,
+                    &longitudinal,
+                    v.state.speed_mps,
+                    d.long_value,
+                    leader,
+                );
+                let emergency = leader
+                    .filter(|_| emergency_braking)
+                    .and_then(|l| control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, l));
+                emergency.map_or(comfort, |e| comfort.min(e))
+            };
+            // The body was made from this state (same heading), so its sine and cosine are the
+            // ones the first RK4 stage needs: bit for bit what computing them again gives.
+            let own = &bodies[i];
+            let sin_cos = if own.heading_rad.to_bits() == v.state.heading_rad.to_bits() {
+                (own.sin_h, own.cos_h)
+            } else {
+                v.state.heading_rad.sin_cos()
+            };
+            integrate_from(&v.params, &mut v.state, accel, steer, dt, sin_cos);
+            count_step(v, measure, t, dt);
+        });
+        // Props serially: a prop's lane change is an event, and events keep vehicle order.
+        for &vi in on_road.iter() {
+            let v = &mut vehicles[vi as usize];
+            let Driver::Prop(path) = &mut v.driver else {
+                continue;
+            };
+            if advance_prop(&mut v.state, &mut v.lane_change, v.lane, road, path, t, dt)
+                && let Some(lc) = v.lane_change
+            {
+                let step = self.clock.step;
+                let e = EventRecord::vehicle(step, EventKind::LaneChangeStart, vi, lc.from_lane, lc.to_lane);
+                self.events.push(e);
             }
+            count_step(v, measure, t, dt);
         }
+        // Replayed agents are moved to their logged pose after the clock advances
+        // (`agents_step`).
+    }
+
+    /// Every body on the road from its vehicle, in parallel chunks.
+    pub(super) fn refresh_bodies(&mut self) {
+        let World {
+            vehicles,
+            bodies,
+            on_road,
+            ..
+        } = &mut self.world;
+        let vehicles = &*vehicles;
+        self.threads
+            .for_each_of(bodies, on_road, &|i, b| *b = vehicles[i as usize].body());
     }
 
     pub(super) fn update_lanes(&mut self) {
@@ -127,6 +144,16 @@ impl Simulation {
                 }
             }
         }
+    }
+}
+
+/// The step counts where it ends: after the warm-up, inside the section.
+fn count_step(v: &mut Vehicle, measure: Option<MeasureSpec>, t: f64, dt: f64) {
+    if measure.is_none_or(|m| m.counts(t + dt, v.state.x_m)) {
+        let (vx, _) = v.state.world_velocity();
+        v.stats.step(vx, v.state.accel_mps2, dt);
+    } else {
+        v.stats.pause();
     }
 }
 

@@ -70,8 +70,8 @@ impl Vehicle {
     }
 
     pub fn body(&self) -> Body {
-        let (vx, _) = self.state.world_velocity();
         let (sin_h, cos_h) = self.state.heading_rad.sin_cos();
+        let (vx, _) = self.state.world_velocity_from((sin_h, cos_h));
         let toward = |from: u32, to: u32| if to > from { 1 } else { -1 };
         let (changing, changed_m) = match (&self.driver, &self.lane_change) {
             (Driver::Replay(r), _) => match r.lane_change_progress {

@@ -121,7 +121,11 @@ pub struct VehicleState {
 impl VehicleState {
     /// Velocity in the world frame, m/s.
     pub fn world_velocity(&self) -> (f64, f64) {
-        let (s, c) = self.heading_rad.sin_cos();
+        self.world_velocity_from(self.heading_rad.sin_cos())
+    }
+
+    /// [`Self::world_velocity`], given the sine and cosine of the heading.
+    pub fn world_velocity_from(&self, (s, c): (f64, f64)) -> (f64, f64) {
         let (v, v_lat) = (self.speed_mps, self.lateral_speed_mps);
         (v * c - v_lat * s, v * s + v_lat * c)
     }
