@@ -30,9 +30,10 @@ impl Simulation {
                 candidates.push((on_road[a as usize], on_road[b as usize]));
             }
         });
-        // Deterministic pair order, independent of how the sweep visited them (the pairs are
-        // distinct, so every sort gives this order).
-        self.threads.sort(&mut self.candidates);
+        // Deterministic pair order, independent of how the sweep visited them. (Sorting in
+        // parallel gave the same order, the pairs being distinct, but cost more than it saved at
+        // 1000 vehicles: docs/performance.md.)
+        self.candidates.sort_unstable();
         self.pairs.clear();
         for &i in &self.world.on_road {
             self.world.vehicles[i as usize].icol = 0.0;

@@ -84,16 +84,6 @@ impl Threads {
             .with_min_len(CHUNK)
             .for_each(|(o, i)| *o = f(i));
     }
-    /// Sort `items`, in parallel when there are many. Only for items that are all distinct:
-    /// then every sort gives the one order, whatever the thread count.
-    pub fn sort<T: Ord + Send>(&self, items: &mut [T]) {
-        if self.parallel(items.len()) {
-            use rayon::slice::ParallelSliceMut;
-            items.par_sort_unstable();
-        } else {
-            items.sort_unstable();
-        }
-    }
 }
 
 /// `items` starts at index `base`; cut `indices` (and `aligned`) in two, and `items` where the
