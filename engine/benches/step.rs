@@ -31,6 +31,8 @@ fn simulation(threads: Threads) -> (Simulation, Scenario) {
         threads,
         // The plugin on the simulation's thread: the step, not the watchdog's hand-over.
         decide_timeout_s: Some(0.0),
+        // An hour of 1000 vehicles is beyond the ordinary; the bench takes only its first steps.
+        allow_large: true,
         ..Default::default()
     };
     let sim = Simulation::new(&scenario, &options)
