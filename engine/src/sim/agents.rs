@@ -361,7 +361,7 @@ impl Simulation {
         }
         arriving.sort_by_key(|a| a.0);
         self.world.recount_on_road();
-        self.world.refresh_bodies();
+        self.refresh_bodies();
         self.agents = Some(Agents {
             log,
             arriving,

@@ -137,14 +137,8 @@ impl World {
     }
 
     /// Refresh the bodies of the vehicles on the road (the others keep theirs, marked inactive).
+    /// The step does the same in parallel chunks (`sim::motion`).
     pub fn refresh_bodies(&mut self) {
-        if self.on_road.len() == self.vehicles.len() {
-            // Everyone is on the road (no traffic has left): no indirection.
-            for (b, v) in self.bodies.iter_mut().zip(&self.vehicles) {
-                *b = v.body();
-            }
-            return;
-        }
         for &i in &self.on_road {
             self.bodies[i as usize] = self.vehicles[i as usize].body();
         }
