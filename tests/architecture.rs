@@ -316,6 +316,7 @@ fn source_dirs() -> Vec<PathBuf> {
         "plugins/idm/src",
         "plugins/stackelberg/src",
         "plugins/onnx/src",
+        "python/src",
     ]
     .iter()
     .map(|d| root.join(d))

@@ -4,7 +4,8 @@
 //! where messages go and `file` the MCAP file that is one;
 //! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on, and
 //! `verify` what it checks a file's bytes against (`inspect` runs all of it: `--verify`);
-//! `recover` rebuilds a log from a file its process could not finish.
+//! `recover` rebuilds a log from a file its process could not finish; `session` is a run driven
+//! step by step from outside (the Python package), logged as `write::run` logs it.
 //! docs/log-format.md describes the same for people.
 
 pub mod diff;
@@ -15,6 +16,7 @@ pub mod inspect;
 pub mod read;
 pub mod recover;
 pub mod schema;
+pub mod session;
 pub mod sink;
 pub mod tracks;
 pub mod verify;

@@ -123,6 +123,47 @@ impl Simulation {
     }
 }
 
+impl Simulation {
+    /// True when the next `step` begins with a decision tick.
+    pub fn at_decision_tick(&self) -> bool {
+        self.clock.is_decision_tick()
+    }
+
+    /// What vehicle `vi`'s driver will be shown at the next decision tick, if that tick came
+    /// now: the observation `decide` will build, bit for bit, noise included (from a copy of
+    /// the vehicle's own noise stream, which is left as it is). A driver outside the engine (the
+    /// Python package's agent) chooses its decision from this before the tick, then gets the
+    /// same observation through the ABI. It is exact because a tick's observations read only
+    /// the bodies and the lane index, which nothing changes between the end of a step and the
+    /// next tick, and the vehicle's own state. None for an index beyond the run's vehicles.
+    pub fn next_observation(&mut self, vi: u32) -> Option<LpObservation> {
+        let t = self.clock.t_s();
+        let Simulation {
+            world,
+            lane_index,
+            perception,
+            perception_rngs,
+            ..
+        } = self;
+        let v = world.vehicles.get(vi as usize)?;
+        let mut rng = perception_rngs.get(vi as usize)?.clone();
+        lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
+        let mut obs = LpObservation::default();
+        fill_own_state(&mut obs, v, vi, &world.road, t, perception.visibility_m);
+        perception::observe_neighbors(
+            &world.road,
+            lane_index,
+            &world.bodies,
+            vi as usize,
+            v.disposition.q,
+            perception,
+            &mut rng,
+            &mut obs,
+        );
+        Some(obs)
+    }
+}
+
 /// A warning about a plugin: kept for the summary (the first `MAX_WARNINGS`) and shown to the
 /// observer (the log).
 fn warn(

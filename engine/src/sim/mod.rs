@@ -269,7 +269,40 @@ impl Simulation {
     /// leaves a log of everything before the failure. The error carries the summary so far.
     pub fn run<'o>(mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<Summary, RunFailed> {
         let started = Instant::now();
-        let mut error = self.run_steps(observer.as_deref_mut()).err();
+        let error = self.run_steps(observer.as_deref_mut()).err();
+        self.end(observer, error, started.elapsed().as_secs_f64())
+    }
+
+    /// True once the run has reached its duration (or a traffic run has no vehicles left to
+    /// come): `step` must not be called again.
+    pub fn is_finished(&self) -> bool {
+        self.finished()
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.clock.t_s()
+    }
+
+    /// The physics steps taken so far.
+    pub fn steps_taken(&self) -> u64 {
+        self.clock.step
+    }
+
+    /// The run's summary so far (its outcome says completed), for a run driven step by step.
+    pub fn summary_so_far(&self, wall_s: f64) -> Summary {
+        self.summary(wall_s, None)
+    }
+
+    /// End a run driven step by step (`begin`, then `step` until `is_finished`, as `run` does):
+    /// tell `observer` how it ended, finish it, and give the summary. `error` is what stopped
+    /// the run early, if anything did; `wall_s` is how long it took.
+    pub fn end<'o>(
+        self,
+        observer: Option<&mut (dyn Observer + 'o)>,
+        mut error: Option<SimError>,
+        wall_s: f64,
+    ) -> Result<Summary, RunFailed> {
         let outcome = match &error {
             None => Outcome::Completed,
             Some(SimError::Interrupted { .. }) => Outcome::Interrupted,
@@ -295,7 +328,7 @@ impl Simulation {
                 }
             }
         }
-        let mut summary = self.summary(started.elapsed().as_secs_f64(), log);
+        let mut summary = self.summary(wall_s, log);
         summary.outcome = outcome;
         summary.reason = reason;
         match error {
@@ -354,6 +387,22 @@ impl Simulation {
     }
 
     fn run_steps<'o>(&mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<(), SimError> {
+        self.begin(observer.as_deref_mut())?;
+        while !self.finished() {
+            if let Some(e) = self.stop_requested() {
+                return Err(e);
+            }
+            self.step(observer.as_deref_mut())?;
+            if let Some(p) = &self.progress {
+                p.store(self.clock.step, Ordering::Relaxed);
+            }
+        }
+        Ok(())
+    }
+
+    /// Start a run driven step by step: the first collision test, the run's first event and
+    /// step 0 shown to `observer`. Call once, before the first `step`.
+    pub fn begin<'o>(&mut self, mut observer: Option<&mut (dyn Observer + 'o)>) -> Result<(), SimError> {
         let on_hang = observer.as_deref_mut().and_then(|o| o.hang_handler());
         for slot in &mut self.slots {
             slot.instance.set_on_hang(on_hang.clone());
@@ -376,17 +425,7 @@ impl Simulation {
             );
             o.run_started(&text).map_err(SimError::Observer)?;
         }
-        self.flush(observer.as_deref_mut())?;
-        while !self.finished() {
-            if let Some(e) = self.stop_requested() {
-                return Err(e);
-            }
-            self.step(observer.as_deref_mut())?;
-            if let Some(p) = &self.progress {
-                p.store(self.clock.step, Ordering::Relaxed);
-            }
-        }
-        Ok(())
+        self.flush(observer)
     }
 
     /// One physics step: decide (on ticks), control, integrate, move the agents, update lanes,

@@ -128,6 +128,32 @@ pub fn encode(obs: &LpObservation, out: &mut [f32; LEN]) {
     }
 }
 
+/// The lane actions of a learned policy, by index: what `lane_logits` columns and a Gymnasium
+/// agent's lane action mean (docs/plugins.md, "The ONNX plugin"; docs/python.md).
+pub const LANE_ACTIONS: [&str; 3] = ["keep", "left", "right"];
+
+/// The target lane of lane action `action` (0 keep, 1 left, 2 right) for the driver of `obs`:
+/// left is `lane - 1` (lane 1 is the leftmost), right `lane + 1`; a change off the road is taken
+/// as keep, and while a change is under way the driver carries on to its `target_lane` (the host
+/// would refuse another). `lane_count` stands in when the observation has none. The ONNX plugin
+/// and the Python package's agent both decide through this, so a policy trained in one drives the
+/// same in the other.
+pub fn target_lane(obs: &LpObservation, action: usize, lane_count: u32) -> u32 {
+    let lane_count = if obs.lane_count > 0 {
+        obs.lane_count
+    } else {
+        lane_count
+    };
+    if obs.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0 {
+        return obs.target_lane;
+    }
+    match action {
+        1 if obs.lane > 1 => obs.lane - 1,
+        2 if obs.lane < lane_count => obs.lane + 1,
+        _ => obs.lane,
+    }
+}
+
 /// The entries of a slot that is not present: present, gap, relative speed, relative y.
 pub const ABSENT: [f32; PER_SLOT] = [0.0, 1.0, 0.0, 0.0];
 

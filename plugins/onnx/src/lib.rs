@@ -14,8 +14,7 @@
 #![deny(unsafe_code)]
 
 use laneplay_abi::{
-    CreateContext, DriverModel, LP_LONG_ACCEL, LP_LONG_SPEED, LP_OBS_LANE_CHANGE_ACTIVE, LpDecision,
-    LpObservation, Tick,
+    CreateContext, DriverModel, LP_LONG_ACCEL, LP_LONG_SPEED, LpDecision, LpObservation, Tick,
 };
 use laneplay_features::{LEN, VERSION};
 
@@ -29,7 +28,7 @@ use model::{Expected, LaneOutput, LongOutput, Model, Role};
 use trace::PolicyRecord;
 
 /// The lane actions, in the order of the lane output's three columns.
-pub const ACTIONS: [&str; 3] = ["keep", "left", "right"];
+pub const ACTIONS: [&str; 3] = laneplay_features::LANE_ACTIONS;
 
 /// Where an output is: which of the instance's models, and which of its outputs.
 #[derive(Debug, Clone, Copy)]
@@ -141,21 +140,7 @@ impl DriverModel for OnnxPolicy {
         for (i, (o, d)) in observations.iter().zip(decisions.iter_mut()).enumerate() {
             let p = self.probabilities[i];
             let action = choose(p, self.config.min_change_probability);
-            let lane_count = if o.lane_count > 0 {
-                o.lane_count
-            } else {
-                self.lane_count
-            };
-            d.target_lane = if o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0 {
-                // A change is under way: carry on (a new target would be refused by the host).
-                o.target_lane
-            } else {
-                match action {
-                    1 if o.lane > 1 => o.lane - 1,
-                    2 if o.lane < lane_count => o.lane + 1,
-                    _ => o.lane,
-                }
-            };
+            d.target_lane = laneplay_features::target_lane(o, action, self.lane_count);
             let (mode, value) = match self.long {
                 Some(src) => {
                     let v = f64::from(self.long_values[i]);
