@@ -193,6 +193,30 @@ impl Simulation {
         result.map(|()| summary)
     }
 
+    /// Up to `n` steps, looking at Python's signals every [`SIGNAL_EVERY`]: Ctrl-C ends the run
+    /// as interrupted, its log finished, and raises KeyboardInterrupt.
+    fn advance(&mut self, py: Python<'_>, n: u64) -> PyResult<()> {
+        let mut taken = 0;
+        while taken < n && !self.finished() {
+            self.step_once(py)?;
+            taken += 1;
+            if taken % SIGNAL_EVERY == 0 {
+                if let Err(interrupt) = py.check_signals() {
+                    let sim = self.live()?.simulation();
+                    let error = SimError::Interrupted {
+                        signal: 2,
+                        step: sim.steps_taken(),
+                        t_s: sim.time_s(),
+                    };
+                    // The run's own error says it was interrupted; Python's is the one raised.
+                    let _ = self.end(py, Some(error));
+                    return Err(interrupt);
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// One step; a failure ends the run (its log finished) and is raised.
     fn step_once(&mut self, py: Python<'_>) -> PyResult<()> {
         let session = self
@@ -256,39 +280,17 @@ impl Simulation {
     }
 
     /// Take up to `n` physics steps (fewer at the end of the run). True once the run is over.
+    /// Ctrl-C ends the run as interrupted (as in `run`).
     #[pyo3(signature = (n=1))]
     fn step(&mut self, py: Python<'_>, n: u64) -> PyResult<bool> {
-        for _ in 0..n {
-            if self.finished() {
-                break;
-            }
-            self.step_once(py)?;
-        }
+        self.advance(py, n)?;
         Ok(self.finished())
     }
 
     /// Run to the end and end the run: its summary (JSON). Ctrl-C ends it as interrupted, its
     /// log finished, then raises KeyboardInterrupt.
     fn run(&mut self, py: Python<'_>) -> PyResult<String> {
-        let mut since_check = 0;
-        while !self.finished() {
-            self.step_once(py)?;
-            since_check += 1;
-            if since_check == SIGNAL_EVERY {
-                since_check = 0;
-                if let Err(interrupt) = py.check_signals() {
-                    let sim = self.live()?.simulation();
-                    let error = SimError::Interrupted {
-                        signal: 2,
-                        step: sim.steps_taken(),
-                        t_s: sim.time_s(),
-                    };
-                    // The run's own error says it was interrupted; Python's is the one raised.
-                    let _ = self.end(py, Some(error));
-                    return Err(interrupt);
-                }
-            }
-        }
+        self.advance(py, u64::MAX)?;
         self.end(py, None)
     }
 

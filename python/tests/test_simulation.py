@@ -147,3 +147,22 @@ def test_sweep_gives_the_per_run_table_of_the_command_line(laneplay_bin, root, t
     assert len(kept) == 3 and (tmp_path / "kept" / "summary.json").is_file()
     with pytest.raises(laneplay.SweepError, match="--runs 0"):
         laneplay.sweep(sweep_file, runs=0)
+
+
+def test_ctrl_c_ends_the_run_as_interrupted_with_its_log_finished(tmp_path):
+    import os
+
+    log = tmp_path / "interrupted.mcap"
+    sim = laneplay.Simulation(laneplay._laneplay.GYM_SCENARIO, duration=3600.0, log=log)
+    # From another process, as a terminal's Ctrl-C comes: a Python thread could not run while
+    # the run holds the interpreter.
+    killer = subprocess.Popen(["sh", "-c", f"sleep 0.5; kill -INT {os.getpid()}"])
+    with pytest.raises(KeyboardInterrupt):
+        sim.run()
+    killer.wait()
+    summary = sim.summary()
+    assert summary["outcome"] == "interrupted" and 0 < summary["simulated_s"] < 3600
+    assert log.is_file() and not (tmp_path / "interrupted.mcap.partial").exists()
+    with open(log, "rb") as f:
+        outcome = [m for m in make_reader(f).iter_metadata() if m.name == "laneplay.outcome"]
+    assert outcome and outcome[0].metadata["outcome"] == "interrupted"
