@@ -166,3 +166,20 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_its_log_finished(tmp_path):
     with open(log, "rb") as f:
         outcome = [m for m in make_reader(f).iter_metadata() if m.name == "laneplay.outcome"]
     assert outcome and outcome[0].metadata["outcome"] == "interrupted"
+
+
+def test_a_plugin_failing_mid_run_is_a_run_error_naming_plugin_vehicle_and_step(root, tmp_path):
+    plugin = tmp_path / "libbad_plugin.so"
+    subprocess.run(["cc", "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
+                    "-I", str(root / "plugins" / "abi" / "include"),
+                    str(root / "tests" / "fixtures" / "bad_plugin.c"), "-lm", "-o", str(plugin)], check=True)
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(f'name = "bad"\nduration = 5.0\n[road]\nlanes = 3\nlength = 1000.0\n\n[[vehicle]]\nid = "b1"\nlane = 2\nx = 10.0\nspeed = 30.0\nplugin = "{plugin}"\nconfig = {{ fault = "error", at = 1.0 }}\n')
+    log = tmp_path / "bad.mcap"
+    sim = laneplay.Simulation(scenario, log=log)
+    with pytest.raises(laneplay.RunError) as e:
+        sim.run()
+    message = str(e.value)
+    assert "failed at step 100" in message and "b1" in message
+    assert e.value.summary["outcome"] == "failed" and e.value.summary["steps"] == 100
+    assert sim.finished and log.is_file()  # the log of the run until then, finished
