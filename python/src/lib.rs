@@ -230,6 +230,16 @@ impl Simulation {
     }
 }
 
+/// A simulation Python drops without ending it (no `close`, no `with`) still finishes its log,
+/// as far as it got (outcome completed), so nothing is left as `.partial`.
+impl Drop for Simulation {
+    fn drop(&mut self) {
+        if let Some(session) = self.session.take() {
+            let _ = session.end(None);
+        }
+    }
+}
+
 #[pymethods]
 impl Simulation {
     /// `scenario` is a path, or TOML text when `is_text` (read as if from the file `origin`,

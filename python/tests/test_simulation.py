@@ -183,3 +183,18 @@ def test_a_plugin_failing_mid_run_is_a_run_error_naming_plugin_vehicle_and_step(
     assert "failed at step 100" in message and "b1" in message
     assert e.value.summary["outcome"] == "failed" and e.value.summary["steps"] == 100
     assert sim.finished and log.is_file()  # the log of the run until then, finished
+
+
+def test_a_simulation_dropped_unended_still_finishes_its_log(tmp_path):
+    import gc
+
+    log = tmp_path / "dropped.mcap"
+    sim = laneplay.Simulation(log=log)
+    sim.step(50)
+    del sim
+    gc.collect()
+    assert log.is_file() and not (tmp_path / "dropped.mcap.partial").exists()
+    with open(log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        steps = [m.step for _, _, _, m in reader.iter_decoded_messages(topics=["/laneplay/vehicles"])]
+    assert steps == list(range(51))
