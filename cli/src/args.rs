@@ -44,6 +44,11 @@ pub fn duration(s: &str) -> Result<f64, String> {
 
 /// A usage error found after parsing (clap finds the others): printed as clap would, exit 2.
 /// `--threads`: 1 to 1024.
+/// `--speed`: a factor of real time or `max` (laneplay::live::Speed).
+pub fn speed(s: &str) -> Result<laneplay::live::Speed, String> {
+    laneplay::live::Speed::parse(s)
+}
+
 pub fn threads(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if (1..=1024).contains(&n) => Ok(n),

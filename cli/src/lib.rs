@@ -32,6 +32,7 @@ pub mod bench;
 pub mod diff;
 pub mod export;
 pub mod inspect;
+pub mod layout;
 pub mod plot;
 pub mod plugins;
 pub mod progress;
@@ -41,6 +42,7 @@ pub mod report;
 pub mod run;
 pub mod sweep;
 pub mod validate;
+pub mod view;
 
 use std::process::ExitCode;
 
@@ -93,6 +95,12 @@ enum Command {
     /// Re-run a log from its scenario attachment, seed, duration and plugins, and diff the new
     /// run against it. Exit 0 when identical, 1 with the first divergence otherwise.
     Replay(replay::ReplayArgs),
+    /// Serve a log over the Foxglove WebSocket protocol as `run --live` serves a run (pace,
+    /// pause, step), so a log on another machine can be watched without copying it.
+    View(view::ViewArgs),
+    /// Write the Foxglove layout that fits a scenario's runs (traffic: the measured section from
+    /// above; a unit scenario: following the pair under test), for a log or a live view.
+    Layout(layout::LayoutArgs),
 }
 
 /// The whole command line: parse, run the subcommand, print its error, give the exit code.
@@ -111,6 +119,8 @@ pub fn main() -> ExitCode {
         Command::Export(a) => export::execute(a),
         Command::Recover(a) => recover::execute(a),
         Command::ValidatePlugin(a) => validate::execute(a),
+        Command::View(a) => view::execute(a),
+        Command::Layout(a) => layout::execute(a),
     };
     match outcome {
         Ok(code) => code,

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
 
 use clap::Args;
+use laneplay::live::{self, LiveOptions, LiveServer, Speed};
 use laneplay::log::{tracks, write};
 use laneplay::scenario::Scenario;
 use laneplay::sim::work::Work;
@@ -73,6 +74,18 @@ pub struct RunArgs {
     /// a byte-identical log; 1 runs every stage on one thread.
     #[arg(long, value_name = "N", value_parser = args::threads)]
     threads: Option<usize>,
+    /// Serve the run as it happens over the Foxglove WebSocket protocol (docs/live.md), the log
+    /// written as usual: connect Foxglove to ws://ADDR. ADDR: HOST:PORT or a port; default
+    /// 127.0.0.1:8765. Give the scenario before --live, or the address after it.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = live::DEFAULT_ADDRESS)]
+    live: Option<String>,
+    /// Pace of a --live run: a factor of real time (0.5, 1, 10) or max. Default: 1 (real time).
+    #[arg(long, value_name = "X|max", value_parser = args::speed, requires = "live")]
+    speed: Option<Speed>,
+    /// Start a --live run paused, so a viewer can connect first: it goes on when a viewer calls
+    /// /laneplay/resume or /laneplay/step.
+    #[arg(long, requires = "live")]
+    paused: bool,
 }
 
 pub fn execute(args: RunArgs) -> args::Outcome {
@@ -221,11 +234,16 @@ fn simulate(args: RunArgs, log: Option<&Path>, threads: laneplay::sim::Threads) 
     let duration_s = args.duration.unwrap_or(scenario.duration_s);
     let work = Work::of(&scenario, duration_s);
     let progress = Arc::new(AtomicU64::new(0));
+    let stop = stop_on_signals().map_err(before)?;
+    let live = match &args.live {
+        None => None,
+        Some(address) => start_live(address, &args, &scenario, &stop)?,
+    };
     let options = SimOptions {
         seed: args.seed,
         duration_s: args.duration,
         plugin_overrides: args.plugins.into_iter().collect::<BTreeMap<_, _>>(),
-        stop: Some(stop_on_signals().map_err(before)?),
+        stop: Some(stop),
         isolate: args.isolate,
         decide_timeout_s: args.decide_timeout,
         allow_large: args.allow_large,
@@ -244,11 +262,95 @@ fn simulate(args: RunArgs, log: Option<&Path>, threads: laneplay::sim::Threads) 
     .map_err(|e| before(e.to_string()))?;
     let shown = (work.seconds(log.is_some()) >= PROGRESS_AFTER_S)
         .then(|| progress::Shown::start(progress, work.steps as u64, scenario.physics_dt_s));
-    let result = write::run(sim, write::RecordOptions::of(&scenario), log).map_err(Stopped::During);
+    let record = write::RecordOptions::of(&scenario);
+    let result = match &live {
+        None => write::run(sim, record, log),
+        Some(server) => live::sink::run(sim, record, log, Arc::clone(server)),
+    }
+    .map_err(Stopped::During);
     if let Some(shown) = shown {
         shown.finish();
     }
+    if let Some(server) = live {
+        linger(&server, log);
+    }
     result
+}
+
+/// After a live run: its last state stays served while viewers are connected (until they leave,
+/// or Ctrl-C), so the person watching sees how it ended; with nobody connected laneplay ends.
+fn linger(server: &LiveServer, log: Option<&Path>) {
+    if server.clients() == 0 {
+        return;
+    }
+    let log = log.map_or(String::new(), |l| format!(" (log: {})", l.display()));
+    eprintln!(
+        "live: the run has ended{log}; its last state stays served until the viewers disconnect or Ctrl-C"
+    );
+    while server.clients() > 0 && !server.control().stopping() {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+/// The live server of `--live ADDR`, serving before the run starts. An address that is not one
+/// is a usage error; one that cannot be bound (a port in use) is said, and the run goes on
+/// without the live view, its log written as ever.
+fn start_live(
+    address: &str,
+    args: &RunArgs,
+    scenario: &Scenario,
+    stop: &Arc<AtomicUsize>,
+) -> Result<Option<Arc<LiveServer>>, Stopped> {
+    let speed = args.speed.unwrap_or(Speed::Times(1.0));
+    let server = LiveServer::start(LiveOptions {
+        address: address.to_string(),
+        speed,
+        decision_period_s: scenario.decision_period_s,
+        stop: Some(Arc::clone(stop)),
+        name: format!("laneplay run {}", scenario.name),
+    });
+    match server {
+        Ok(server) => {
+            let server = Arc::new(server);
+            if args.paused {
+                server.control().pause();
+            }
+            eprintln!(
+                "live: serving at {} ({}{}); Foxglove: Open connection > Foxglove WebSocket > {}",
+                server.url(),
+                speed.describe(),
+                if args.paused {
+                    ", paused until /laneplay/resume"
+                } else {
+                    ""
+                },
+                server.url()
+            );
+            let scenario_arg = args
+                .scenario
+                .as_ref()
+                .map_or(String::new(), |p| format!(" {}", p.display()));
+            eprintln!(
+                "live: the layout that fits this run: laneplay layout{scenario_arg} -o layout.json, then Layouts > Import from file"
+            );
+            Ok(Some(server))
+        }
+        Err(e @ live::LiveError::Address { .. }) => {
+            let looks_like_file = address.ends_with(".toml") || Path::new(address).exists();
+            let help = if looks_like_file {
+                format!(
+                    "\n  help: {address} looks like the scenario: give it before --live (laneplay run {address} --live)"
+                )
+            } else {
+                String::new()
+            };
+            Err(Stopped::Usage(format!("{e}{help}")))
+        }
+        Err(e) => {
+            eprintln!("warning: {e}\n  the run goes on without the live view; its log is written as usual");
+            Ok(None)
+        }
+    }
 }
 
 /// SIGINT and SIGTERM stop the run after the step under way (its log is finished and says it

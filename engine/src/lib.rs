@@ -6,7 +6,8 @@
 //! C ABI (`plugin`, and the `laneplay-abi` crate). `sim` is the step pipeline that ties them
 //! together, built from a `scenario`; it shows each step to an observer and knows nothing of
 //! logs. `log` is the MCAP log as a layer above it (format, writer, the one reader, diff,
-//! tracks for log-replay agents), `replay` re-runs a log and compares, and `validate` is the
+//! tracks for log-replay agents), `live` serves a run or a log to a viewer as it goes (the
+//! Foxglove WebSocket protocol), `replay` re-runs a log and compares, and `validate` is the
 //! conformance check for plugin authors. ARCHITECTURE.md has
 //! the layers and the rule that a module uses only the layers below it.
 //!
@@ -26,6 +27,7 @@
 
 pub mod clock;
 pub mod files;
+pub mod live;
 pub mod log;
 pub mod metrics;
 pub mod perception;

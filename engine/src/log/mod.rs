@@ -4,7 +4,7 @@
 //! where messages go and `file` the MCAP file that is one;
 //! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on, and
 //! `verify` what it checks a file's bytes against (`inspect` runs all of it: `--verify`);
-//! `recover` rebuilds a log from a file its process could not finish; `session` is a run driven
+//! `layout` makes the Foxglove layout that fits a run; `recover` rebuilds a log from a file its process could not finish; `session` is a run driven
 //! step by step from outside (the Python package), logged as `write::run` logs it.
 //! docs/log-format.md describes the same for people.
 
@@ -13,6 +13,7 @@ pub mod file;
 mod flat;
 pub mod format;
 pub mod inspect;
+pub mod layout;
 pub mod read;
 pub mod recover;
 pub mod schema;

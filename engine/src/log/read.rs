@@ -77,7 +77,7 @@ fn read_so_far(read: Option<(u64, u64)>) -> String {
 }
 
 impl LogError {
-    pub(super) fn io(path: &Path, e: impl std::fmt::Display) -> LogError {
+    pub(crate) fn io(path: &Path, e: impl std::fmt::Display) -> LogError {
         LogError::Io {
             path: path.display().to_string(),
             cause: e.to_string(),

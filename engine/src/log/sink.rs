@@ -12,7 +12,7 @@ pub struct RecordError {
     pub cause: String,
 }
 
-pub(super) fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
+pub(crate) fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
     RecordError {
         path: path.to_path_buf(),
         cause: e.to_string(),
