@@ -825,3 +825,59 @@ fn the_shipped_layouts_are_what_laneplay_layout_writes_and_fit_their_runs() {
         std::fs::read_to_string(root.join("docs/layouts/demo.json")).unwrap()
     );
 }
+
+#[test]
+fn a_viewer_that_reads_nothing_loses_messages_itself_and_holds_up_neither_the_run_nor_the_log() {
+    let dir = scratch("live-slow");
+    let served = serve(
+        &dir,
+        &[
+            "run",
+            "--duration",
+            "120",
+            "-o",
+            "slow.mcap",
+            "--live",
+            "127.0.0.1:0",
+            "--paused",
+            "--speed",
+            "max",
+        ],
+    );
+    let mut viewer = connect(&served.url, "foxglove.sdk.v1").unwrap();
+    viewer.await_channels(&["/laneplay/events"]);
+    viewer.subscribe(None);
+    let mut frames = Vec::new();
+    viewer.call("/laneplay/resume", vec![], &mut frames);
+    // From here the viewer reads nothing: its socket fills, then its backlog, and the server
+    // drops its oldest messages; the run goes on at full speed.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !served.said("the run has ended") {
+        assert!(
+            Instant::now() < deadline,
+            "a viewer that reads nothing held the run up: {}",
+            served.stderr()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    viewer.drain(Duration::from_millis(1000), &mut frames);
+    viewer.close();
+    let (code, stderr) = {
+        let mut served = served;
+        served.wait()
+    };
+    assert_eq!(code, 0, "{stderr}");
+    let logged: u64 = log_counts(&dir.join("slow.mcap")).values().sum();
+    assert!(
+        (frames.len() as u64) < logged,
+        "the viewer got {} of {logged} messages: it must have lost some",
+        frames.len()
+    );
+    let plain = laneplay(&dir, &["run", "--duration", "120", "-o", "plain.mcap"]);
+    assert!(plain.status.success(), "{}", stderr_of(&plain));
+    assert_eq!(
+        std::fs::read(dir.join("slow.mcap")).unwrap(),
+        std::fs::read(dir.join("plain.mcap")).unwrap(),
+        "the log has every message whatever a viewer takes"
+    );
+}
