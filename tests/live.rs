@@ -42,9 +42,10 @@ fn collect(stderr: ChildStderr, lines: Arc<Mutex<Vec<String>>>, url: std::sync::
     });
 }
 
-fn serve(dir: &Path, args: &[&str]) -> Served {
+/// `laneplay ARGS` (split at spaces) serving live; returns once it has said where.
+fn serve(dir: &Path, args: &str) -> Served {
     let mut child = Command::new(laneplay_bin())
-        .args(args)
+        .args(args.split_whitespace())
         .current_dir(dir)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -378,6 +379,25 @@ impl Viewer {
         let _ = self.ws.close(None);
         let _ = self.ws.flush();
     }
+
+    /// Frames until laneplay says `needle` on stderr (the run's or the log's end).
+    fn read_until(&mut self, served: &Served, needle: &str, frames: &mut Vec<Frame>) {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while !served.said(needle) {
+            assert!(
+                Instant::now() < deadline,
+                "never said {needle:?}: {}",
+                served.stderr()
+            );
+            frames.extend(self.next());
+        }
+    }
+
+    /// Disconnect, and wait for the laneplay that was lingering for this viewer to end.
+    fn leave(self, mut served: Served) -> (i32, String) {
+        self.close();
+        served.wait()
+    }
 }
 
 /// A control service's answer, ROS 1 serialised `bool paused, float64 time_s, float64 speed`,
@@ -414,18 +434,7 @@ fn a_viewer_gets_every_message_of_the_run_decoded_by_its_schema_and_the_log_is_u
     let dir = scratch("live-every");
     let served = serve(
         &dir,
-        &[
-            "run",
-            "--duration",
-            "3",
-            "-o",
-            "live.mcap",
-            "--live",
-            "127.0.0.1:0",
-            "--paused",
-            "--speed",
-            "20",
-        ],
+        "run --duration 3 -o live.mcap --live 127.0.0.1:0 --paused --speed 20",
     );
     // The name Foxglove Studio 1.x and older Lichtblick offer.
     let mut viewer = connect(&served.url, "foxglove.websocket.v1").unwrap();
@@ -436,22 +445,10 @@ fn a_viewer_gets_every_message_of_the_run_decoded_by_its_schema_and_the_log_is_u
     let state = viewer.call("/laneplay/state", vec![], &mut frames);
     assert_eq!(state["paused"], true, "{state}");
     viewer.call("/laneplay/resume", vec![], &mut frames);
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !served.said("the run has ended") {
-        assert!(
-            Instant::now() < deadline,
-            "the run did not end: {}",
-            served.stderr()
-        );
-        frames.extend(viewer.next());
-    }
+    viewer.read_until(&served, "the run has ended", &mut frames);
     viewer.drain(Duration::from_millis(500), &mut frames);
     viewer.decode_all(&frames);
-    viewer.close();
-    let (code, stderr) = {
-        let mut served = served;
-        served.wait()
-    };
+    let (code, stderr) = viewer.leave(served);
     assert_eq!(code, 0, "{stderr}");
 
     assert_eq!(
@@ -484,19 +481,7 @@ fn stderr_of(o: &std::process::Output) -> String {
 #[test]
 fn a_viewer_that_joins_late_gets_the_road_the_scene_and_the_frames_at_once() {
     let dir = scratch("live-late");
-    let served = serve(
-        &dir,
-        &[
-            "run",
-            "--duration",
-            "30",
-            "--no-log",
-            "--live",
-            "127.0.0.1:0",
-            "--speed",
-            "5",
-        ],
-    );
+    let served = serve(&dir, "run --duration 30 --no-log --live 127.0.0.1:0 --speed 5");
     // The run is well under way when the viewer comes.
     std::thread::sleep(Duration::from_millis(1500));
     let mut viewer = connect(&served.url, "foxglove.sdk.v1").unwrap();
@@ -524,11 +509,7 @@ fn a_viewer_that_joins_late_gets_the_road_the_scene_and_the_frames_at_once() {
     );
     viewer.decode_all(&frames);
     served.interrupt();
-    viewer.close();
-    let (code, stderr) = {
-        let mut served = served;
-        served.wait()
-    };
+    let (code, stderr) = viewer.leave(served);
     assert_eq!(code, 130, "Ctrl-C ends a live run as it ends any run: {stderr}");
 }
 
@@ -537,18 +518,7 @@ fn pause_step_and_resume_hold_and_release_simulated_time_and_the_log_is_the_same
     let dir = scratch("live-pause");
     let served = serve(
         &dir,
-        &[
-            "run",
-            "--duration",
-            "2",
-            "-o",
-            "paused.mcap",
-            "--live",
-            "127.0.0.1:0",
-            "--paused",
-            "--speed",
-            "max",
-        ],
+        "run --duration 2 -o paused.mcap --live 127.0.0.1:0 --paused --speed max",
     );
     let mut viewer = connect(&served.url, "foxglove.sdk.v1").unwrap();
     viewer.await_channels(&TOPICS);
@@ -585,20 +555,8 @@ fn pause_step_and_resume_hold_and_release_simulated_time_and_the_log_is_the_same
     assert_eq!(state["speed"], 4.0, "{state}");
     let state = viewer.call("/laneplay/resume", vec![], &mut frames);
     assert_eq!(state["paused"], false, "{state}");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !served.said("the run has ended") {
-        assert!(
-            Instant::now() < deadline,
-            "the run did not end: {}",
-            served.stderr()
-        );
-        frames.extend(viewer.next());
-    }
-    viewer.close();
-    let (code, stderr) = {
-        let mut served = served;
-        served.wait()
-    };
+    viewer.read_until(&served, "the run has ended", &mut frames);
+    let (code, stderr) = viewer.leave(served);
     assert_eq!(code, 0, "{stderr}");
     let plain = laneplay(&dir, &["run", "--duration", "2", "-o", "plain.mcap"]);
     assert!(plain.status.success(), "{}", stderr_of(&plain));
@@ -614,18 +572,7 @@ fn garbage_a_client_cut_off_mid_request_and_an_unknown_protocol_are_said_and_the
     let dir = scratch("live-bad-clients");
     let served = serve(
         &dir,
-        &[
-            "run",
-            "--duration",
-            "1",
-            "-o",
-            "bad.mcap",
-            "--live",
-            "127.0.0.1:0",
-            "--paused",
-            "--speed",
-            "max",
-        ],
+        "run --duration 1 -o bad.mcap --live 127.0.0.1:0 --paused --speed max",
     );
     let address = served.url.trim_start_matches("ws://").to_string();
     // Not HTTP at all: answered 400 and closed.
@@ -649,11 +596,7 @@ fn garbage_a_client_cut_off_mid_request_and_an_unknown_protocol_are_said_and_the
     let mut viewer = connect(&served.url, "foxglove.websocket.v1").unwrap();
     let mut frames = Vec::new();
     viewer.call("/laneplay/resume", vec![], &mut frames);
-    viewer.close();
-    let (code, stderr) = {
-        let mut served = served;
-        served.wait()
-    };
+    let (code, stderr) = viewer.leave(served);
     assert_eq!(code, 0, "{stderr}");
     assert!(
         stderr.contains("live: a client at") && stderr.contains("not an HTTP request"),
@@ -712,18 +655,7 @@ fn view_serves_a_recorded_log_as_a_run_is_served() {
     let dir = scratch("live-view");
     let o = laneplay(&dir, &["run", "--duration", "3", "-o", "rec.mcap"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let served = serve(
-        &dir,
-        &[
-            "view",
-            "rec.mcap",
-            "127.0.0.1:0",
-            "--paused",
-            "--once",
-            "--speed",
-            "20",
-        ],
-    );
+    let served = serve(&dir, "view rec.mcap 127.0.0.1:0 --paused --once --speed 20");
     let mut viewer = connect(&served.url, "foxglove.websocket.v1").unwrap();
     let mut frames = Vec::new();
     viewer.call("/laneplay/state", vec![], &mut frames);
@@ -740,22 +672,10 @@ fn view_serves_a_recorded_log_as_a_run_is_served() {
     }
     frames.clear();
     viewer.call("/laneplay/resume", vec![], &mut frames);
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !served.said("the end of the log") {
-        assert!(
-            Instant::now() < deadline,
-            "the log was not played to its end: {}",
-            served.stderr()
-        );
-        frames.extend(viewer.next());
-    }
+    viewer.read_until(&served, "the end of the log", &mut frames);
     viewer.drain(Duration::from_millis(500), &mut frames);
     viewer.decode_all(&frames);
-    viewer.close();
-    let (code, stderr) = {
-        let mut served = served;
-        served.wait()
-    };
+    let (code, stderr) = viewer.leave(served);
     assert_eq!(code, 0, "{stderr}");
     // Everything after the first decision period, as the log holds it.
     let log = laneplay::log::read::LogFile::open(&dir.join("rec.mcap")).unwrap();
@@ -831,18 +751,7 @@ fn a_viewer_that_reads_nothing_loses_messages_itself_and_holds_up_neither_the_ru
     let dir = scratch("live-slow");
     let served = serve(
         &dir,
-        &[
-            "run",
-            "--duration",
-            "120",
-            "-o",
-            "slow.mcap",
-            "--live",
-            "127.0.0.1:0",
-            "--paused",
-            "--speed",
-            "max",
-        ],
+        "run --duration 120 -o slow.mcap --live 127.0.0.1:0 --paused --speed max",
     );
     let mut viewer = connect(&served.url, "foxglove.sdk.v1").unwrap();
     viewer.await_channels(&["/laneplay/events"]);
@@ -861,11 +770,7 @@ fn a_viewer_that_reads_nothing_loses_messages_itself_and_holds_up_neither_the_ru
         std::thread::sleep(Duration::from_millis(50));
     }
     viewer.drain(Duration::from_millis(1000), &mut frames);
-    viewer.close();
-    let (code, stderr) = {
-        let mut served = served;
-        served.wait()
-    };
+    let (code, stderr) = viewer.leave(served);
     assert_eq!(code, 0, "{stderr}");
     let logged: u64 = log_counts(&dir.join("slow.mcap")).values().sum();
     assert!(
