@@ -20,6 +20,7 @@
 
 mod aggregate;
 mod bars;
+mod cluster;
 mod files;
 mod output;
 mod overrides;
@@ -80,6 +81,32 @@ pub struct SweepArgs {
     /// Run more than 100 000 runs in this one invocation (up to 100 000 000).
     #[arg(long)]
     allow_large: bool,
+    /// Run the sweep as N shards on a scheduler (with --slurm or --emit): shard K goes to
+    /// <out>/shards/K, the merged sweep to <out>/results (docs/experiments.md, "On a cluster").
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000), conflicts_with = "shard")]
+    shards: Option<u64>,
+    /// Submit the shards as a Slurm job array (sbatch) and the merge as a job after it. Run the
+    /// same command again to resubmit only the shards missing or failing their digests.
+    #[arg(long, requires = "shards")]
+    slurm: bool,
+    /// Write the scheduler's files without submitting: slurm (<out>/slurm/*.sbatch) or k8s
+    /// (<out>/k8s/jobs.yaml: an Indexed Job of the shards and the merge Job).
+    #[arg(long, value_name = "slurm|k8s", requires = "shards", conflicts_with = "slurm")]
+    emit: Option<Emit>,
+    /// k8s: the container image, with laneplay on PATH.
+    #[arg(long, default_value = "laneplay:latest", requires = "emit")]
+    image: String,
+    /// k8s: the PersistentVolumeClaim that holds the sweep and its outputs, mounted at the
+    /// same path in every pod.
+    #[arg(long, default_value = "laneplay-data", requires = "emit")]
+    claim: String,
+}
+
+/// What `--emit` writes.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Emit {
+    Slurm,
+    K8s,
 }
 
 #[derive(Args)]
@@ -94,6 +121,13 @@ pub struct MergeArgs {
 
 /// `laneplay sweep`: run it, print the tables and where the files went.
 pub fn execute_sweep(args: SweepArgs) -> Outcome {
+    if let Some(n) = args.shards {
+        return match on_cluster(&args, n) {
+            Ok(()) => Ok(ExitCode::SUCCESS),
+            Err(SweepError::Usage(m)) => Ok(crate::args::usage(m)),
+            Err(e) => Err(e.to_string()),
+        };
+    }
     let options = SweepOptions {
         runs: args.runs,
         jobs: args.jobs.map(|j| j as usize),
@@ -103,6 +137,81 @@ pub fn execute_sweep(args: SweepArgs) -> Outcome {
         allow_large: args.allow_large,
     };
     finish_command(sweep(&args.sweep, &options))
+}
+
+/// `--shards N` with `--slurm` or `--emit`: write the scheduler's files, and submit them.
+fn on_cluster(args: &SweepArgs, shards: u64) -> Result<(), SweepError> {
+    if !args.slurm && args.emit.is_none() {
+        return Err(SweepError::Usage(format!(
+            "--shards {shards}: say where they run: --slurm (submit with sbatch), --emit slurm or --emit k8s (write the files)"
+        )));
+    }
+    let mut spec = SweepSpec::from_file(&args.sweep)?;
+    if let Some(r) = args.runs {
+        spec.meta.runs_per_case = r;
+    }
+    let absolute =
+        |p: &Path| std::path::absolute(p).map_err(|e| SweepError::Input(format!("{}: {e}", p.display())));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("sweep-{}", spec.meta.name)));
+    let plan = cluster::Plan {
+        laneplay: std::env::current_exe()
+            .map_err(|e| SweepError::Input(format!("cannot find the laneplay binary: {e}")))?,
+        sweep: absolute(&args.sweep)?,
+        name: spec.meta.name.clone(),
+        runs: args.runs,
+        shards,
+        out: absolute(&out)?,
+    };
+    let results = plan.results().display().to_string();
+    match args.emit {
+        Some(Emit::K8s) => {
+            let dir = plan.out.join("k8s");
+            let path = dir.join("jobs.yaml");
+            std::fs::create_dir_all(&dir)
+                .map_err(|e| SweepError::Input(format!("cannot create {}: {e}", dir.display())))?;
+            write_atomic(
+                &path,
+                cluster::k8s_jobs(&plan, &args.image, &args.claim).as_bytes(),
+            )
+            .map_err(SweepError::Input)?;
+            outln!(
+                "k8s: {} (an Indexed Job of {shards} shards, then the merge Job into {results}): kubectl apply -f it",
+                path.display()
+            );
+        }
+        Some(Emit::Slurm) => {
+            let pending = cluster::pending(&plan, &spec);
+            let (array, merge) = cluster::write_slurm(&plan, &pending)?;
+            outln!(
+                "slurm: {} ({} of {shards} shards to run: {}) and {}:
+  jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:$jid --kill-on-invalid-dep=yes {}",
+                array.display(),
+                pending.len(),
+                cluster::array_list(&pending),
+                merge.display(),
+                array.display(),
+                merge.display()
+            );
+        }
+        None => {
+            let s = cluster::submit_slurm(&plan, &spec)?;
+            match &s.array_job {
+                Some(id) => outln!(
+                    "slurm: shards {} of {shards} submitted as array job {id}; the merge as job {} after it, into {results}",
+                    cluster::array_list(&s.pending),
+                    s.merge_job
+                ),
+                None => outln!(
+                    "slurm: all {shards} shards are done; the merge submitted as job {}, into {results}",
+                    s.merge_job
+                ),
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Print what a sweep or merge did, or its error: usage errors exit 2.
