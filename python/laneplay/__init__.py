@@ -163,20 +163,72 @@ class Simulation:
         return False
 
 
-def sweep(path, runs=None, jobs=None, out=None):
+def sweep(path, runs=None, jobs=None, out=None, executor=None, shards=None):
     """Run the sweep file at `path` (as `laneplay sweep`) and return its per-run table (the
     runs.csv it writes) as a pandas DataFrame, a row per run.
 
     `runs` per case and `jobs` (worker threads) override the file's and the machine's; `out` keeps
     the sweep's folder (summary, league, plots) there, else it is written to a temporary folder
     and removed. Raises SweepError with laneplay's message.
+
+    `executor="ray"` runs the sweep as `shards` shards (default: the cluster's CPUs), each a Ray
+    task on whatever cluster `ray.init()` reaches (call it first to choose; else the one in
+    RAY_ADDRESS, or a local one), and merges them as `laneplay merge` does, checking every shard:
+    the table is the one a local sweep gives, row for row. The workers read `path` and its
+    scenarios at the same path (a shared disk, or the same checkout on every node).
     """
     import pandas as pd
 
     path = os.fspath(path)
+    if executor not in (None, "local", "ray"):
+        raise ValueError(f"executor={executor!r}: give None (this process) or 'ray'")
+
+    def run(folder):
+        if executor == "ray":
+            return _ray_sweep(path, folder, runs, shards)
+        return _laneplay.sweep(path, folder, runs, jobs)
+
     if out is not None:
-        folder = _laneplay.sweep(path, os.fspath(out), runs, jobs)
+        folder = run(os.fspath(out))
         return pd.read_csv(pathlib.Path(folder) / "runs.csv")
     with tempfile.TemporaryDirectory(prefix="laneplay-sweep-") as tmp:
-        folder = _laneplay.sweep(path, os.path.join(tmp, "sweep"), runs, jobs)
+        folder = run(os.path.join(tmp, "sweep"))
         return pd.read_csv(pathlib.Path(folder) / "runs.csv")
+
+
+def _shard_task(path, runs, k, n):
+    """One shard of a sweep, on a Ray worker: its shard.json and runs.jsonl, the two files
+    `merge` checks and joins (written to a folder of the worker's own, which is then removed)."""
+    with tempfile.TemporaryDirectory(prefix=f"laneplay-shard-{k}-") as tmp:
+        try:
+            folder = pathlib.Path(_laneplay.sweep(path, os.path.join(tmp, "shard"), runs, 1, (k, n)))
+        except SweepError as e:
+            # Handed back as text: the extension's exception classes do not survive Ray's
+            # pickling, and the caller should get laneplay's SweepError as a local sweep raises it.
+            return None, str(e)
+        return (folder / "shard.json").read_bytes(), (folder / "runs.jsonl").read_bytes()
+
+
+def _ray_sweep(path, out, runs, shards):
+    """A sweep as Ray tasks (Ray's task API: one remote call per shard), merged into `out`."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init()
+    if shards is None:
+        shards = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    task = ray.remote(num_cpus=1)(_shard_task)
+    refs = [task.remote(os.path.abspath(path), runs, k, shards) for k in range(1, shards + 1)]
+    done = ray.get(refs)
+    for shard_json, message in done:
+        if shard_json is None:
+            raise SweepError(message)
+    with tempfile.TemporaryDirectory(prefix="laneplay-shards-") as tmp:
+        dirs = []
+        for k, (shard_json, runs_jsonl) in enumerate(done, start=1):
+            d = pathlib.Path(tmp) / str(k)
+            d.mkdir()
+            (d / "shard.json").write_bytes(shard_json)
+            (d / "runs.jsonl").write_bytes(runs_jsonl)
+            dirs.append(str(d))
+        return _laneplay.merge(dirs, out)

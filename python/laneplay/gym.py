@@ -211,3 +211,15 @@ def make_vec(num_envs, asynchronous=False, **kwargs):
 
 
 gymnasium.register(id="laneplay/Highway-v0", entry_point="laneplay.gym:HighwayEnv")
+
+
+def register_rllib(name="laneplay-highway"):
+    """Register the environment with Ray Tune and RLlib under `name` (`ray.tune.register_env`),
+    so `PPOConfig().environment(name, env_config={...})` builds one HighwayEnv per RLlib worker,
+    the env_config its keyword arguments (scenario, ego, action, reward, log, duration). Returns
+    the name. Needs Ray (`pip install "ray[tune]"`; RLlib itself for training:
+    training/rllib_ppo.py)."""
+    from ray.tune.registry import register_env
+
+    register_env(name, lambda config: HighwayEnv(**dict(config)))
+    return name

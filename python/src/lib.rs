@@ -472,17 +472,41 @@ impl Simulation {
 }
 
 /// Run the sweep in `path` into the folder `out` (as `laneplay sweep --out`): the per-run table
-/// is out/runs.csv. Returns the folder.
+/// is out/runs.csv. With `shard=(k, n)` only shard k of n, as `--shard K/N` (its shard.json and
+/// runs.jsonl are what `merge` joins). Returns the folder.
 #[pyfunction]
-#[pyo3(signature = (path, out, runs=None, jobs=None))]
-fn sweep(path: PathBuf, out: PathBuf, runs: Option<u64>, jobs: Option<usize>) -> PyResult<PathBuf> {
+#[pyo3(signature = (path, out, runs=None, jobs=None, shard=None))]
+fn sweep(
+    path: PathBuf,
+    out: PathBuf,
+    runs: Option<u64>,
+    jobs: Option<usize>,
+    shard: Option<(u64, u64)>,
+) -> PyResult<PathBuf> {
+    let shard = match shard {
+        None => None,
+        Some((k, n)) => Some(
+            format!("{k}/{n}")
+                .parse::<laneplay_cli::sweep::Shard>()
+                .map_err(SweepError::new_err)?,
+        ),
+    };
     let options = laneplay_cli::sweep::SweepOptions {
         runs,
         jobs,
         out: Some(out),
+        shard,
         ..Default::default()
     };
     laneplay_cli::sweep::sweep(&path, &options)
+        .map(|report| report.out)
+        .map_err(|e| SweepError::new_err(e.to_string()))
+}
+
+/// Merge shard folders into `out` (as `laneplay merge`), each checked first. Returns the folder.
+#[pyfunction]
+fn merge(dirs: Vec<PathBuf>, out: PathBuf) -> PyResult<PathBuf> {
+    laneplay_cli::sweep::merge(&dirs, &out)
         .map(|report| report.out)
         .map_err(|e| SweepError::new_err(e.to_string()))
 }
@@ -535,6 +559,7 @@ fn _laneplay(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add_class::<Simulation>()?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(merge, m)?)?;
     m.add_function(wrap_pyfunction!(open_board, m)?)?;
     m.add_function(wrap_pyfunction!(close_board, m)?)?;
     m.add_function(wrap_pyfunction!(with_agent, m)?)?;
