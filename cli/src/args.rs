@@ -1,6 +1,11 @@
 //! Argument values more than one subcommand takes, parsed once.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
+
+use signal_hook::consts::{SIGINT, SIGTERM};
+use signal_hook::flag;
 
 /// `--plugin NAME=PATH`: map a plugin name used in a scenario to a shared library.
 pub fn plugin_override(s: &str) -> Result<(String, PathBuf), String> {
@@ -98,4 +103,19 @@ pub fn write_out(text: std::fmt::Arguments) {
         eprintln!("error: cannot write to standard output: {e}");
         std::process::exit(1);
     }
+}
+
+/// SIGINT and SIGTERM stop the run (or `view`'s playback) after the step under way (a run's log
+/// is finished and says it was interrupted); a second one ends the process at once, as the
+/// signal would.
+pub fn stop_on_signals() -> Result<Arc<AtomicUsize>, String> {
+    let which = Arc::new(AtomicUsize::new(0));
+    let seen = Arc::new(AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        let registered = flag::register_conditional_default(signal, Arc::clone(&seen))
+            .and_then(|_| flag::register(signal, Arc::clone(&seen)))
+            .and_then(|_| flag::register_usize(signal, Arc::clone(&which), signal as usize));
+        registered.map_err(|e| format!("cannot handle signal {signal}: {e}"))?;
+    }
+    Ok(which)
 }

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
+use std::sync::atomic::{AtomicU64, AtomicUsize};
 
 use clap::Args;
 use laneplay::live::{self, LiveOptions, LiveServer, Speed};
@@ -14,8 +14,6 @@ use laneplay::log::{tracks, write};
 use laneplay::scenario::Scenario;
 use laneplay::sim::work::Work;
 use laneplay::sim::{RunFailed, SimError, SimOptions, Simulation, Summary};
-use signal_hook::consts::{SIGINT, SIGTERM};
-use signal_hook::flag;
 
 use crate::args::{self, plugin_override};
 use crate::progress;
@@ -234,7 +232,7 @@ fn simulate(args: RunArgs, log: Option<&Path>, threads: laneplay::sim::Threads) 
     let duration_s = args.duration.unwrap_or(scenario.duration_s);
     let work = Work::of(&scenario, duration_s);
     let progress = Arc::new(AtomicU64::new(0));
-    let stop = stop_on_signals().map_err(before)?;
+    let stop = args::stop_on_signals().map_err(before)?;
     let live = match &args.live {
         None => None,
         Some(address) => start_live(address, &args, &scenario, &stop)?,
@@ -351,20 +349,6 @@ fn start_live(
             Ok(None)
         }
     }
-}
-
-/// SIGINT and SIGTERM stop the run after the step under way (its log is finished and says it
-/// was interrupted); a second one ends the process at once, as the signal would.
-fn stop_on_signals() -> Result<Arc<AtomicUsize>, String> {
-    let which = Arc::new(AtomicUsize::new(0));
-    let seen = Arc::new(AtomicBool::new(false));
-    for signal in [SIGINT, SIGTERM] {
-        let registered = flag::register_conditional_default(signal, Arc::clone(&seen))
-            .and_then(|_| flag::register(signal, Arc::clone(&seen)))
-            .and_then(|_| flag::register_usize(signal, Arc::clone(&which), signal as usize));
-        registered.map_err(|e| format!("cannot handle signal {signal}: {e}"))?;
-    }
-    Ok(which)
 }
 
 fn print_summary(s: &Summary) {

@@ -5,14 +5,13 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use clap::Args;
 use laneplay::live::{self, LiveOptions, LiveServer, Speed};
 use laneplay::log::format::{self, metadata};
 use laneplay::log::read::LogFile;
-use signal_hook::consts::{SIGINT, SIGTERM};
 
 use crate::args::{self, Outcome};
 
@@ -43,11 +42,7 @@ pub fn execute(args: ViewArgs) -> Outcome {
         .get(metadata::RUN)
         .and_then(|r| format::metadata_number::<f64>(r, metadata::run::DECISION_PERIOD_S, &args.log).ok())
         .unwrap_or(0.1);
-    let stop = Arc::new(AtomicUsize::new(0));
-    for signal in [SIGINT, SIGTERM] {
-        signal_hook::flag::register_usize(signal, Arc::clone(&stop), signal as usize)
-            .map_err(|e| format!("cannot handle signal {signal}: {e}"))?;
-    }
+    let stop = args::stop_on_signals()?;
     let server = LiveServer::start(LiveOptions {
         address: args.address.clone(),
         speed: args.speed,

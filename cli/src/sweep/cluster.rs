@@ -9,7 +9,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::SweepError;
-use super::shard::{self, SHARD_FILE};
 use super::spec::SweepSpec;
 
 /// Everything the scripts say: absolute paths, as the scheduler's nodes see the shared disk.
@@ -45,22 +44,12 @@ pub fn pending(plan: &Plan, spec: &SweepSpec) -> Vec<u64> {
 }
 
 fn is_done(plan: &Plan, spec: &SweepSpec, k: u64) -> bool {
-    let dir = plan.shard_dir(k);
-    let (Ok(json), Ok(runs)) = (
-        std::fs::read_to_string(dir.join(SHARD_FILE)),
-        std::fs::read_to_string(dir.join("runs.jsonl")),
-    ) else {
-        return false;
-    };
-    match shard::check(&dir.display().to_string(), &json, &runs) {
-        Ok(c) => {
-            c.file.inputs_sha256 == spec.inputs_sha256
-                && c.file.shard == k
-                && c.file.shards == plan.shards
-                && c.file.meta.runs_per_case == spec.meta.runs_per_case
-        }
-        Err(_) => false,
-    }
+    super::read_shard(&plan.shard_dir(k)).is_ok_and(|c| {
+        c.file.inputs_sha256 == spec.inputs_sha256
+            && c.file.shard == k
+            && c.file.shards == plan.shards
+            && c.file.meta.runs_per_case == spec.meta.runs_per_case
+    })
 }
 
 /// A path as one shell word.

@@ -512,6 +512,23 @@ fn finish(
     })
 }
 
+/// A shard folder's shard.json and runs.jsonl, read within bounds and checked as `merge`
+/// checks them before it joins a shard (`cluster` asks the same to know a shard is done).
+fn read_shard(d: &Path) -> Result<shard::Checked, SweepError> {
+    let label = d.display().to_string();
+    let p = d.join(SHARD_FILE);
+    let shard_json = files::read_text(&p, files::MAX_TOML_BYTES).map_err(|e| {
+        SweepError::Input(format!(
+            "{label} is not a shard output: {}: {e}\n  help: shards are written by `laneplay sweep FILE --shard K/N`",
+            p.display()
+        ))
+    })?;
+    let p = d.join("runs.jsonl");
+    let runs_jsonl = files::read_text(&p, files::MAX_TABLE_BYTES)
+        .map_err(|e| SweepError::Input(format!("{}: {e}", p.display())))?;
+    shard::check(&label, &shard_json, &runs_jsonl).map_err(SweepError::Input)
+}
+
 /// Merge shard outputs into the files of the whole sweep.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
     if dirs.is_empty() {
@@ -533,18 +550,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
     }
     let mut checked = Vec::new();
     for d in dirs {
-        let label = d.display().to_string();
-        let p = d.join(SHARD_FILE);
-        let shard_json = files::read_text(&p, files::MAX_TOML_BYTES).map_err(|e| {
-            SweepError::Input(format!(
-                "{label} is not a shard output: {}: {e}\n  help: shards are written by `laneplay sweep FILE --shard K/N`",
-                p.display()
-            ))
-        })?;
-        let p = d.join("runs.jsonl");
-        let runs_jsonl = files::read_text(&p, files::MAX_TABLE_BYTES)
-            .map_err(|e| SweepError::Input(format!("{}: {e}", p.display())))?;
-        checked.push(shard::check(&label, &shard_json, &runs_jsonl).map_err(SweepError::Input)?);
+        checked.push(read_shard(d)?);
     }
     let (file, lines) = shard::join(checked).map_err(SweepError::Input)?;
     let outputs = render(&file.meta, &lines, &file.sweep_file)?;

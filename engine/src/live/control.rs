@@ -39,8 +39,8 @@ impl Speed {
     }
 }
 
-/// What the viewer sees of the pace: the answer of every control service.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+/// What the viewer sees of the pace: the answer of every control service (`server::encode_state`).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaceState {
     pub paused: bool,
     /// The latest simulated time shown, s.

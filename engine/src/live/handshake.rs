@@ -69,25 +69,7 @@ pub fn rename_request(head: &[u8]) -> Result<Request, String> {
             renamed: false,
         });
     }
-    let mut out = String::with_capacity(text.len());
-    for (i, line) in text.split("\r\n").enumerate() {
-        if i > 0 {
-            out.push_str("\r\n");
-        }
-        match line.split_once(':') {
-            Some((k, v)) if i > 0 && k.trim().eq_ignore_ascii_case("sec-websocket-protocol") => {
-                let names: Vec<&str> = v
-                    .split(',')
-                    .map(str::trim)
-                    .map(|p| if p == OLD_NAME { NEW_NAME } else { p })
-                    .collect();
-                out.push_str(k);
-                out.push_str(": ");
-                out.push_str(&names.join(", "));
-            }
-            _ => out.push_str(line),
-        }
-    }
+    let out = rename_in_protocol_header(text, OLD_NAME, NEW_NAME);
     Ok(Request {
         head: out.into_bytes(),
         renamed: true,
@@ -96,24 +78,31 @@ pub fn rename_request(head: &[u8]) -> Result<Request, String> {
 
 /// The server's answer head with `foxglove.sdk.v1` named back `foxglove.websocket.v1`.
 pub fn rename_response(head: &[u8]) -> Vec<u8> {
-    let Ok(text) = std::str::from_utf8(head) else {
-        return head.to_vec();
-    };
+    match std::str::from_utf8(head) {
+        Ok(text) => rename_in_protocol_header(text, NEW_NAME, OLD_NAME).into_bytes(),
+        Err(_) => head.to_vec(),
+    }
+}
+
+/// `text` (an HTTP head) with the name `from` replaced by `to` in its Sec-WebSocket-Protocol
+/// header lines; every other line as it was.
+fn rename_in_protocol_header(text: &str, from: &str, to: &str) -> String {
     let lines: Vec<String> = text
         .split("\r\n")
         .enumerate()
         .map(|(i, line)| match line.split_once(':') {
-            Some((k, v))
-                if i > 0
-                    && k.trim().eq_ignore_ascii_case("sec-websocket-protocol")
-                    && v.trim() == NEW_NAME =>
-            {
-                format!("{k}: {OLD_NAME}")
+            Some((k, v)) if i > 0 && k.trim().eq_ignore_ascii_case("sec-websocket-protocol") => {
+                let names: Vec<&str> = v
+                    .split(',')
+                    .map(str::trim)
+                    .map(|p| if p == from { to } else { p })
+                    .collect();
+                format!("{k}: {}", names.join(", "))
             }
             _ => line.to_string(),
         })
         .collect();
-    lines.join("\r\n").into_bytes()
+    lines.join("\r\n")
 }
 
 fn truncate(s: &str) -> String {
