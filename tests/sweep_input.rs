@@ -80,7 +80,7 @@ fn edited_dropped_repeated_and_moved_runs_are_refused() {
     expect(&dir, &["merge", "a1", "a2", "--out", "ok"], 0, &[]);
 
     type Edit = fn(&Path);
-    let cases: [(&str, Edit, &[&str]); 9] = [
+    let cases: [(&str, Edit, &[&str]); 10] = [
         (
             "seed of line 2",
             |d| {
@@ -150,6 +150,22 @@ fn edited_dropped_repeated_and_moved_runs_are_refused() {
                 })
             },
             &["a1/runs.jsonl:3:", "case `nn` run 0 is also on line 1"],
+        ),
+        (
+            // A merge streams each shard's lines in order, so order is checked first.
+            "two lines swapped",
+            |d| {
+                edit(&d.join("runs.jsonl"), |t| {
+                    let mut lines: Vec<&str> = t.lines().collect();
+                    lines.swap(0, 1);
+                    lines.join("\n") + "\n"
+                })
+            },
+            &[
+                "a1/runs.jsonl:2:",
+                "case `nn` run 0 comes after case",
+                "in (case, run) order",
+            ],
         ),
         (
             "an old shard.json",
@@ -433,4 +449,63 @@ fn report_refuses_folders_given_to_the_wrong_flag() {
     let o = laneplay(&dir, &args);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.join("doc/reproduction.md").is_file());
+}
+
+/// A merge streams every shard at once, so it needs as many files open: under a soft limit
+/// below that it raises its own (as far as the hard limit goes) and merges; under a hard limit
+/// below it, it says so before writing anything.
+#[test]
+fn a_merge_of_more_shards_than_the_open_files_limit() {
+    let dir = scratch("sweep-input-many-shards");
+    let s = sweep_file(&dir, "tiny.toml", "");
+    let s = s.to_str().unwrap();
+    let n = 100;
+    let mut shards = Vec::new();
+    for k in 1..=n {
+        let out = format!("s{k}");
+        let shard = format!("{k}/{n}");
+        // 2 cases x 50 runs: a run per shard.
+        expect(
+            &dir,
+            &["sweep", s, "--runs", "50", "--shard", &shard, "--out", &out],
+            0,
+            &[],
+        );
+        shards.push(out);
+    }
+    expect(&dir, &["sweep", s, "--runs", "50", "--out", "whole"], 0, &[]);
+    let limited = |limit: &str, out: &str| {
+        let script = format!(
+            "ulimit {limit} && exec \"$0\" merge {} --out {out}",
+            shards.join(" ")
+        );
+        let o = std::process::Command::new("sh")
+            .args(["-c", &script, laneplay_bin().to_str().unwrap()])
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        (o.status.code(), stderr(&o))
+    };
+    // Soft 50, hard as it was: raised, merged, the one-machine sweep's bytes.
+    let (code, err) = limited("-Sn 50", "raised");
+    assert_eq!(code, Some(0), "{err}");
+    for f in ["runs.jsonl", "runs.csv", "summary.json", "league.csv"] {
+        assert_eq!(
+            std::fs::read(dir.join("raised").join(f)).unwrap(),
+            std::fs::read(dir.join("whole").join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Soft and hard 50: refused, with the limit and what to do, and nothing written.
+    let (code, err) = limited("-n 50", "refused");
+    assert_eq!(code, Some(1), "{err}");
+    for needle in [
+        "cannot merge 100 shards: this needs 100 files open at once",
+        "at most 50 (`ulimit -Hn`)",
+        "help: raise the hard limit",
+    ] {
+        assert!(err.contains(needle), "want `{needle}` in:\n{err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!dir.join("refused").exists(), "nothing is written");
 }

@@ -70,6 +70,21 @@ pub fn read_text(path: &Path, max: u64) -> Result<String, String> {
 /// The bytes of `path`, a regular file of at most `max` bytes (see [`read_text`]).
 pub fn read_bytes(path: &Path, max: u64) -> Result<Vec<u8>, String> {
     use std::io::Read as _;
+    let mut bytes = Vec::new();
+    open_bounded(path, max)?
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read it: {e}"))?;
+    if bytes.len() as u64 > max {
+        return Err(format!("it is more than the {max} bytes read at most"));
+    }
+    Ok(bytes)
+}
+
+/// `path` opened for reading as [`read_bytes`] checks it (a regular file of at most `max`
+/// bytes), for a reader that streams it: the reader ends after `max + 1` bytes, so one that
+/// reads more than `max` knows the file grew past the bound after the check.
+pub fn open_bounded(path: &Path, max: u64) -> Result<std::io::Take<std::fs::File>, String> {
+    use std::io::Read as _;
     let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
     let meta = file.metadata().map_err(|e| format!("cannot read it: {e}"))?;
     if meta.is_dir() {
@@ -84,15 +99,49 @@ pub fn read_bytes(path: &Path, max: u64) -> Result<Vec<u8>, String> {
             meta.len()
         ));
     }
-    let mut bytes = Vec::new();
-    // The file may grow between the size check and the read.
-    file.take(max + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| format!("cannot read it: {e}"))?;
-    if bytes.len() as u64 > max {
-        return Err(format!("it is more than the {max} bytes read at most"));
+    Ok(file.take(max + 1))
+}
+
+/// Make sure this process may hold `n` more files open at once, raising its soft limit
+/// (`ulimit -n`) towards the hard one if it must: `laneplay merge` keeps every shard open while
+/// it streams them, and a default soft limit of 1024 is below a 1000-shard sweep's needs. The
+/// error says what the limits are and what to do.
+// rlim_t is u64 on Linux but not on every Unix: the casts are kept.
+#[allow(clippy::unnecessary_cast)]
+pub fn allow_open_files(n: u64) -> Result<(), String> {
+    // Standard streams, plugins, the output and its temporary file, and what the runtime holds.
+    const MARGIN: u64 = 64;
+    let want = n.saturating_add(MARGIN);
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes one rlimit through a valid pointer.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) } != 0 {
+        return Err(format!(
+            "cannot read the open-files limit: {}",
+            std::io::Error::last_os_error()
+        ));
     }
-    Ok(bytes)
+    if limit.rlim_cur == libc::RLIM_INFINITY || limit.rlim_cur as u64 >= want {
+        return Ok(());
+    }
+    let hard = limit.rlim_max;
+    if hard != libc::RLIM_INFINITY && (hard as u64) < want {
+        return Err(format!(
+            "this needs {n} files open at once, and this process may open at most {hard} (`ulimit -Hn`)\n  help: raise the hard limit, or split the work into fewer parts"
+        ));
+    }
+    limit.rlim_cur = want as libc::rlim_t;
+    // SAFETY: setrlimit reads one rlimit through a valid pointer; the soft limit stays at or
+    // below the hard one.
+    if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &limit) } != 0 {
+        return Err(format!(
+            "this needs {n} files open at once, above the open-files limit, which cannot be raised here: {}\n  help: raise it with `ulimit -n {want}` before running",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
 }
 
 /// The first output that is an input, or two outputs on one path, as a usage message; None when

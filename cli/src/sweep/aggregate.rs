@@ -28,26 +28,31 @@ use rand::{Rng as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
+use serde_json::value::RawValue;
 
 use super::spec::{SweepMeta, Trend, split_difference};
 
 pub(crate) const BOOTSTRAP_RESAMPLES: usize = 1000;
 
-/// One line of `runs.jsonl`.
+/// One line of `runs.jsonl`. The summary is kept as its text and read into [`SummaryView`]
+/// alone (a JSON tree of every summary would be most of a merge's time), or into a tree only
+/// for a `[plot]`'s paths.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(crate) struct RunLine {
+pub(crate) struct RunLine<'a> {
     pub case: String,
     pub run: u64,
     pub seed: u64,
     #[serde(default)]
     pub vary: serde_json::Map<String, Json>,
-    pub summary: Json,
+    #[serde(borrow)]
+    pub summary: &'a RawValue,
 }
 
-/// The summary fields the aggregates use (the rest of the summary is ignored here).
+/// The summary fields the aggregates use (the rest of the summary is skipped unread).
 #[derive(Debug, Deserialize)]
 struct SummaryView {
+    seed: Option<Json>,
     vehicles: u64,
     crashes: u64,
     near_crashes: u64,
@@ -80,11 +85,17 @@ struct PluginRow {
     rms_jerk_mps3: f64,
 }
 
-/// A parsed run.
+/// A parsed run: what the aggregates, runs.csv and the `[plot]` use of its line, and nothing
+/// else (the summary itself is dropped once read, so a merge of 10^6 runs holds about 0.3 KB
+/// per run rather than its parsed JSON).
 #[derive(Debug)]
 pub(crate) struct Run {
     pub case: usize,
-    pub line: RunLine,
+    pub run: u64,
+    pub seed: u64,
+    pub vary: serde_json::Map<String, Json>,
+    /// The summary's own `seed`, as written (shard checks compare it with `seed`).
+    pub summary_seed: Option<Json>,
     pub vehicles: u64,
     pub driven_vehicles: u64,
     pub crashes: u64,
@@ -97,6 +108,9 @@ pub(crate) struct Run {
     pub ccp: f64,
     pub pair_peak_icol: BTreeMap<String, f64>,
     plugins: Vec<PluginRow>,
+    /// The `[plot]`'s terms for this run, read from the line as it is parsed: the x terms
+    /// (one, or two for `a - b`), then y; None where the run has no number there.
+    plot_terms: Vec<Option<f64>>,
 }
 
 /// Parse one line; `at` names it in errors ("DIR/runs.jsonl:12").
@@ -110,9 +124,22 @@ pub(crate) fn parse_line(meta: &SweepMeta, text: &str, at: &str) -> Result<Run, 
         )
     })?;
     let s: SummaryView =
-        serde_json::from_value(line.summary.clone()).map_err(|e| format!("{at}: its summary: {e}"))?;
+        serde_json::from_str(line.summary.get()).map_err(|e| format!("{at}: its summary: {e}"))?;
+    let plot_terms = match &meta.plot {
+        None => Vec::new(),
+        Some(p) => {
+            let summary: Json =
+                serde_json::from_str(line.summary.get()).map_err(|e| format!("{at}: its summary: {e}"))?;
+            let mut terms = split_difference(&p.x);
+            terms.push(&p.y);
+            terms.iter().map(|t| line_value(&line, &summary, t)).collect()
+        }
+    };
     Ok(Run {
         case,
+        run: line.run,
+        seed: line.seed,
+        summary_seed: s.seed,
         vehicles: s.vehicles,
         driven_vehicles: s.plugins.iter().map(|p| p.vehicles).sum(),
         crashes: s.crashes,
@@ -124,7 +151,8 @@ pub(crate) fn parse_line(meta: &SweepMeta, text: &str, at: &str) -> Result<Run, 
         ccp: s.cumulative_collision_possibility,
         pair_peak_icol: s.pair_peak_icol,
         plugins: s.plugins,
-        line,
+        plot_terms,
+        vary: line.vary,
     })
 }
 
@@ -215,6 +243,29 @@ fn interval(mut values: Vec<f64>) -> Option<[f64; 2]> {
     Some([values[rank(0.025)], values[rank(0.975)]])
 }
 
+/// What one bootstrap draw of a run adds.
+struct Draw {
+    crashes: u64,
+    near_crashes: u64,
+    vehicle_miles: f64,
+    driven_vehicles: u64,
+    ccp: f64,
+    max_icol: f64,
+}
+
+impl Draw {
+    fn of(r: &Run) -> Draw {
+        Draw {
+            crashes: r.crashes,
+            near_crashes: r.near_crashes,
+            vehicle_miles: r.vehicle_miles,
+            driven_vehicles: r.driven_vehicles,
+            ccp: r.ccp,
+            max_icol: r.max_icol,
+        }
+    }
+}
+
 pub(crate) fn populations(meta: &SweepMeta, runs: &[Run]) -> Vec<Population> {
     meta.cases
         .iter()
@@ -233,20 +284,29 @@ pub(crate) fn populations(meta: &SweepMeta, runs: &[Run]) -> Vec<Population> {
             let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(derive_seed(meta.seed, ci as u64 + 1), 0));
             let stats = 5 + pairs.len();
             let mut boot: Vec<Vec<f64>> = vec![Vec::with_capacity(BOOTSTRAP_RESAMPLES); stats];
+            // The numbers a draw adds, packed side by side (runs of 10^5 or more no longer fit
+            // a cache as `Run`s with their maps): the same values, added in the same order.
+            let rows: Vec<Draw> = rs.iter().map(|r| Draw::of(r)).collect();
+            let pair_values: Vec<Option<f64>> = rs
+                .iter()
+                .flat_map(|r| pairs.iter().map(|k| r.pair_peak_icol.get(*k).copied()))
+                .collect();
             if !rs.is_empty() {
                 for _ in 0..BOOTSTRAP_RESAMPLES {
                     let (mut c, mut n, mut m, mut v, mut p, mut mx) = (0u64, 0u64, 0.0, 0u64, 0.0, 0.0);
                     let mut pair_sums = vec![(0.0, 0u64); pairs.len()];
                     for _ in 0..rs.len() {
-                        let r = rs[rng.random_range(0..rs.len())];
+                        let i = rng.random_range(0..rs.len());
+                        let r = &rows[i];
                         c += r.crashes;
                         n += r.near_crashes;
                         m += r.vehicle_miles;
                         v += r.driven_vehicles;
                         p += r.ccp;
                         mx += r.max_icol;
-                        for (slot, key) in pair_sums.iter_mut().zip(&pairs) {
-                            if let Some(x) = r.pair_peak_icol.get(*key) {
+                        let values = &pair_values[i * pairs.len()..(i + 1) * pairs.len()];
+                        for (slot, x) in pair_sums.iter_mut().zip(values) {
+                            if let Some(x) = x {
                                 slot.0 += x;
                                 slot.1 += 1;
                             }
@@ -370,14 +430,14 @@ pub(crate) fn league(meta: &SweepMeta, runs: &[Run]) -> Vec<LeagueRow> {
 /// A number at `path` in a run: a `[[vary]]` key, `run`, or a dotted path into its summary.
 /// Summary keys may themselves contain dots (pair names are vehicle ids), so at each level the
 /// longest matching key wins.
-pub(crate) fn run_value(run: &Run, path: &str) -> Option<f64> {
-    if let Some(v) = run.line.vary.get(path) {
+fn line_value(line: &RunLine, summary: &Json, path: &str) -> Option<f64> {
+    if let Some(v) = line.vary.get(path) {
         return v.as_f64();
     }
     if path == "run" {
-        return Some(run.line.run as f64);
+        return Some(line.run as f64);
     }
-    lookup(&run.line.summary, path)
+    lookup(summary, path)
 }
 
 fn lookup(v: &Json, path: &str) -> Option<f64> {
@@ -418,20 +478,23 @@ pub(crate) fn plot_points(meta: &SweepMeta, runs: &[Run], file: &str) -> Result<
         })
         .collect();
     for r in runs {
-        let value = |term: &str, which: &str| {
-            run_value(r, term).ok_or_else(|| {
-                let (line, column) = if which == "x" { plot.x_at } else { plot.y_at };
+        let value = |i: usize, which: &str| {
+            r.plot_terms.get(i).copied().flatten().ok_or_else(|| {
+                let (term, (line, column)) = match which {
+                    "x" => (terms[i], plot.x_at),
+                    _ => (plot.y.as_str(), plot.y_at),
+                };
                 format!(
                     "{file}:{line}:{column}: [plot] {which} `{term}`: case `{}` run {} (seed {}) has no number there\n  help: x terms are [[vary]] keys, `run` or summary values; y is a path into a run's summary in runs.jsonl, e.g. pair_peak_icol.v1-v2",
-                    r.line.case, r.line.run, r.line.seed
+                    meta.cases[r.case], r.run, r.seed
                 )
             })
         };
-        let mut x = value(terms[0], "x")?;
-        if let Some(t) = terms.get(1) {
-            x -= value(t, "x")?;
+        let mut x = value(0, "x")?;
+        if terms.len() > 1 {
+            x -= value(1, "x")?;
         }
-        let y = value(&plot.y, "y")?;
+        let y = value(terms.len(), "y")?;
         out[r.case].points.push((x, y));
     }
     for c in &mut out {

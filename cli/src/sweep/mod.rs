@@ -316,17 +316,21 @@ pub fn fuzz_read(text: &str, path: &Path) -> Result<(), String> {
 /// that changed nothing merge uses from a quietly wrong merge. Never panics; work and memory
 /// grow with the texts only.
 pub fn fuzz_merge(shard_json: &str, runs_jsonl: &str) -> Result<Vec<(String, Vec<u8>)>, String> {
-    let checked = shard::check("shard", shard_json, runs_jsonl)?;
-    let (file, lines) = shard::join(vec![checked])?;
-    let outputs = render(&file.meta, &lines, &file.sweep_file).map_err(|e| e.to_string())?;
-    match outputs.plot_error {
-        Some(e) => Err(e),
-        None => Ok(outputs
-            .files
-            .into_iter()
-            .map(|(n, b)| (n.to_owned(), b))
-            .collect()),
+    let checked = shard::check("shard", shard_json, runs_jsonl.as_bytes())?;
+    let joined = shard::join(vec![checked])?;
+    let outputs = output::render(&joined.file.meta, &joined.runs, &joined.file.sweep_file)?;
+    if let Some(e) = outputs.plot_error {
+        return Err(e);
     }
+    let mut merged = Vec::new();
+    shard::interleave(
+        &joined,
+        &mut [("shard".into(), runs_jsonl.as_bytes())],
+        &mut merged,
+    )?;
+    let mut files = vec![("runs.jsonl".to_owned(), merged)];
+    files.extend(outputs.files.into_iter().map(|(n, b)| (n.to_owned(), b)));
+    Ok(files)
 }
 
 /// The runs this invocation does, refused past the limits: `runs` (from --runs) is a usage
@@ -446,26 +450,31 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<SweepReport, SweepEr
     let plan = run::plan(spec.cases.len(), spec.meta.runs_per_case, options.shard);
     let logs = options.keep_logs.then(|| out.join("logs"));
     let lines = run::execute(&spec, &plan, jobs, logs.as_deref())?;
-    let outputs = render(&spec.meta, &lines, &spec.file)?;
-    let mut files = outputs
-        .files
-        .iter()
-        .map(|(n, b)| (*n, b.clone()))
-        .collect::<Vec<_>>();
-    match options.shard {
+    let runs = parse_lines(&spec.meta, &lines)?;
+    let outputs = output::render(&spec.meta, &runs, &spec.file).map_err(SweepError::Input)?;
+    let runs_jsonl = output::jsonl(&lines);
+    drop(lines);
+    let shard_json = match options.shard {
         Some(s) => {
-            let runs_jsonl = files.first().map_or(&[][..], |(_, b)| b.as_slice());
-            let shard = ShardFile::new(&spec, s, runs_jsonl, lines.len());
+            let shard = ShardFile::new(&spec, s, &runs_jsonl, runs.len());
             let json = serde_json::to_string_pretty(&shard)
                 .map_err(|e| SweepError::Input(format!("cannot write {SHARD_FILE}: {e}")))?;
-            // Last, so a shard whose writing was cut short has runs that disagree with its
-            // shard.json (or none), and `merge` refuses it.
-            files.push((SHARD_FILE, (json + "\n").into_bytes()));
+            Some((json + "\n").into_bytes())
         }
-        None => remove_shard_file(&out)?,
+        None => {
+            remove_shard_file(&out)?;
+            None
+        }
+    };
+    let mut files: Vec<(&str, &[u8])> = vec![("runs.jsonl", &runs_jsonl)];
+    files.extend(outputs.files.iter().map(|(n, b)| (*n, b.as_slice())));
+    // Last, so a shard whose writing was cut short has runs that disagree with its shard.json
+    // (or none), and `merge` refuses it.
+    if let Some(json) = &shard_json {
+        files.push((SHARD_FILE, json));
     }
     output::write(&out, &files).map_err(SweepError::Input)?;
-    finish(out, &files, lines.len(), &outputs)
+    finish(out, files.iter().map(|(n, _)| *n), runs.len(), &outputs)
 }
 
 /// A shard.json left from an earlier sharded run in `out` would make the folder look like a
@@ -480,21 +489,20 @@ fn remove_shard_file(out: &Path) -> Result<(), SweepError> {
     }
 }
 
-/// The files of `lines` (runs.jsonl lines in (case, run) order); `file` labels the sweep file
-/// in errors found in the runs.
-fn render(meta: &SweepMeta, lines: &[String], file: &str) -> Result<output::Outputs, SweepError> {
-    let parsed = lines
+/// `lines` (runs.jsonl lines in (case, run) order) parsed for the aggregates.
+fn parse_lines(meta: &SweepMeta, lines: &[String]) -> Result<Vec<aggregate::Run>, SweepError> {
+    lines
         .iter()
         .enumerate()
         .map(|(i, l)| aggregate::parse_line(meta, l, &format!("run {i}")))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(SweepError::Input)?;
-    output::render(meta, lines, &parsed, file).map_err(SweepError::Input)
+        .map_err(SweepError::Input)
 }
 
-fn finish(
+/// The report of a sweep or merge that wrote the files `names` to `out`.
+fn finish<'a>(
     out: PathBuf,
-    files: &[(&str, Vec<u8>)],
+    names: impl Iterator<Item = &'a str>,
     runs: usize,
     outputs: &output::Outputs,
 ) -> Result<SweepReport, SweepError> {
@@ -505,7 +513,7 @@ fn finish(
         )));
     }
     Ok(SweepReport {
-        files: files.iter().map(|(n, _)| n.to_string()).collect(),
+        files: names.map(str::to_owned).collect(),
         out,
         runs,
         tables: output::tables(outputs),
@@ -523,10 +531,28 @@ fn read_shard(d: &Path) -> Result<shard::Checked, SweepError> {
             p.display()
         ))
     })?;
+    let runs_jsonl = open_runs(d, 1 << 20)?;
+    let checked = shard::check(&label, &shard_json, runs_jsonl).map_err(SweepError::Input)?;
+    if checked.bytes > files::MAX_TABLE_BYTES {
+        return Err(SweepError::Input(format!(
+            "{}: it grew past the {} bytes read at most while it was read",
+            d.join("runs.jsonl").display(),
+            files::MAX_TABLE_BYTES
+        )));
+    }
+    Ok(checked)
+}
+
+/// A shard folder's runs.jsonl, opened to be streamed through a buffer of `buffer` bytes (a
+/// regular file, within bounds).
+fn open_runs(
+    d: &Path,
+    buffer: usize,
+) -> Result<std::io::BufReader<std::io::Take<std::fs::File>>, SweepError> {
     let p = d.join("runs.jsonl");
-    let runs_jsonl = files::read_text(&p, files::MAX_TABLE_BYTES)
-        .map_err(|e| SweepError::Input(format!("{}: {e}", p.display())))?;
-    shard::check(&label, &shard_json, &runs_jsonl).map_err(SweepError::Input)
+    laneplay::files::open_bounded(&p, files::MAX_TABLE_BYTES)
+        .map(|f| std::io::BufReader::with_capacity(buffer, f))
+        .map_err(|e| SweepError::Input(format!("{}: {e}", p.display())))
 }
 
 /// Merge shard outputs into the files of the whole sweep.
@@ -548,20 +574,36 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
             out.display()
         )));
     }
-    let mut checked = Vec::new();
+    // Two passes over each shard's runs.jsonl: checked and parsed (only the parsed runs are
+    // kept), then streamed into the merged runs.jsonl, so memory grows with the runs' numbers
+    // and never with the text (docs/performance.md, "Scale on paper").
+    // The first pass reads the shards in parallel (each is read by one thread); the first
+    // error in the order given is the one reported, whichever thread found it first.
+    use rayon::prelude::*;
+    let read: Vec<_> = dirs.par_iter().map(|d| read_shard(d)).collect();
+    let checked = read.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let joined = shard::join(checked).map_err(SweepError::Input)?;
+    let outputs = output::render(&joined.file.meta, &joined.runs, &joined.file.sweep_file)
+        .map_err(SweepError::Input)?;
+    // Every shard is open at once for the second pass, with a small buffer each (1 000 shards
+    // are 64 MB of buffers).
+    laneplay::files::allow_open_files(dirs.len() as u64)
+        .map_err(|e| SweepError::Input(format!("cannot merge {} shards: {e}", dirs.len())))?;
+    let mut sources = Vec::new();
     for d in dirs {
-        checked.push(read_shard(d)?);
+        sources.push((d.display().to_string(), open_runs(d, 64 << 10)?));
     }
-    let (file, lines) = shard::join(checked).map_err(SweepError::Input)?;
-    let outputs = render(&file.meta, &lines, &file.sweep_file)?;
-    let files = outputs
-        .files
-        .iter()
-        .map(|(n, b)| (*n, b.clone()))
-        .collect::<Vec<_>>();
     remove_shard_file(out)?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| SweepError::Input(format!("cannot create {}: {e}", out.display())))?;
+    files::write_atomic_stream(&out.join("runs.jsonl"), |w| {
+        shard::interleave(&joined, &mut sources, w)
+    })
+    .map_err(SweepError::Input)?;
+    let files: Vec<(&str, &[u8])> = outputs.files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
     output::write(out, &files).map_err(SweepError::Input)?;
-    finish(out.to_path_buf(), &files, lines.len(), &outputs)
+    let names = std::iter::once("runs.jsonl").chain(files.iter().map(|(n, _)| *n));
+    finish(out.to_path_buf(), names, joined.runs.len(), &outputs)
 }
 
 #[cfg(test)]

@@ -16,8 +16,9 @@ use serde_json::Value as Json;
 use super::aggregate::{self, BOOTSTRAP_RESAMPLES, Fit, LeagueRow, Population, Run};
 use super::spec::SweepMeta;
 
-/// Every output file of a (possibly sharded) sweep except `shard.json`, by name, in the order
-/// they are written.
+/// Every output file of a (possibly sharded) sweep except `runs.jsonl` (written first, from
+/// the lines: [`jsonl`] or a merge's stream) and `shard.json`, by name, in the order they are
+/// written.
 pub(crate) struct Outputs {
     pub files: Vec<(&'static str, Vec<u8>)>,
     pub populations: Vec<Population>,
@@ -56,24 +57,25 @@ struct PlotSummary<'a> {
     fits: Vec<&'a Fit>,
 }
 
-/// Render every file. `lines` are the runs.jsonl lines of this output, in (case, run) order;
-/// `runs` the same lines parsed; `file` labels the sweep file in the `[plot]`'s errors.
-pub(crate) fn render(
-    meta: &SweepMeta,
-    lines: &[String],
-    runs: &[Run],
-    file: &str,
-) -> Result<Outputs, String> {
+/// runs.jsonl from its lines in (case, run) order: each with its `\n`.
+pub(crate) fn jsonl(lines: &[String]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(lines.iter().map(|l| l.len() + 1).sum());
+    for l in lines {
+        out.extend_from_slice(l.as_bytes());
+        out.push(b'\n');
+    }
+    out
+}
+
+/// Render every file but runs.jsonl from `runs`, the parsed runs.jsonl lines of this output
+/// in (case, run) order; `file` labels the sweep file in the `[plot]`'s errors.
+pub(crate) fn render(meta: &SweepMeta, runs: &[Run], file: &str) -> Result<Outputs, String> {
     let populations = aggregate::populations(meta, runs);
     let league = aggregate::league(meta, runs);
     let (points, plot_error) = match aggregate::plot_points(meta, runs, file) {
         Ok(p) => (p, None),
         Err(e) => (Vec::new(), Some(e)),
     };
-    let mut jsonl = lines.join("\n");
-    if !jsonl.is_empty() {
-        jsonl.push('\n');
-    }
     let summary = SummaryFile {
         name: &meta.name,
         description: &meta.description,
@@ -100,7 +102,6 @@ pub(crate) fn render(
     let summary_json =
         serde_json::to_string_pretty(&summary).map_err(|e| format!("cannot write summary.json: {e}"))? + "\n";
     let mut files = vec![
-        ("runs.jsonl", jsonl.into_bytes()),
         ("runs.csv", runs_csv(meta, runs).into_bytes()),
         ("summary.json", summary_json.into_bytes()),
         ("league.csv", league_csv(&league).into_bytes()),
@@ -135,7 +136,7 @@ pub(crate) fn render(
 }
 
 /// Write `files` into `dir`, creating it; each through a temporary file renamed into place.
-pub(crate) fn write(dir: &Path, files: &[(&str, Vec<u8>)]) -> Result<(), String> {
+pub(crate) fn write(dir: &Path, files: &[(&str, &[u8])]) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     for (name, bytes) in files {
         super::files::write_atomic(&dir.join(name), bytes)?;
@@ -206,15 +207,11 @@ fn runs_csv(meta: &SweepMeta, runs: &[Run]) -> String {
     header.extend(pairs.iter().map(|p| format!("pair_peak_icol.{p}")));
     let mut out = header.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(",") + "\n";
     for r in runs {
-        let mut row = vec![
-            r.line.case.clone(),
-            r.line.run.to_string(),
-            r.line.seed.to_string(),
-        ];
+        let mut row = vec![meta.cases[r.case].clone(), r.run.to_string(), r.seed.to_string()];
         row.extend(
             meta.vary
                 .iter()
-                .map(|k| r.line.vary.get(k).map(json_cell).unwrap_or_default()),
+                .map(|k| r.vary.get(k).map(json_cell).unwrap_or_default()),
         );
         row.extend([
             r.crashes.to_string(),

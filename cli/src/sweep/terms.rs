@@ -188,7 +188,7 @@ enum Probe {
     NotNumber(&'static str),
 }
 
-/// Where `path` leads in the probe, matching keys as `aggregate::run_value` does (at each level
+/// Where `path` leads in the probe, matching keys as `aggregate::line_value` does (at each level
 /// the longest key that matches, since keys may contain dots).
 fn resolve(v: &Json, path: &str) -> Probe {
     if path.is_empty() {
