@@ -50,13 +50,19 @@ def main():
     ap.add_argument("--shards", type=int, required=True)
     ap.add_argument("--out", type=pathlib.Path, required=True)
     a = ap.parse_args()
+    if a.shards < 1 or a.runs_per_case < 1:
+        sys.exit("--shards and --runs-per-case are at least 1")
 
-    template = json.loads((a.sources[0] / "shard.json").read_text())
+    template = json.loads((a.sources[0] / "shard.json").read_text(encoding="utf-8"))
     meta = template["meta"]
     cases = meta["cases"]
     by_case = {c: [] for c in cases}
     for d in a.sources:
-        for line in (d / "runs.jsonl").read_text().splitlines():
+        # Lines end at "\n" alone, as laneplay writes them (splitlines would also split at
+        # U+2028 and others, which JSON strings may hold unescaped).
+        for line in (d / "runs.jsonl").read_text(encoding="utf-8").split("\n"):
+            if not line:
+                continue
             head = json.loads(line[: line.index(',"summary":')] + "}")
             by_case[head["case"]].append((head["run"], head["seed"], line))
     for c in cases:
@@ -80,7 +86,10 @@ def main():
             prefix = json.dumps({"case": c, "run": old_run}, separators=(",", ":"), ensure_ascii=False)[:-1]
             new_prefix = json.dumps({"case": c, "run": run}, separators=(",", ":"), ensure_ascii=False)[:-1]
             assert line.startswith(prefix + ","), line[:80]
-            text = new_prefix + line[len(prefix):].replace(f'"seed":{old_seed}', f'"seed":{seed}') + "\n"
+            rest = line[len(prefix):]
+            # The run's seed and its summary's, nothing else.
+            assert rest.count(f'"seed":{old_seed}') == 2, line[:80]
+            text = new_prefix + rest.replace(f'"seed":{old_seed}', f'"seed":{seed}') + "\n"
             k = (ci * per_case + run) % n
             outs[k].write(text)
             hashes[k].update(text.encode())
@@ -92,7 +101,9 @@ def main():
         shard.update(shard=k + 1, shards=n, total_runs=total, runs_in_shard=counts[k],
                      runs_sha256=hashes[k].hexdigest())
         shard["sha256"] = own_digest(shard)
-        (a.out / str(k + 1) / "shard.json").write_text(json.dumps(shard, indent=2, ensure_ascii=False) + "\n")
+        (a.out / str(k + 1) / "shard.json").write_text(
+            json.dumps(shard, indent=2, ensure_ascii=False) + "\n", encoding="utf-8"
+        )
     print(f"{a.out}: {n} shards of {total} runs ({len(cases)} cases x {per_case})")
 
 

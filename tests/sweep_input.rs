@@ -500,9 +500,9 @@ fn a_merge_of_more_shards_than_the_open_files_limit() {
     let (code, err) = limited("-n 50", "refused");
     assert_eq!(code, Some(1), "{err}");
     for needle in [
-        "cannot merge 100 shards: this needs 100 files open at once",
+        "cannot merge 100 shards: this needs 164 files open at once (100 and 64 to spare)",
         "at most 50 (`ulimit -Hn`)",
-        "help: raise the hard limit",
+        "help: raise the hard limit of open files",
     ] {
         assert!(err.contains(needle), "want `{needle}` in:\n{err}");
     }

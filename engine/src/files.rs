@@ -129,7 +129,7 @@ pub fn allow_open_files(n: u64) -> Result<(), String> {
     let hard = limit.rlim_max;
     if hard != libc::RLIM_INFINITY && (hard as u64) < want {
         return Err(format!(
-            "this needs {n} files open at once, and this process may open at most {hard} (`ulimit -Hn`)\n  help: raise the hard limit, or split the work into fewer parts"
+            "this needs {want} files open at once ({n} and {MARGIN} to spare), and this process may open at most {hard} (`ulimit -Hn`)\n  help: raise the hard limit of open files (limits.conf, or `ulimit -Hn` as root)"
         ));
     }
     limit.rlim_cur = want as libc::rlim_t;
@@ -137,7 +137,7 @@ pub fn allow_open_files(n: u64) -> Result<(), String> {
     // below the hard one.
     if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &limit) } != 0 {
         return Err(format!(
-            "this needs {n} files open at once, above the open-files limit, which cannot be raised here: {}\n  help: raise it with `ulimit -n {want}` before running",
+            "this needs {want} files open at once ({n} and {MARGIN} to spare), above the open-files limit, which cannot be raised here: {}\n  help: raise it with `ulimit -n {want}` before running",
             std::io::Error::last_os_error()
         ));
     }

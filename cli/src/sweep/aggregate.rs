@@ -52,6 +52,8 @@ pub(crate) struct RunLine<'a> {
 /// The summary fields the aggregates use (the rest of the summary is skipped unread).
 #[derive(Debug, Deserialize)]
 struct SummaryView {
+    /// Some(null) for `"seed": null`, None only when there is no `seed`.
+    #[serde(default, deserialize_with = "present")]
     seed: Option<Json>,
     vehicles: u64,
     crashes: u64,
@@ -64,6 +66,10 @@ struct SummaryView {
     pair_peak_icol: BTreeMap<String, f64>,
     #[serde(default)]
     plugins: Vec<PluginRow>,
+}
+
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Json>, D::Error> {
+    Json::deserialize(d).map(Some)
 }
 
 #[derive(Debug, Deserialize)]
@@ -86,8 +92,8 @@ struct PluginRow {
 }
 
 /// A parsed run: what the aggregates, runs.csv and the `[plot]` use of its line, and nothing
-/// else (the summary itself is dropped once read, so a merge of 10^6 runs holds about 0.3 KB
-/// per run rather than its parsed JSON).
+/// else (the summary itself is dropped once read, so a merge of 10^6 density-8 runs holds
+/// 0.8 GB rather than its parsed JSON).
 #[derive(Debug)]
 pub(crate) struct Run {
     pub case: usize,
@@ -123,13 +129,12 @@ pub(crate) fn parse_line(meta: &SweepMeta, text: &str, at: &str) -> Result<Run, 
             meta.cases.join(", ")
         )
     })?;
-    let s: SummaryView =
-        serde_json::from_str(line.summary.get()).map_err(|e| format!("{at}: its summary: {e}"))?;
+    let summary_error = |e: serde_json::Error| summary_error(at, text, line.summary.get(), &e);
+    let s: SummaryView = serde_json::from_str(line.summary.get()).map_err(summary_error)?;
     let plot_terms = match &meta.plot {
         None => Vec::new(),
         Some(p) => {
-            let summary: Json =
-                serde_json::from_str(line.summary.get()).map_err(|e| format!("{at}: its summary: {e}"))?;
+            let summary: Json = serde_json::from_str(line.summary.get()).map_err(summary_error)?;
             let mut terms = split_difference(&p.x);
             terms.push(&p.y);
             terms.iter().map(|t| line_value(&line, &summary, t)).collect()
@@ -154,6 +159,20 @@ pub(crate) fn parse_line(meta: &SweepMeta, text: &str, at: &str) -> Result<Run, 
         plot_terms,
         vary: line.vary,
     })
+}
+
+/// An error in a line's summary (`summary`, a part of `text`), its column counted in the line:
+/// serde_json counts from the summary's start.
+fn summary_error(at: &str, text: &str, summary: &str, e: &serde_json::Error) -> String {
+    let message = e.to_string();
+    let position = format!(" at line {} column {}", e.line(), e.column());
+    match message.strip_suffix(&position) {
+        Some(m) if e.line() == 1 => {
+            let start = (summary.as_ptr() as usize).saturating_sub(text.as_ptr() as usize);
+            format!("{at}: its summary: {m} at column {}", start + e.column())
+        }
+        _ => format!("{at}: its summary: {message}"),
+    }
 }
 
 /// A statistic with its 95 % interval (None where the denominator is zero).
@@ -251,11 +270,14 @@ struct Draw {
     driven_vehicles: u64,
     ccp: f64,
     max_icol: f64,
+    /// Where its pair values are.
+    pairs: std::ops::Range<usize>,
 }
 
 impl Draw {
-    fn of(r: &Run) -> Draw {
+    fn of(r: &Run, pairs: std::ops::Range<usize>) -> Draw {
         Draw {
+            pairs,
             crashes: r.crashes,
             near_crashes: r.near_crashes,
             vehicle_miles: r.vehicle_miles,
@@ -286,11 +308,17 @@ pub(crate) fn populations(meta: &SweepMeta, runs: &[Run]) -> Vec<Population> {
             let mut boot: Vec<Vec<f64>> = vec![Vec::with_capacity(BOOTSTRAP_RESAMPLES); stats];
             // The numbers a draw adds, packed side by side (runs of 10^5 or more no longer fit
             // a cache as `Run`s with their maps): the same values, added in the same order.
-            let rows: Vec<Draw> = rs.iter().map(|r| Draw::of(r)).collect();
-            let pair_values: Vec<Option<f64>> = rs
-                .iter()
-                .flat_map(|r| pairs.iter().map(|k| r.pair_peak_icol.get(*k).copied()))
-                .collect();
+            // A run's pair values are (pair's index, value) for the pairs it has, in pair
+            // order: the same additions as looking each pair up, in memory as the input's.
+            // Both are sorted by name, so a run's pairs come in pair order.
+            let index: BTreeMap<&String, usize> = pairs.iter().enumerate().map(|(k, p)| (*p, k)).collect();
+            let mut pair_values: Vec<(usize, f64)> = Vec::new();
+            let mut rows: Vec<Draw> = Vec::with_capacity(rs.len());
+            for r in &rs {
+                let start = pair_values.len();
+                pair_values.extend(r.pair_peak_icol.iter().map(|(key, x)| (index[key], *x)));
+                rows.push(Draw::of(r, start..pair_values.len()));
+            }
             if !rs.is_empty() {
                 for _ in 0..BOOTSTRAP_RESAMPLES {
                     let (mut c, mut n, mut m, mut v, mut p, mut mx) = (0u64, 0u64, 0.0, 0u64, 0.0, 0.0);
@@ -304,12 +332,9 @@ pub(crate) fn populations(meta: &SweepMeta, runs: &[Run]) -> Vec<Population> {
                         v += r.driven_vehicles;
                         p += r.ccp;
                         mx += r.max_icol;
-                        let values = &pair_values[i * pairs.len()..(i + 1) * pairs.len()];
-                        for (slot, x) in pair_sums.iter_mut().zip(values) {
-                            if let Some(x) = x {
-                                slot.0 += x;
-                                slot.1 += 1;
-                            }
+                        for &(k, x) in &pair_values[r.pairs.clone()] {
+                            pair_sums[k].0 += x;
+                            pair_sums[k].1 += 1;
                         }
                     }
                     let nan = f64::NAN;

@@ -327,6 +327,7 @@ pub fn fuzz_merge(shard_json: &str, runs_jsonl: &str) -> Result<Vec<(String, Vec
         &joined,
         &mut [("shard".into(), runs_jsonl.as_bytes())],
         &mut merged,
+        "runs.jsonl",
     )?;
     let mut files = vec![("runs.jsonl".to_owned(), merged)];
     files.extend(outputs.files.into_iter().map(|(n, b)| (n.to_owned(), b)));
@@ -574,6 +575,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
             out.display()
         )));
     }
+    // Every shard is open at once for the second pass, with a small buffer each (1 000 shards
+    // are 64 MB of buffers): known before any work.
+    laneplay::files::allow_open_files(dirs.len() as u64)
+        .map_err(|e| SweepError::Input(format!("cannot merge {} shards: {e}", dirs.len())))?;
     // Two passes over each shard's runs.jsonl: checked and parsed (only the parsed runs are
     // kept), then streamed into the merged runs.jsonl, so memory grows with the runs' numbers
     // and never with the text (docs/performance.md, "Scale on paper").
@@ -585,21 +590,25 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, SweepError> {
     let joined = shard::join(checked).map_err(SweepError::Input)?;
     let outputs = output::render(&joined.file.meta, &joined.runs, &joined.file.sweep_file)
         .map_err(SweepError::Input)?;
-    // Every shard is open at once for the second pass, with a small buffer each (1 000 shards
-    // are 64 MB of buffers).
-    laneplay::files::allow_open_files(dirs.len() as u64)
-        .map_err(|e| SweepError::Input(format!("cannot merge {} shards: {e}", dirs.len())))?;
     let mut sources = Vec::new();
     for d in dirs {
         sources.push((d.display().to_string(), open_runs(d, 64 << 10)?));
     }
     remove_shard_file(out)?;
+    let created = !out.exists();
     std::fs::create_dir_all(out)
         .map_err(|e| SweepError::Input(format!("cannot create {}: {e}", out.display())))?;
-    files::write_atomic_stream(&out.join("runs.jsonl"), |w| {
-        shard::interleave(&joined, &mut sources, w)
-    })
-    .map_err(SweepError::Input)?;
+    let runs_jsonl = out.join("runs.jsonl");
+    let label = runs_jsonl.display().to_string();
+    if let Err(e) = files::write_atomic_stream(&runs_jsonl, |w| {
+        shard::interleave(&joined, &mut sources, w, &label)
+    }) {
+        // A folder this merge made stays only with the merge in it (removing fails unless empty).
+        if created {
+            let _ = std::fs::remove_dir(out);
+        }
+        return Err(SweepError::Input(e));
+    }
     let files: Vec<(&str, &[u8])> = outputs.files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
     output::write(out, &files).map_err(SweepError::Input)?;
     let names = std::iter::once("runs.jsonl").chain(files.iter().map(|(n, _)| *n));

@@ -116,10 +116,13 @@ fn next_line(reader: &mut impl BufRead, buf: &mut Vec<u8>, hash: &mut Sha256) ->
     Ok(true)
 }
 
-/// A line as `str::lines` gives it: without its `\n` or `\r\n`.
+/// A line as `str::lines` gives it: without its `\n` or `\r\n` (a last line without `\n`
+/// keeps a `\r` it ends with).
 fn line_text(buf: &[u8]) -> &[u8] {
-    let l = buf.strip_suffix(b"\n").unwrap_or(buf);
-    l.strip_suffix(b"\r").unwrap_or(l)
+    match buf.strip_suffix(b"\n") {
+        Some(l) => l.strip_suffix(b"\r").unwrap_or(l),
+        None => buf,
+    }
 }
 
 /// Check a shard folder's two files, runs.jsonl read as a stream from `runs_jsonl`; `dir`
@@ -431,6 +434,7 @@ pub(crate) fn interleave<R: BufRead>(
     joined: &Joined,
     sources: &mut [(String, R)],
     out: &mut (impl Write + ?Sized),
+    out_label: &str,
 ) -> Result<(), String> {
     let (total, n) = (joined.file.total_runs, joined.file.shards);
     let mut hashes: Vec<Sha256> = sources.iter().map(|_| Sha256::new()).collect();
@@ -455,7 +459,7 @@ pub(crate) fn interleave<R: BufRead>(
         }
         out.write_all(line_text(&buf))
             .and_then(|()| out.write_all(b"\n"))
-            .map_err(|e| format!("cannot write runs.jsonl: {e}"))?;
+            .map_err(|e| format!("cannot write {out_label}: {e}"))?;
     }
     // What is left of a source (nothing, as checked) still counts in its digest.
     for ((dir, reader), (mut hash, want)) in sources.iter_mut().zip(hashes.into_iter().zip(&joined.digests)) {
@@ -529,6 +533,18 @@ mod tests {
     }
 
     #[test]
+    fn lines_end_as_str_lines_ends_them() {
+        for text in ["a\nb\r\nc", "a\r\n\r\nb\r", "\r\r\n\n", "x\r"] {
+            let mut reader = text.as_bytes();
+            let (mut buf, mut hash, mut got) = (Vec::new(), Sha256::new(), Vec::new());
+            while next_line(&mut reader, &mut buf, &mut hash).unwrap() {
+                got.push(String::from_utf8(line_text(&buf).to_vec()).unwrap());
+            }
+            assert_eq!(got, text.lines().collect::<Vec<_>>(), "{text:?}");
+        }
+    }
+
+    #[test]
     fn interleave_streams_the_shards_in_run_order() {
         let whole = shard_texts(1, 1, 7).1;
         // Given in any order, the shards' lines come back as the one-shard sweep wrote them.
@@ -543,7 +559,7 @@ mod tests {
             .map(|(_, r)| ("s".to_owned(), r.as_bytes()))
             .collect();
         let mut out = Vec::new();
-        interleave(&j, &mut sources, &mut out).unwrap();
+        interleave(&j, &mut sources, &mut out, "out").unwrap();
         assert_eq!(String::from_utf8(out).unwrap(), whole);
     }
 
@@ -559,7 +575,7 @@ mod tests {
                 ("s0".into(), parts[0].1.as_bytes()),
                 ("s1".into(), changed.as_bytes()),
             ];
-            let err = interleave(&j, &mut sources, &mut Vec::new()).unwrap_err();
+            let err = interleave(&j, &mut sources, &mut Vec::new(), "out").unwrap_err();
             assert!(
                 err.contains("s1/runs.jsonl: changed while it was being merged"),
                 "{err}"
