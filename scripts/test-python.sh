@@ -16,4 +16,9 @@ rm -rf target/wheels
 "$venv/bin/maturin" build --quiet --profile dev --manifest-path python/Cargo.toml -o target/wheels
 "$venv/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/laneplay-*.whl
 export LANEPLAY_BIN="${LANEPLAY_BIN:-$PWD/target/debug/laneplay}"
-exec "$venv/bin/python" -m pytest -q training python/tests "$@"
+# Ray's tests in a process of their own: a Ray driver leaves threads and signal handlers behind
+# in its process after ray.shutdown(), which the other tests (Ctrl-C ending a run) must not see.
+# pytest's 5 is "no test selected", which a -k given here may mean for one of the two.
+run() { "$venv/bin/python" -m pytest -q "$@" || { s=$?; [ "$s" -eq 5 ] || exit "$s"; }; }
+run training python/tests --ignore=python/tests/test_ray.py "$@"
+run python/tests/test_ray.py "$@"

@@ -152,14 +152,23 @@ def test_sweep_gives_the_per_run_table_of_the_command_line(laneplay_bin, root, t
 def test_ctrl_c_ends_the_run_as_interrupted_with_its_log_finished(tmp_path):
     import os
 
+    import signal
+
     log = tmp_path / "interrupted.mcap"
     sim = laneplay.Simulation(laneplay._laneplay.GYM_SCENARIO, duration=3600.0, log=log)
-    # From another process, as a terminal's Ctrl-C comes: a Python thread could not run while
-    # the run holds the interpreter.
-    killer = subprocess.Popen(["sh", "-c", f"sleep 0.5; kill -INT {os.getpid()}"])
-    with pytest.raises(KeyboardInterrupt):
-        sim.run()
-    killer.wait()
+    # Python's own handler, as an interactive Python has it: the test must not depend on how
+    # pytest was started (a background job inherits SIGINT ignored) or on what an earlier test's
+    # library (Ray's core worker) left installed at the C level.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        # From another process, as a terminal's Ctrl-C comes: a Python thread could not run
+        # while the run holds the interpreter.
+        killer = subprocess.Popen(["sh", "-c", f"sleep 0.5; kill -INT {os.getpid()}"])
+        with pytest.raises(KeyboardInterrupt):
+            sim.run()
+        killer.wait()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     summary = sim.summary()
     assert summary["outcome"] == "interrupted" and 0 < summary["simulated_s"] < 3600
     assert log.is_file() and not (tmp_path / "interrupted.mcap.partial").exists()
