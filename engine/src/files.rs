@@ -3,7 +3,6 @@
 //! write never leaves a half file under the real name, nor destroys the file it replaces), and
 //! an output on the path of an input is found before anything is written.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The temporary name `path` is written under: hidden, beside it (so the rename stays on one
@@ -18,18 +17,28 @@ pub fn temporary_path(path: &Path) -> PathBuf {
 /// Write `bytes` to `path` through [`temporary_path`]: complete and renamed into place, or not
 /// there at all (the temporary file is removed on failure).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, |w| w.write_all(bytes))
+}
+
+/// [`write_atomic`] from a stream, for outputs too big to hold in memory first: `write` is
+/// given a buffered writer on the temporary file, which is renamed into place only when `write`
+/// succeeds and the bytes are on disk.
+pub fn write_atomic_with<E: From<std::io::Error>>(
+    path: &Path,
+    write: impl FnOnce(&mut dyn std::io::Write) -> Result<(), E>,
+) -> Result<(), E> {
     let tmp = temporary_path(path);
-    let written = std::fs::File::create(&tmp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
-    match written.and_then(|()| std::fs::rename(&tmp, path)) {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
+    let written = (|| -> Result<(), E> {
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp)?);
+        write(&mut w)?;
+        let file = w.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        Ok(std::fs::rename(&tmp, path)?)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
+    written
 }
 
 /// The same file or folder, whether or not it exists yet (an output usually does not).

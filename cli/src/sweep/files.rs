@@ -19,25 +19,23 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
     laneplay::files::write_atomic(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
-/// Write `path` as [`write_atomic`] does, but from a stream: `write` is given a buffered
-/// writer on the temporary file, which is renamed into place only when `write` succeeds and
-/// the bytes are on disk (a merge's runs.jsonl is too big to hold in memory first).
+/// Write `path` from a stream as [`laneplay::files::write_atomic_with`] does, with the path in
+/// a write's error; `write`'s own errors are passed on as they are.
 pub(crate) fn write_atomic_stream(
     path: &Path,
     write: impl FnOnce(&mut dyn std::io::Write) -> Result<(), String>,
 ) -> Result<(), String> {
-    let tmp = laneplay::files::temporary_path(path);
-    let io = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
-    let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        write(&mut w)?;
-        let file = w.into_inner().map_err(|e| io(e.into_error()))?;
-        file.sync_all().map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    enum Failed {
+        Io(std::io::Error),
+        Stream(String),
     }
-    result
+    impl From<std::io::Error> for Failed {
+        fn from(e: std::io::Error) -> Failed {
+            Failed::Io(e)
+        }
+    }
+    laneplay::files::write_atomic_with(path, |w| write(w).map_err(Failed::Stream)).map_err(|e| match e {
+        Failed::Io(e) => format!("cannot write {}: {e}", path.display()),
+        Failed::Stream(e) => e,
+    })
 }
