@@ -4,12 +4,10 @@
 //! all exported; a damaged, cut or foreign log is refused with replay's own message; `--out`
 //! on an input is a usage error.
 
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::Path;
 
-use arrow_array::cast::AsArray;
-use arrow_array::types::{Float32Type, Float64Type, Int8Type, UInt64Type};
-use arrow_array::{Array, RecordBatch};
 use laneplay::log::format::topic;
 use laneplay::log::read::LogFile;
 use laneplay::log::schema as pb;
@@ -17,20 +15,25 @@ use laneplay_abi::ffi::{
     LP_NEIGHBOR_PRESENT, LP_OBS_LANE_CHANGE_ACTIVE, LP_OBS_RETURNING, LpNeighbor, LpObservation,
 };
 use laneplay_tests::*;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::record::Field;
 use prost::Message as _;
 
 fn golden_demo() -> std::path::PathBuf {
     repo_root().join("tests/golden/demo.mcap")
 }
 
-/// Every row of a parquet file, as one batch (the reader fills a batch across row groups),
-/// and its `laneplay.features` key.
-fn read_parquet(path: &Path) -> (RecordBatch, Option<String>) {
-    let builder = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap())
-        .unwrap()
-        .with_batch_size(1 << 20);
-    let features = builder
+/// Every column of a parquet file, read back row by row with parquet's record reader (across
+/// its row groups), by name and in the file's order; and its `laneplay.features` key.
+struct Table {
+    names: Vec<String>,
+    columns: BTreeMap<String, Vec<Field>>,
+    rows: usize,
+}
+
+fn read_parquet(path: &Path) -> (Table, Option<String>) {
+    let reader = SerializedFileReader::new(File::open(path).unwrap()).unwrap();
+    let features = reader
         .metadata()
         .file_metadata()
         .key_value_metadata()
@@ -39,9 +42,82 @@ fn read_parquet(path: &Path) -> (RecordBatch, Option<String>) {
                 .find(|k| k.key == "laneplay.features")
                 .and_then(|k| k.value.clone())
         });
-    let mut batches: Vec<RecordBatch> = builder.build().unwrap().map(|b| b.unwrap()).collect();
-    assert_eq!(batches.len(), 1, "one batch of at most 2^20 rows");
-    (batches.remove(0), features)
+    let mut table = Table {
+        names: Vec::new(),
+        columns: BTreeMap::new(),
+        rows: 0,
+    };
+    for row in reader.get_row_iter(None).unwrap() {
+        let row = row.unwrap();
+        for (name, field) in row.get_column_iter() {
+            if table.rows == 0 {
+                table.names.push(name.clone());
+            }
+            table.columns.entry(name.clone()).or_default().push(field.clone());
+        }
+        table.rows += 1;
+    }
+    (table, features)
+}
+
+impl Table {
+    fn column(&self, name: &str) -> &[Field] {
+        self.columns
+            .get(name)
+            .unwrap_or_else(|| panic!("no column {name}"))
+    }
+
+    fn f32s(&self, name: &str) -> Vec<f32> {
+        self.column(name)
+            .iter()
+            .map(|f| match f {
+                Field::Float(x) => *x,
+                other => panic!("{name}: {other:?} is not a FLOAT"),
+            })
+            .collect()
+    }
+
+    /// A DOUBLE column, null as None.
+    fn f64s(&self, name: &str) -> Vec<Option<f64>> {
+        self.column(name)
+            .iter()
+            .map(|f| match f {
+                Field::Double(x) => Some(*x),
+                Field::Null => None,
+                other => panic!("{name}: {other:?} is not a DOUBLE"),
+            })
+            .collect()
+    }
+
+    fn strs(&self, name: &str) -> Vec<&str> {
+        self.column(name)
+            .iter()
+            .map(|f| match f {
+                Field::Str(x) => x.as_str(),
+                other => panic!("{name}: {other:?} is not a string"),
+            })
+            .collect()
+    }
+
+    fn u64s(&self, name: &str) -> Vec<u64> {
+        self.column(name)
+            .iter()
+            .map(|f| match f {
+                Field::ULong(x) => *x,
+                other => panic!("{name}: {other:?} is not an unsigned 64-bit integer"),
+            })
+            .collect()
+    }
+
+    fn i8s(&self, name: &str) -> Vec<i8> {
+        self.column(name)
+            .iter()
+            .map(|f| match f {
+                Field::Byte(x) => *x,
+                other => panic!("{name}: {other:?} is not a signed 8-bit integer"),
+            })
+            .collect()
+    }
 }
 
 /// The road (lanes, lane width) of a log's scenario attachment.
@@ -104,27 +180,6 @@ fn rebuilt(o: &pb::Observation, lanes: u32, width: f64) -> LpObservation {
     obs
 }
 
-fn f32s<'a>(batch: &'a RecordBatch, name: &str) -> &'a arrow_array::Float32Array {
-    batch
-        .column_by_name(name)
-        .unwrap_or_else(|| panic!("no column {name}"))
-        .as_primitive::<Float32Type>()
-}
-
-fn f64s<'a>(batch: &'a RecordBatch, name: &str) -> &'a arrow_array::Float64Array {
-    batch
-        .column_by_name(name)
-        .unwrap_or_else(|| panic!("no column {name}"))
-        .as_primitive::<Float64Type>()
-}
-
-fn strs<'a>(batch: &'a RecordBatch, name: &str) -> &'a arrow_array::StringArray {
-    batch
-        .column_by_name(name)
-        .unwrap_or_else(|| panic!("no column {name}"))
-        .as_string::<i32>()
-}
-
 #[test]
 fn the_golden_demo_exports_one_row_per_decision() {
     let dir = scratch("export-demo");
@@ -132,7 +187,7 @@ fn the_golden_demo_exports_one_row_per_decision() {
     let o = laneplay(&dir, &["export", demo.to_str().unwrap(), "--out", "d.parquet"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(stdout(&o).contains("laneplay.features.v1"), "{}", stdout(&o));
-    let (batch, features) = read_parquet(&dir.join("d.parquet"));
+    let (table, features) = read_parquet(&dir.join("d.parquet"));
     assert_eq!(features.as_deref(), Some(laneplay_features::VERSION));
 
     let (ticks, states) = logged(&demo);
@@ -141,43 +196,36 @@ fn the_golden_demo_exports_one_row_per_decision() {
         .flat_map(|t| t.decisions.iter().map(move |d| (t, d)))
         .collect();
     assert!(decisions.len() > 10, "{} decisions", decisions.len());
-    assert_eq!(batch.num_rows(), decisions.len());
-    assert_eq!(batch.num_columns(), 7 + laneplay_features::LEN + 6);
+    assert_eq!(table.rows, decisions.len());
+    assert_eq!(table.names.len(), 7 + laneplay_features::LEN + 6);
 
     // Every row's features are encode() of the observation rebuilt from the log.
     let (lanes, width) = road(&demo);
     let columns: Vec<_> = laneplay_features::NAMES
         .iter()
         .enumerate()
-        .map(|(i, n)| f32s(&batch, &format!("f{i:02}_{n}")))
+        .map(|(i, n)| table.f32s(&format!("f{i:02}_{n}")))
         .collect();
+    let (vehicles, steps, actions) = (
+        table.strs("vehicle"),
+        table.u64s("step"),
+        table.i8s("lane_action"),
+    );
     let mut lane_changes = 0;
     for (row, (tick, d)) in decisions.iter().enumerate() {
         let mut want = [0.0f32; laneplay_features::LEN];
         laneplay_features::encode(&rebuilt(d.observation.as_ref().unwrap(), lanes, width), &mut want);
         for (i, c) in columns.iter().enumerate() {
             assert_eq!(
-                c.value(row).to_bits(),
+                c[row].to_bits(),
                 want[i].to_bits(),
                 "row {row} {}",
                 laneplay_features::NAMES[i]
             );
         }
-        assert_eq!(strs(&batch, "vehicle").value(row), d.vehicle);
-        assert_eq!(
-            batch
-                .column_by_name("step")
-                .unwrap()
-                .as_primitive::<UInt64Type>()
-                .value(row),
-            tick.step
-        );
-        let action = batch
-            .column_by_name("lane_action")
-            .unwrap()
-            .as_primitive::<Int8Type>()
-            .value(row);
-        lane_changes += (action != 0) as usize;
+        assert_eq!(vehicles[row], d.vehicle);
+        assert_eq!(steps[row], tick.step);
+        lane_changes += (actions[row] != 0) as usize;
     }
     assert!(lane_changes > 0, "the demo's Stackelberg drivers change lanes");
 
@@ -198,33 +246,30 @@ fn the_golden_demo_exports_one_row_per_decision() {
         .expect("a decision with an own-lane leader");
     let (tick, d) = decisions[row];
     let o = d.observation.as_ref().unwrap();
-    assert_eq!(strs(&batch, "log").value(row), "demo.mcap");
-    assert_eq!(strs(&batch, "plugin").value(row), d.plugin);
-    assert_eq!(f64s(&batch, "t").value(row), tick.t);
-    assert_eq!(f64s(&batch, "q").value(row), o.q);
-    assert_eq!(f64s(&batch, "long_value").value(row), d.long_value);
+    assert_eq!(table.strs("log")[row], "demo.mcap");
+    assert_eq!(table.strs("plugin")[row], d.plugin);
+    assert_eq!(table.f64s("t")[row], Some(tick.t));
+    assert_eq!(table.f64s("q")[row], Some(o.q));
+    assert_eq!(table.f64s("long_value")[row], Some(d.long_value));
     let mode = if d.long_mode == pb::decision::LongMode::Speed as i32 {
         "speed"
     } else {
         "accel"
     };
-    assert_eq!(strs(&batch, "long_mode").value(row), mode);
-    let action = batch
-        .column_by_name("lane_action")
-        .unwrap()
-        .as_primitive::<Int8Type>()
-        .value(row);
-    assert_eq!(action as i64, (d.target_lane as i64 - o.lane as i64).signum());
+    assert_eq!(table.strs("long_mode")[row], mode);
+    assert_eq!(
+        actions[row] as i64,
+        (d.target_lane as i64 - o.lane as i64).signum()
+    );
     let leader = o.neighbors.iter().find(|n| n.slot == 2).unwrap();
     let ol = laneplay_features::slot_index(2);
-    assert_eq!(columns[ol].value(row), 1.0);
-    assert!((columns[ol + 1].value(row) as f64 - (leader.gap / o.visibility).clamp(0.0, 1.0)).abs() < 1e-6);
-    assert!((columns[0].value(row) as f64 - o.speed / 40.0).abs() < 1e-6);
+    assert_eq!(columns[ol][row], 1.0);
+    assert!((columns[ol + 1][row] as f64 - (leader.gap / o.visibility).clamp(0.0, 1.0)).abs() < 1e-6);
+    assert!((columns[0][row] as f64 - o.speed / 40.0).abs() < 1e-6);
     // The acceleration that followed: the vehicle's at the physics step after the tick.
     let next = states.iter().find(|s| s.step == tick.step + 1).unwrap();
     let accel = next.vehicles.iter().find(|v| v.id == d.vehicle).unwrap().accel;
-    assert_eq!(f64s(&batch, "next_accel").value(row), accel);
-    assert!(!f64s(&batch, "next_accel").is_null(row));
+    assert_eq!(table.f64s("next_accel")[row], Some(accel));
 }
 
 #[test]
@@ -236,12 +281,12 @@ fn a_sweep_folder_exports_every_log_in_it() {
     }
     let o = laneplay(&dir, &["export", "sweep", "--out", "s.parquet"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let (batch, _) = read_parquet(&dir.join("s.parquet"));
+    let (table, _) = read_parquet(&dir.join("s.parquet"));
     let (ticks, _) = logged(&golden_demo());
     let per_log: usize = ticks.iter().map(|t| t.decisions.len()).sum();
-    assert_eq!(batch.num_rows(), 2 * per_log);
-    let logs = strs(&batch, "log");
-    assert_eq!((logs.value(0), logs.value(per_log)), ("a-0.mcap", "a-1.mcap"));
+    assert_eq!(table.rows, 2 * per_log);
+    let logs = table.strs("log");
+    assert_eq!((logs[0], logs[per_log]), ("a-0.mcap", "a-1.mcap"));
 
     std::fs::create_dir_all(dir.join("empty")).unwrap();
     let e = expect_one_error(

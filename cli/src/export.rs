@@ -9,15 +9,11 @@
 //! damaged or foreign log gets the message `replay` gives it.
 
 use std::collections::BTreeMap;
+use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 
-use arrow_array::builder::{
-    BooleanBuilder, Float32Builder, Float64Builder, Int8Builder, StringBuilder, UInt64Builder,
-};
-use arrow_array::{ArrayRef, RecordBatch};
-use arrow_schema::{DataType, Field, Schema};
 use clap::Args;
 use laneplay::log::format::{self, metadata, topic};
 use laneplay::log::read::LogFile;
@@ -28,9 +24,14 @@ use laneplay_abi::ffi::{
     LP_MERGING_SLOTS, LP_NEIGHBOR_CHANGING_LEFT, LP_NEIGHBOR_CHANGING_RIGHT, LP_NEIGHBOR_PRESENT,
     LP_NEIGHBOR_SLOTS, LP_OBS_LANE_CHANGE_ACTIVE, LP_OBS_RETURNING, LpNeighbor, LpObservation,
 };
-use parquet::arrow::ArrowWriter;
-use parquet::basic::{Compression, ZstdLevel};
+use parquet::basic::{Compression, LogicalType, Repetition, Type as Physical, ZstdLevel};
+use parquet::data_type::{
+    BoolType, ByteArray, ByteArrayType, DataType, DoubleType, FloatType, Int32Type, Int64Type,
+};
+use parquet::errors::ParquetError;
 use parquet::file::properties::WriterProperties;
+use parquet::file::writer::{SerializedFileWriter, SerializedRowGroupWriter};
+use parquet::schema::types::Type;
 use prost::Message as _;
 
 use crate::args::{self, Outcome};
@@ -109,7 +110,8 @@ fn expand(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
 
 /// Write the rows of every log in `logs` to `path`, one row group per log; the number of rows.
 fn write(logs: &[PathBuf], path: &Path) -> Result<usize, String> {
-    let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let failed = |e: ParquetError| format!("cannot write {}: {e}", path.display());
+    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     let props = WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::default()))
         .set_key_value_metadata(Some(vec![parquet::file::metadata::KeyValue::new(
@@ -117,99 +119,130 @@ fn write(logs: &[PathBuf], path: &Path) -> Result<usize, String> {
             laneplay_features::VERSION.to_string(),
         )]))
         .build();
-    let schema = schema();
-    let mut writer = ArrowWriter::try_new(file, schema.clone(), Some(props))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let mut writer = SerializedFileWriter::new(file, Arc::new(schema()), Arc::new(props)).map_err(failed)?;
     let mut rows = 0;
     for log in logs {
         let mut table = Table::default();
         read_log(log, &mut table)?;
         rows += table.len;
-        let batch = table
-            .finish(&schema)
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-        writer
-            .write(&batch)
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        table
+            .write(writer.next_row_group().map_err(failed)?)
+            .map_err(failed)?;
     }
-    let file = writer
-        .into_inner()
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let file = writer.into_inner().map_err(failed)?;
     file.sync_all()
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     Ok(rows)
 }
 
-/// The parquet schema: docs/features.md, "Training data".
-pub fn schema() -> Arc<Schema> {
+/// The parquet schema: docs/features.md, "Training data". Written with parquet's own column
+/// writers (no Arrow in between): the unsigned columns are INT64 annotated as unsigned,
+/// `lane_action` INT32 annotated as an 8-bit signed integer, text BYTE_ARRAY annotated as a
+/// string, which readers (pyarrow, pandas, polars) take as uint64, int8 and str.
+pub fn schema() -> Type {
+    let column = |name: &str, physical: Physical, logical: Option<LogicalType>| {
+        let repetition = if name == "next_accel" {
+            Repetition::OPTIONAL
+        } else {
+            Repetition::REQUIRED
+        };
+        Arc::new(
+            Type::primitive_type_builder(name, physical)
+                .with_repetition(repetition)
+                .with_logical_type(logical)
+                .build()
+                .expect("a plain primitive column is a valid parquet type"),
+        )
+    };
+    let text = || Some(LogicalType::String);
+    let integer = |bit_width, is_signed| Some(LogicalType::Integer { bit_width, is_signed });
     let mut fields = vec![
-        Field::new("log", DataType::Utf8, false),
-        Field::new("seed", DataType::UInt64, false),
-        Field::new("step", DataType::UInt64, false),
-        Field::new("t", DataType::Float64, false),
-        Field::new("vehicle", DataType::Utf8, false),
-        Field::new("plugin", DataType::Utf8, false),
-        Field::new("q", DataType::Float64, false),
+        column("log", Physical::BYTE_ARRAY, text()),
+        column("seed", Physical::INT64, integer(64, false)),
+        column("step", Physical::INT64, integer(64, false)),
+        column("t", Physical::DOUBLE, None),
+        column("vehicle", Physical::BYTE_ARRAY, text()),
+        column("plugin", Physical::BYTE_ARRAY, text()),
+        column("q", Physical::DOUBLE, None),
     ];
     fields.extend(
         laneplay_features::NAMES
             .iter()
             .enumerate()
-            .map(|(i, n)| Field::new(format!("f{i:02}_{n}"), DataType::Float32, false)),
+            .map(|(i, n)| column(&format!("f{i:02}_{n}"), Physical::FLOAT, None)),
     );
     fields.extend([
-        Field::new("lane_action", DataType::Int8, false),
-        Field::new("abort_lane_change", DataType::Boolean, false),
-        Field::new("long_mode", DataType::Utf8, false),
-        Field::new("long_value", DataType::Float64, false),
-        Field::new("lane_change_duration", DataType::Float64, false),
-        Field::new("next_accel", DataType::Float64, true),
+        column("lane_action", Physical::INT32, integer(8, true)),
+        column("abort_lane_change", Physical::BOOLEAN, None),
+        column("long_mode", Physical::BYTE_ARRAY, text()),
+        column("long_value", Physical::DOUBLE, None),
+        column("lane_change_duration", Physical::DOUBLE, None),
+        column("next_accel", Physical::DOUBLE, None),
     ]);
-    Arc::new(Schema::new(fields))
+    Type::group_type_builder("laneplay_export")
+        .with_fields(fields)
+        .build()
+        .expect("a group of primitive columns is a valid parquet schema")
 }
 
-/// The columns of one log's rows as they are built.
+/// The columns of one log's rows as they are built, in parquet's physical types.
 #[derive(Default)]
 struct Table {
     len: usize,
-    log: StringBuilder,
-    seed: UInt64Builder,
-    step: UInt64Builder,
-    t: Float64Builder,
-    vehicle: StringBuilder,
-    plugin: StringBuilder,
-    q: Float64Builder,
-    features: Vec<Float32Builder>,
-    lane_action: Int8Builder,
-    abort: BooleanBuilder,
-    long_mode: StringBuilder,
-    long_value: Float64Builder,
-    duration: Float64Builder,
+    log: Vec<ByteArray>,
+    seed: Vec<i64>,
+    step: Vec<i64>,
+    t: Vec<f64>,
+    vehicle: Vec<ByteArray>,
+    plugin: Vec<ByteArray>,
+    q: Vec<f64>,
+    features: Vec<Vec<f32>>,
+    lane_action: Vec<i32>,
+    abort: Vec<bool>,
+    long_mode: Vec<ByteArray>,
+    long_value: Vec<f64>,
+    duration: Vec<f64>,
     /// Filled in when the vehicles message of the step after the decision is read.
     next_accel: Vec<Option<f64>>,
 }
 
+/// Write the next column of a row group: `values`, and for a nullable column each row's
+/// definition level (1: a value, 0: null).
+fn column<T: DataType>(
+    group: &mut SerializedRowGroupWriter<'_, File>,
+    values: &[T::T],
+    levels: Option<&[i16]>,
+) -> Result<(), ParquetError> {
+    let mut writer = group
+        .next_column()?
+        .ok_or_else(|| ParquetError::General("the table has more columns than its schema".into()))?;
+    writer.typed::<T>().write_batch(values, levels, None)?;
+    writer.close()
+}
+
 impl Table {
-    fn finish(mut self, schema: &Arc<Schema>) -> Result<RecordBatch, arrow_schema::ArrowError> {
-        let mut columns: Vec<ArrayRef> = vec![
-            Arc::new(self.log.finish()),
-            Arc::new(self.seed.finish()),
-            Arc::new(self.step.finish()),
-            Arc::new(self.t.finish()),
-            Arc::new(self.vehicle.finish()),
-            Arc::new(self.plugin.finish()),
-            Arc::new(self.q.finish()),
-        ];
-        self.features
-            .resize_with(laneplay_features::LEN, Float32Builder::new);
-        columns.extend(self.features.iter_mut().map(|b| Arc::new(b.finish()) as ArrayRef));
-        columns.push(Arc::new(self.lane_action.finish()));
-        columns.push(Arc::new(self.abort.finish()));
-        columns.push(Arc::new(self.long_mode.finish()));
-        columns.push(Arc::new(self.long_value.finish()));
-        columns.push(Arc::new(self.duration.finish()));
-        columns.push(Arc::new(arrow_array::Float64Array::from(self.next_accel)));
-        RecordBatch::try_new(schema.clone(), columns)
+    /// The table as one row group, its columns in the schema's order.
+    fn write(mut self, mut group: SerializedRowGroupWriter<'_, File>) -> Result<(), ParquetError> {
+        self.features.resize_with(laneplay_features::LEN, Vec::new);
+        column::<ByteArrayType>(&mut group, &self.log, None)?;
+        column::<Int64Type>(&mut group, &self.seed, None)?;
+        column::<Int64Type>(&mut group, &self.step, None)?;
+        column::<DoubleType>(&mut group, &self.t, None)?;
+        column::<ByteArrayType>(&mut group, &self.vehicle, None)?;
+        column::<ByteArrayType>(&mut group, &self.plugin, None)?;
+        column::<DoubleType>(&mut group, &self.q, None)?;
+        for f in &self.features {
+            column::<FloatType>(&mut group, f, None)?;
+        }
+        column::<Int32Type>(&mut group, &self.lane_action, None)?;
+        column::<BoolType>(&mut group, &self.abort, None)?;
+        column::<ByteArrayType>(&mut group, &self.long_mode, None)?;
+        column::<DoubleType>(&mut group, &self.long_value, None)?;
+        column::<DoubleType>(&mut group, &self.duration, None)?;
+        let present: Vec<f64> = self.next_accel.iter().flatten().copied().collect();
+        let levels: Vec<i16> = self.next_accel.iter().map(|a| i16::from(a.is_some())).collect();
+        column::<DoubleType>(&mut group, &present, Some(&levels))?;
+        group.close().map(|_| ())
     }
 }
 
@@ -240,9 +273,7 @@ fn read_log(path: &Path, table: &mut Table) -> Result<(), String> {
     let file_name = path
         .file_name()
         .map_or_else(|| p.clone(), |n| n.to_string_lossy().into_owned());
-    table
-        .features
-        .resize_with(laneplay_features::LEN, Float32Builder::new);
+    table.features.resize_with(laneplay_features::LEN, Vec::new);
 
     // Rows waiting for the acceleration of the step after their decision: step -> (row, vehicle).
     let mut waiting: BTreeMap<u64, Vec<(usize, String)>> = BTreeMap::new();
@@ -267,30 +298,30 @@ fn read_log(path: &Path, table: &mut Table) -> Result<(), String> {
                     };
                     let obs = observation(o, &road, tick.t);
                     laneplay_features::encode(&obs, &mut features);
-                    table.log.append_value(&file_name);
-                    table.seed.append_value(seed);
-                    table.step.append_value(tick.step);
-                    table.t.append_value(tick.t);
-                    table.vehicle.append_value(&d.vehicle);
-                    table.plugin.append_value(&d.plugin);
-                    table.q.append_value(o.q);
-                    for (b, &f) in table.features.iter_mut().zip(&features) {
-                        b.append_value(f);
+                    table.log.push(file_name.as_str().into());
+                    // The unsigned columns hold the u64's bits; the schema says they are unsigned.
+                    table.seed.push(seed as i64);
+                    table.step.push(tick.step as i64);
+                    table.t.push(tick.t);
+                    table.vehicle.push(d.vehicle.as_str().into());
+                    table.plugin.push(d.plugin.as_str().into());
+                    table.q.push(o.q);
+                    for (column, &f) in table.features.iter_mut().zip(&features) {
+                        column.push(f);
                     }
-                    table.lane_action.append_value(match d.target_lane.cmp(&o.lane) {
+                    table.lane_action.push(match d.target_lane.cmp(&o.lane) {
                         std::cmp::Ordering::Less => -1,
                         std::cmp::Ordering::Equal => 0,
                         std::cmp::Ordering::Greater => 1,
                     });
-                    table.abort.append_value(d.abort_lane_change);
-                    table
-                        .long_mode
-                        .append_value(match pb::decision::LongMode::try_from(d.long_mode) {
-                            Ok(pb::decision::LongMode::Speed) => "speed",
-                            _ => "accel",
-                        });
-                    table.long_value.append_value(d.long_value);
-                    table.duration.append_value(d.lane_change_duration);
+                    table.abort.push(d.abort_lane_change);
+                    let mode = match pb::decision::LongMode::try_from(d.long_mode) {
+                        Ok(pb::decision::LongMode::Speed) => "speed",
+                        _ => "accel",
+                    };
+                    table.long_mode.push(mode.into());
+                    table.long_value.push(d.long_value);
+                    table.duration.push(d.lane_change_duration);
                     table.next_accel.push(None);
                     waiting
                         .entry(tick.step + 1)
