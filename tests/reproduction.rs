@@ -140,16 +140,28 @@ fn populations_carry_the_issue_fields() {
 
 /// The conflict-resolution ablation on its real sweep file (`scenarios/paper/ablation.toml`), at
 /// 300 runs per variant here (docs/reproduction.md has 2000): the effects large enough to be
-/// significant at that size, as trends. Every variant of a population runs the same seeds.
+/// significant at that size, as trends. Every variant of a population runs the same seeds. Only
+/// the six cases the tests below compare are run (`--case`), at 27 % of the work of all 22: each
+/// case's runs are its runs in the whole sweep, seed for seed, so every rate is the whole sweep's
+/// (its bootstrap interval is drawn from other resamples of the same runs: the resamples are
+/// seeded by a case's place among the cases run).
 fn ablation() -> &'static Value {
     static A: OnceLock<Value> = OnceLock::new();
     A.get_or_init(|| {
         let dir = scratch("repro-ablation");
         let file = repo_root().join("scenarios/paper/ablation.toml");
-        let out = laneplay(
-            &dir,
-            &["sweep", file.to_str().unwrap(), "--runs", "300", "--out", "out"],
-        );
+        let mut args = vec!["sweep", file.to_str().unwrap(), "--runs", "300", "--out", "out"];
+        for case in [
+            "attentive-measured",
+            "attentive-abort",
+            "attentive-all",
+            "inattentive-measured",
+            "inattentive-abort",
+            "inattentive-all",
+        ] {
+            args.extend(["--case", case]);
+        }
+        let out = laneplay(&dir, &args);
         assert!(out.status.success(), "{}", stderr(&out));
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap()
     })

@@ -207,6 +207,81 @@ fn a_case_can_reuse_another_cases_seeds() {
     assert_ne!(of("a")[0]["seed"], of("b")[0]["seed"]);
 }
 
+/// `--case` runs only the cases named, each with its runs of the whole sweep: the same seeds,
+/// draws and summaries, line for line, also for a case whose `seeds` names a case left out.
+#[test]
+fn chosen_cases_run_as_they_do_in_the_whole_sweep() {
+    let dir = scratch("sweep-case");
+    let text = format!(
+        "name = \"cases\"\nseed = 6\nruns = 3\n\
+         [[case]]\nname = \"a\"\nscenario = \"{nn}\"\nset = {{ duration = 2.0 }}\n\
+         [[case]]\nname = \"b\"\nscenario = \"{nn}\"\nset = {{ duration = 2.0 }}\n\
+         [[case]]\nname = \"a-again\"\nscenario = \"{aa}\"\nset = {{ duration = 2.0 }}\nseeds = \"a\"\n\
+         [[vary]]\nkey = \"vehicle.v1.x\"\nuniform = [100.0, 150.0]\n",
+        nn = paper("unit-normal-normal.toml"),
+        aa = paper("unit-aggressive-aggressive.toml"),
+    );
+    std::fs::write(dir.join("cases.toml"), text).unwrap();
+    sweep_ok(&dir, &["cases.toml", "--out", "all"]);
+    let said = sweep_ok(
+        &dir,
+        &["cases.toml", "--case", "a-again", "--case", "b", "--out", "some"],
+    );
+    assert!(said.contains("wrote 6 runs"), "{said}");
+    let lines = |d: &str| -> Vec<String> {
+        std::fs::read_to_string(dir.join(d).join("runs.jsonl"))
+            .unwrap()
+            .lines()
+            .map(str::to_owned)
+            .collect()
+    };
+    let chosen: Vec<String> = lines("all")
+        .into_iter()
+        .filter(|l| {
+            let case = serde_json::from_str::<Value>(l).unwrap()["case"].clone();
+            case == "b" || case == "a-again"
+        })
+        .collect();
+    assert_eq!(chosen.len(), 6);
+    assert_eq!(
+        lines("some"),
+        chosen,
+        "the chosen cases' lines are the whole sweep's"
+    );
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("some/summary.json")).unwrap()).unwrap();
+    let names: Vec<&str> = summary["populations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["b", "a-again"], "in the file's order");
+
+    let o = laneplay(&dir, &["sweep", "cases.toml", "--case", "c", "--out", "x"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--case c") && err.contains("its cases are a, b, a-again"),
+        "{err}"
+    );
+    let o = laneplay(
+        &dir,
+        &[
+            "sweep",
+            "cases.toml",
+            "--case",
+            "a",
+            "--shard",
+            "1/2",
+            "--out",
+            "x",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "--case with --shard: {}", stderr(&o));
+    assert!(!dir.join("x").exists());
+}
+
 #[test]
 fn results_do_not_depend_on_jobs_or_logging() {
     let dir = scratch("sweep-jobs");

@@ -286,6 +286,7 @@ fn shards() -> Vec<(PathBuf, Vec<u8>)> {
             keep_logs: false,
             shard: Some(laneplay_cli::sweep::Shard { k, n }),
             allow_large: false,
+            cases: Vec::new(),
         };
         laneplay_cli::sweep::sweep(&spec, &options).expect("the tiny sweep runs");
         let mut joined = std::fs::read(folder.join("shard.json")).expect("shard.json");

@@ -81,6 +81,10 @@ pub struct SweepArgs {
     /// Run more than 100 000 runs in this one invocation (up to 100 000 000).
     #[arg(long)]
     allow_large: bool,
+    /// Run only this case (repeat for more): its runs are the ones it has in the whole sweep,
+    /// seed for seed.
+    #[arg(long = "case", value_name = "NAME", conflicts_with_all = ["shard", "shards"])]
+    cases: Vec<String>,
     /// Run the sweep as N shards on a scheduler (with --slurm or --emit): shard K goes to
     /// <out>/shards/K, the merged sweep to <out>/results (docs/experiments.md, "On a cluster").
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000), conflicts_with = "shard")]
@@ -135,6 +139,7 @@ pub fn execute_sweep(args: SweepArgs) -> Outcome {
         keep_logs: args.keep_logs,
         shard: args.shard,
         allow_large: args.allow_large,
+        cases: args.cases,
     };
     finish_command(sweep(&args.sweep, &options))
 }
@@ -257,6 +262,8 @@ pub struct SweepOptions {
     pub shard: Option<Shard>,
     /// Allow up to [`MAX_RUNS_ALLOWED`] runs rather than [`MAX_RUNS`].
     pub allow_large: bool,
+    /// Only these cases (all when empty), each with its runs of the whole sweep.
+    pub cases: Vec<String>,
 }
 
 /// What a sweep or merge did, for the command line.
@@ -417,6 +424,14 @@ fn check_out(spec: &SweepSpec, sweep_file: &Path, out: &Path) -> Result<(), Swee
 /// Run the sweep in `path`.
 pub fn sweep(path: &Path, options: &SweepOptions) -> Result<SweepReport, SweepError> {
     let mut spec = SweepSpec::from_file(path)?;
+    if !options.cases.is_empty() {
+        if options.shard.is_some() {
+            return Err(SweepError::Usage(
+                "--case with --shard: a shard is of the whole sweep; run the cases without --shard".into(),
+            ));
+        }
+        spec.keep_cases(&options.cases).map_err(SweepError::Usage)?;
+    }
     if let Some(r) = options.runs {
         if r == 0 {
             return Err(SweepError::Usage(

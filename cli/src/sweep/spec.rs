@@ -628,6 +628,34 @@ impl SweepSpec {
     }
 }
 
+impl SweepSpec {
+    /// Keep only the cases named (`laneplay sweep --case`), in the file's order. A case keeps its
+    /// seeds (from its place in the file, or from the case its `seeds` names, kept or not), so its
+    /// runs are exactly its runs in the whole sweep (the bootstrap's resamples, seeded by a case's
+    /// place among the cases run, are others). `meta.seed_cases` then still counts in the file's
+    /// cases, which is why a selection is never a shard (`--case` conflicts with them).
+    pub fn keep_cases(&mut self, names: &[String]) -> Result<(), String> {
+        if let Some(missing) = names.iter().find(|n| !self.meta.cases.contains(n)) {
+            return Err(format!(
+                "--case {missing}: {} has no case of that name\n  help: its cases are {}",
+                self.file,
+                self.meta.cases.join(", ")
+            ));
+        }
+        let keep = |name: &String| names.contains(name);
+        self.cases.retain(|c| keep(&c.name));
+        (self.meta.cases, self.meta.seed_cases) = self
+            .meta
+            .cases
+            .iter()
+            .zip(&self.meta.seed_cases)
+            .filter(|(name, _)| keep(name))
+            .map(|(name, seeds)| (name.clone(), *seeds))
+            .unzip();
+        Ok(())
+    }
+}
+
 /// `a - b` -> [a, b]; anything else -> [x]. The minus needs spaces around it, because keys and
 /// pair names contain hyphens (`pair_peak_icol.v1-v2`).
 pub(crate) fn split_difference(x: &str) -> Vec<&str> {
