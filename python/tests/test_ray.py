@@ -6,6 +6,7 @@ builds it, passing Gymnasium's checker there."""
 
 import os
 import pathlib
+import secrets
 import signal
 import socket
 import subprocess
@@ -31,13 +32,19 @@ def cluster():
     ray_cli = pathlib.Path(sys.executable).with_name("ray")
     # Ray's sockets live under its temp dir, whose path must stay short (AF_UNIX: 107 bytes).
     temp = tempfile.mkdtemp(prefix="lpray-", dir="/tmp")
-    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    # Ray 2.61 starts a cluster with token authentication unless told otherwise, and refuses to
+    # start one without a token. A token of this cluster's own, given to the head (and so its
+    # workers) and to this driver by environment: nothing written to ~/.ray.
+    token = secrets.token_hex(32)
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_TOKEN=token)
+    os.environ["RAY_AUTH_TOKEN"] = token
     port = free_port()
-    subprocess.run(
+    started = subprocess.run(
         [str(ray_cli), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
          "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}"],
-        check=True, env=env, capture_output=True,
+        env=env, capture_output=True, text=True,
     )
+    assert started.returncode == 0, f"ray start failed:\n{started.stdout}\n{started.stderr}"
     # ray.init installs a SIGINT handler of its own in the driver; the tests after these need
     # Python's (Ctrl-C as KeyboardInterrupt).
     sigint = signal.getsignal(signal.SIGINT)
@@ -46,6 +53,7 @@ def cluster():
     ray.shutdown()
     signal.signal(signal.SIGINT, sigint)
     subprocess.run([str(ray_cli), "stop", "--force"], env=env, capture_output=True)
+    del os.environ["RAY_AUTH_TOKEN"]
 
 
 def test_a_sweep_on_ray_gives_the_local_sweeps_table_and_files(cluster, root, tmp_path):
