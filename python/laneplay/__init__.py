@@ -41,11 +41,14 @@ DEMO_SCENARIO = _laneplay.DEMO_SCENARIO
 def _find_plugins():
     """Let the engine find the bundled plugins (`plugin = "idm"`) and the isolated-plugin host.
 
-    The engine looks in `$LANEPLAY_PLUGIN_DIR` first; the folders of the build this package came
-    from (a clone's target/release and target/debug) are added after whatever the user set.
+    The engine looks in `$LANEPLAY_PLUGIN_DIR` first. After whatever the user set comes the
+    package's own `plugins/` folder when the wheel carries the plugins (scripts/build-wheel.sh),
+    and only that: an installed wheel runs its own plugins, whatever clone it was built in.
+    A package built without them (`pip install ./python` in a clone) uses the folders of the
+    build it came from (the clone's target/release and target/debug).
     """
-    dirs = [pathlib.Path(__file__).parent / "plugins"]
-    dirs += [pathlib.Path(d) for d in _laneplay.BUILD_PLUGIN_DIRS]
+    own = pathlib.Path(__file__).parent / "plugins"
+    dirs = [own] if any(own.glob("liblaneplay_*.so")) else [pathlib.Path(d) for d in _laneplay.BUILD_PLUGIN_DIRS]
     found = [d.resolve() for d in dirs if any(d.glob("liblaneplay_*.so"))]
     user = os.environ.get("LANEPLAY_PLUGIN_DIR")
     os.environ["LANEPLAY_PLUGIN_DIR"] = os.pathsep.join(([user] if user else []) + [str(d) for d in found])
