@@ -1,6 +1,6 @@
 //! `laneplay sweep --shards N --slurm` against a real Slurm: a single-node cluster of Debian's
 //! munge, slurmctld and slurmd that the test starts (scripts/slurm-local.sh; `.ci/run` installs
-//! the packages) on ports of its own. The sweep goes out as a job array with a merge job after
+//! the packages, through scripts/test.sh) on ports of its own. The sweep goes out as a job array with a merge job after
 //! it; a shard cancelled mid-way (`scancel`) leaves the merge undone, the same command run again
 //! submits only that shard, and the merged result is byte-identical to the one-machine sweep,
 //! with nothing counted twice. `--emit` writes the same files without submitting.
@@ -24,6 +24,28 @@ fn free_port() -> u16 {
         .local_addr()
         .unwrap()
         .port()
+}
+
+/// Whether Slurm's daemons are on this machine. Without them the test says it was skipped, but
+/// under CI (`CI` set: `.ci/run` installs them as root through scripts/test.sh) it fails, so
+/// CI makes sure it ran.
+fn slurm_here() -> bool {
+    let found = ["munged", "slurmctld", "slurmd", "sbatch"].iter().all(|tool| {
+        Command::new("sh")
+            .args(["-c", &format!("command -v {tool}")])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    if !found {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "Slurm is not installed, and CI must run this test: scripts/test.sh installs it (scripts/slurm-local.sh install, as root)"
+        );
+        eprintln!(
+            "skipped: Slurm is not installed (scripts/slurm-local.sh install, as root: Debian's slurm-wlm and munge)"
+        );
+    }
+    found
 }
 
 impl Cluster {
@@ -122,6 +144,9 @@ const OUTPUTS: [&str; 4] = ["runs.jsonl", "runs.csv", "summary.json", "league.cs
 
 #[test]
 fn a_sweep_on_slurm_resumes_a_cancelled_shard_and_merges_to_the_one_machine_result() {
+    if !slurm_here() {
+        return;
+    }
     let dir = scratch("slurm");
     let cluster = Cluster::start(&dir);
     let out = dir.join("cluster-sweep");
