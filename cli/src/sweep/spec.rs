@@ -626,9 +626,7 @@ impl SweepSpec {
                 .map_or((1, 1), |r| line_col(text, r.span().start)),
         })
     }
-}
 
-impl SweepSpec {
     /// Keep only the cases named (`laneplay sweep --case`), in the file's order. A case keeps its
     /// seeds (from its place in the file, or from the case its `seeds` names, kept or not), so its
     /// runs are exactly its runs in the whole sweep (the bootstrap's resamples, seeded by a case's
