@@ -67,56 +67,50 @@ impl Table {
             .unwrap_or_else(|| panic!("no column {name}"))
     }
 
-    fn f32s(&self, name: &str) -> Vec<f32> {
+    /// A column's values, each taken out of its field by `pick`, which says None for a field of
+    /// another type than `kind`.
+    fn values<'a, T>(&'a self, name: &str, kind: &str, pick: impl Fn(&'a Field) -> Option<T>) -> Vec<T> {
         self.column(name)
             .iter()
-            .map(|f| match f {
-                Field::Float(x) => *x,
-                other => panic!("{name}: {other:?} is not a FLOAT"),
-            })
+            .map(|f| pick(f).unwrap_or_else(|| panic!("{name}: {f:?} is not {kind}")))
             .collect()
+    }
+
+    fn f32s(&self, name: &str) -> Vec<f32> {
+        self.values(name, "a FLOAT", |f| match f {
+            Field::Float(x) => Some(*x),
+            _ => None,
+        })
     }
 
     /// A DOUBLE column, null as None.
     fn f64s(&self, name: &str) -> Vec<Option<f64>> {
-        self.column(name)
-            .iter()
-            .map(|f| match f {
-                Field::Double(x) => Some(*x),
-                Field::Null => None,
-                other => panic!("{name}: {other:?} is not a DOUBLE"),
-            })
-            .collect()
+        self.values(name, "a DOUBLE", |f| match f {
+            Field::Double(x) => Some(Some(*x)),
+            Field::Null => Some(None),
+            _ => None,
+        })
     }
 
     fn strs(&self, name: &str) -> Vec<&str> {
-        self.column(name)
-            .iter()
-            .map(|f| match f {
-                Field::Str(x) => x.as_str(),
-                other => panic!("{name}: {other:?} is not a string"),
-            })
-            .collect()
+        self.values(name, "a string", |f| match f {
+            Field::Str(x) => Some(x.as_str()),
+            _ => None,
+        })
     }
 
     fn u64s(&self, name: &str) -> Vec<u64> {
-        self.column(name)
-            .iter()
-            .map(|f| match f {
-                Field::ULong(x) => *x,
-                other => panic!("{name}: {other:?} is not an unsigned 64-bit integer"),
-            })
-            .collect()
+        self.values(name, "an unsigned 64-bit integer", |f| match f {
+            Field::ULong(x) => Some(*x),
+            _ => None,
+        })
     }
 
     fn i8s(&self, name: &str) -> Vec<i8> {
-        self.column(name)
-            .iter()
-            .map(|f| match f {
-                Field::Byte(x) => *x,
-                other => panic!("{name}: {other:?} is not a signed 8-bit integer"),
-            })
-            .collect()
+        self.values(name, "a signed 8-bit integer", |f| match f {
+            Field::Byte(x) => Some(*x),
+            _ => None,
+        })
     }
 }
 
