@@ -39,5 +39,7 @@ for f in liblaneplay_idm.so liblaneplay_stackelberg.so liblaneplay_onnx.so lanep
   cp "$dir/$f" "$stage/"
 done
 cp plugins/onnx/models/*.onnx "$stage/models/"
-rm -rf "$out"
+# Only this package's earlier wheels go: --out may be a folder that holds other files.
+mkdir -p "$out"
+rm -f "$out"/laneplay-*.whl
 "$maturin" build --quiet --profile "$profile" --manifest-path python/Cargo.toml -o "$out"
