@@ -7,7 +7,8 @@
 #   scripts/build-wheel.sh [--profile release|dev] [--out DIR]    (defaults: release, target/wheels)
 #
 # Needs maturin on PATH (or $MATURIN). The plugins are built by cargo with the same profile (the
-# files laneplay's own build uses, so plugin checksums in logs agree) and staged in python/laneplay/plugins/ for maturin, then the stage is removed again, so a clone's
+# files laneplay's own build uses, so plugin checksums in logs agree) and staged in
+# python/laneplay/plugins/ for maturin, then the stage is removed again, so a clone's
 # `pip install ./python` keeps finding the plugins of its own target/ (they are not copies).
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -15,6 +15,10 @@ cmd="${1:-}"
 case "$cmd" in
   install)
     if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
+      if [ "$(id -u)" -ne 0 ]; then
+        echo "slurm-local.sh: Slurm is missing and installing it needs root (apt-get install slurm-wlm munge)" >&2
+        exit 1
+      fi
       apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq slurm-wlm munge >/dev/null
     fi
     ;;

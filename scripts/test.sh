@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every test, as CI runs it (`.ci/run` calls this and nothing else): installs what the tests
 # need, builds the workspace, runs the Rust tests and then the Python tests. On a fresh machine
-# this is the one command; the quick tier for working on the model is `cargo test` (README).
+# this is the one command; the quick tier for working on the model is `cargo test --workspace`
+# (README).
 #
 # What it installs, each only if missing: a C compiler (the C plugin and the ABI layout checks)
 # and a single-node Slurm (tests/slurm.rs), from Debian's packages, which needs root; the Python
@@ -12,23 +13,19 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-need_root() {
-  if [ "$(id -u)" -ne 0 ]; then
-    echo "test.sh: $1 is missing and installing it needs root: $2" >&2
-    return 1
-  fi
-}
-
 if ! command -v cc >/dev/null; then
-  need_root "a C compiler (cc)" "apt-get install gcc" && { apt-get update -qq && apt-get install -y -qq gcc; }
+  if [ "$(id -u)" -eq 0 ]; then
+    apt-get update -qq && apt-get install -y -qq gcc
+  else
+    echo "test.sh: a C compiler (cc) is missing and installing it needs root (apt-get install gcc)" >&2
+  fi
 fi
 # Slurm and the Python environment are mostly downloads: they are installed while cargo builds.
 mkdir -p target
 setup_log="target/test-setup.log"
 (
-  if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
-    need_root "Slurm" "scripts/slurm-local.sh install" && scripts/slurm-local.sh install
-  fi
+  # Without root it says why and goes on: tests/slurm.rs then says it was skipped (fails in CI).
+  scripts/slurm-local.sh install || true
   # The Python environment: the Python tests' and the official MCAP readers, which
   # tests/run_log.rs checks the log with.
   scripts/test-python.sh --setup-only

@@ -1,9 +1,9 @@
 //! `laneplay sweep --shards N --slurm` against a real Slurm: a single-node cluster of Debian's
-//! munge, slurmctld and slurmd that the test starts (scripts/slurm-local.sh; `.ci/run` installs
-//! the packages, through scripts/test.sh) on ports of its own. The sweep goes out as a job array with a merge job after
-//! it; a shard cancelled mid-way (`scancel`) leaves the merge undone, the same command run again
-//! submits only that shard, and the merged result is byte-identical to the one-machine sweep,
-//! with nothing counted twice. `--emit` writes the same files without submitting.
+//! munge, slurmctld and slurmd that the test starts (scripts/slurm-local.sh; scripts/test.sh
+//! installs the packages) on ports of its own. The sweep goes out as a job array with a merge job
+//! after it; a shard cancelled mid-way (`scancel`) leaves the merge undone, the same command run
+//! again submits only that shard, and the merged result is byte-identical to the one-machine
+//! sweep, with nothing counted twice. `--emit` writes the same files without submitting.
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
