@@ -1,6 +1,7 @@
 //! laneplay: a co-simulation engine for driver-decision models on multi-lane highways.
 //!
-//! The engine owns time (`clock`), the world (`world`: road, vehicles, drivers), the physics a
+//! The engine owns time (`clock`), the world (`world`: road, vehicles, drivers), road networks
+//! with geometry (`road`, read from OpenDRIVE by `opendrive`), the physics a
 //! decision goes through (`physics`: control, dynamics, collision), what each driver sees
 //! (`perception`) and the run's figures (`metrics`). Decision models are plugins behind a stable
 //! C ABI (`plugin`, and the `laneplay-abi` crate). `sim` is the step pipeline that ties them
@@ -30,10 +31,12 @@ pub mod files;
 pub mod live;
 pub mod log;
 pub mod metrics;
+pub mod opendrive;
 pub mod perception;
 pub mod physics;
 pub mod plugin;
 pub mod replay;
+pub mod road;
 pub mod scenario;
 pub mod sim;
 pub mod validate;

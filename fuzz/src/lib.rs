@@ -80,6 +80,39 @@ pub fn sweep_file(data: &[u8], path: &Path) -> Depth {
     }
 }
 
+/// An OpenDRIVE file: read it (`laneplay::opendrive::read_str`); when it reads, use the network
+/// as a run would: every lane's centre placed in the world and located again, and every lane's
+/// neighbours in the lane graph, both ways.
+pub fn opendrive(data: &[u8]) -> Depth {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return Depth::Refused;
+    };
+    let read = match laneplay::opendrive::read_str(text, "fuzz.xodr") {
+        Ok(read) => read,
+        Err(e) if e.message.contains("well-formed") => return Depth::Refused,
+        Err(_) => return Depth::Checked,
+    };
+    let net = &read.network;
+    for (r, road) in net.roads.iter().enumerate() {
+        for (i, sec) in road.lanes.sections.iter().enumerate() {
+            let s = 0.5 * (sec.s + road.lanes.section_end(i, road.length));
+            for lane in sec.lanes() {
+                let t = road.lanes.center_t(i, lane.id, s);
+                let (x, y) = road.to_world(s, t);
+                let _ = net.locate(x, y, Some((r, s)));
+                let here = laneplay::road::LaneRef {
+                    road: r,
+                    section: i,
+                    lane: lane.id,
+                };
+                let _ = net.lanes_after(here, true);
+                let _ = net.lanes_after(here, false);
+            }
+        }
+    }
+    Depth::Used
+}
+
 /// A shard folder's two files, as one input: shard.json, a NUL byte, runs.jsonl. Every check
 /// `laneplay merge` makes (`laneplay_cli::sweep::fuzz_merge`).
 pub fn shard_parts(data: &[u8]) -> Option<(&str, &str)> {

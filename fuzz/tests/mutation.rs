@@ -261,6 +261,34 @@ fn mutated_sweep_files_never_panic_abort_or_hang() {
 
 /// The shard.json and runs.jsonl of two small real sweeps (one shard of two, and a whole
 /// sweep as shard 1 of 1), joined by a NUL byte as the shard target takes them.
+/// The bundled OpenDRIVE samples (scenarios/roads/opendrive).
+fn roads() -> Vec<(PathBuf, Vec<u8>)> {
+    let dir = root().join("scenarios/roads/opendrive");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    files.retain(|p| p.extension().is_some_and(|e| e == "xodr"));
+    files.sort();
+    files
+        .into_iter()
+        .filter_map(|p| std::fs::read(&p).ok().map(|b| (p, b)))
+        .collect()
+}
+
+#[test]
+fn mutated_opendrive_files_never_panic_abort_or_hang() {
+    let corpus = roads();
+    let (_, failures) = campaign(
+        "opendrive",
+        None,
+        &corpus,
+        cases(4000),
+        text_mutator,
+        |data, _| laneplay_fuzz::opendrive(data),
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 fn shards() -> Vec<(PathBuf, Vec<u8>)> {
     let dir = root().join("target/fuzz-scratch/shards");
     let _ = std::fs::remove_dir_all(&dir);
