@@ -1,6 +1,7 @@
 //! Foxglove layouts that fit a run, made from its scenario: a traffic run is looked at from
 //! above over its whole measured section (the road's middle, not the world origin); a unit
-//! scenario follows the pair under test with their speeds and I_col plotted beside. Both hide
+//! scenario follows the pair under test with their speeds and I_col plotted beside; a run on a
+//! road network looks at the whole network from above. Both hide
 //! the grid and the lines `/tf` draws from the world to every vehicle frame, which on a road
 //! of many cars is a fan of yellow lines and nothing else. `laneplay layout` writes one; the
 //! layouts in docs/layouts/ are these for the bundled scenarios (tests/live.rs checks they
@@ -22,10 +23,32 @@ pub enum Fit {
     Section { from_m: f64, to_m: f64, middle_y_m: f64 },
     /// A hand-placed scenario: follow `ego`, plot it and `other`.
     Pair { ego: String, other: Option<String> },
+    /// A road network: all of it from above, centred on the middle of its box, the box's
+    /// larger side in view.
+    Network {
+        center_x_m: f64,
+        center_y_m: f64,
+        size_m: f64,
+    },
 }
 
 impl Fit {
     pub fn of(s: &Scenario) -> Fit {
+        if let Some(n) = &s.network {
+            let (mut x0, mut y0, mut x1, mut y1) =
+                (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+            for road in &n.network.roads {
+                let (a, b, c, d) = road.samples.bounds(road.reach);
+                (x0, y0, x1, y1) = (x0.min(a), y0.min(b), x1.max(c), y1.max(d));
+            }
+            if x0.is_finite() && y1.is_finite() {
+                return Fit::Network {
+                    center_x_m: (x0 + x1) / 2.0,
+                    center_y_m: (y0 + y1) / 2.0,
+                    size_m: (x1 - x0).max((y1 - y0) * 1.9),
+                };
+            }
+        }
         let middle_y_m = -(f64::from(s.road.lanes.max(1)) - 1.0) * s.road.lane_width_m / 2.0;
         if s.traffic.is_some() || s.vehicles.is_empty() {
             let (from_m, to_m) = match &s.measure {
@@ -95,6 +118,17 @@ pub fn for_scenario(s: &Scenario) -> Value {
             middle_y_m,
         } => section(from_m, to_m, middle_y_m),
         Fit::Pair { ego, other } => pair(&ego, other.as_deref()),
+        // The section's view, of the network's box: x across the panel's width, y scaled to it.
+        Fit::Network {
+            center_x_m,
+            center_y_m,
+            size_m,
+        } => {
+            let mut layout = section(center_x_m - size_m / 2.0, center_x_m + size_m / 2.0, center_y_m);
+            layout["configById"][PANEL]["cameraState"]["targetOffset"] =
+                json!([center_x_m.round(), center_y_m.round(), 0.0]);
+            layout
+        }
     }
 }
 
@@ -241,5 +275,38 @@ mod tests {
             layout["configById"][PANEL]["scene"]["transforms"]["lineWidth"],
             0.0
         );
+    }
+
+    #[test]
+    fn a_network_is_fitted_whole() {
+        let dir = std::env::temp_dir().join(format!("laneplay-layout-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let xodr = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/roads/opendrive/curve_r100.xodr"
+        );
+        let text = format!(
+            "name = \"n\"\n[road]\nopendrive = \"{xodr}\"\n[[vehicle]]\nid = \"a\"\nlane = 1\nx = 10.0\nspeed = 20.0\nplugin = \"idm\"\n"
+        );
+        let s = Scenario::from_str(&text, Some(&dir.join("s.toml"))).unwrap();
+        let Fit::Network {
+            center_x_m,
+            center_y_m,
+            size_m,
+        } = Fit::of(&s)
+        else {
+            panic!("{:?}", Fit::of(&s));
+        };
+        // The road runs 500 m east, turns a quarter circle of radius 100 m north, then 100 m on:
+        // its box is about 600 m by 200 m (plus the lanes' reach).
+        assert!(
+            (center_x_m - 300.0).abs() < 10.0 && (center_y_m - 100.0).abs() < 10.0,
+            "{center_x_m} {center_y_m}"
+        );
+        assert!((600.0..700.0).contains(&size_m), "{size_m}");
+        let layout = for_scenario(&s);
+        let offset = &layout["configById"][PANEL]["cameraState"]["targetOffset"];
+        assert_eq!(offset[0], json!(center_x_m.round()));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

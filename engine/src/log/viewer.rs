@@ -8,6 +8,7 @@
 use foxglove::messages as fg;
 
 use super::format::{WORLD_FRAME, vehicle_frame};
+use crate::road::Network;
 use crate::world::Vehicle;
 use crate::world::road::Road;
 
@@ -140,6 +141,119 @@ fn pose(x: f64, y: f64, z: f64, yaw: f64) -> fg::Pose {
 const VEHICLE_HEIGHT_M: f64 = 1.5;
 /// Roads up to this long have dashed lane lines in the viewer.
 const DASHED_UP_TO_M: f64 = 100_000.0;
+
+/// Spacing of the points the network's lines and surface are drawn through (m).
+const NETWORK_STEP_M: f64 = 2.0;
+
+/// A road network as it is: each road's driven lanes as a grey surface (triangles between
+/// their outer edges), the edges as solid white lines and the lines between lanes dashed, all
+/// through points every 2 m along the geometry, so curves, ramps and tapers show.
+pub(super) fn network_scene(net: &Network) -> fg::SceneUpdate {
+    let white = fg::Color {
+        r: 1.0,
+        g: 1.0,
+        b: 1.0,
+        a: 1.0,
+    };
+    let grey = fg::Color {
+        r: 0.22,
+        g: 0.22,
+        b: 0.24,
+        a: 1.0,
+    };
+    let point = |(x, y): (f64, f64), z: f64| fg::Point3 { x, y, z };
+    let line = |kind: fg::line_primitive::Type, points: Vec<fg::Point3>| fg::LinePrimitive {
+        r#type: kind as i32,
+        pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+        thickness: 0.15,
+        scale_invariant: false,
+        points,
+        color: Some(white),
+        colors: vec![],
+        indices: vec![],
+    };
+    let mut lines = Vec::new();
+    let mut triangles = Vec::new();
+    for (r, road) in net.roads.iter().enumerate() {
+        for (k, sec) in road.lanes.sections.iter().enumerate() {
+            let end = road.lanes.section_end(k, road.length);
+            let n = ((end - sec.s) / NETWORK_STEP_M).ceil().max(1.0) as usize;
+            let stations: Vec<f64> = (0..=n)
+                .map(|i| sec.s + (end - sec.s) * i as f64 / n as f64)
+                .collect();
+            // Lanes driven anywhere in the section, from the centre out.
+            let mut ids: Vec<i32> = Vec::new();
+            for &s in &stations {
+                for id in net.driving_lanes(r, k, s) {
+                    if !ids.contains(&id) {
+                        ids.push(id);
+                    }
+                }
+            }
+            ids.sort_by_key(|id| -id);
+            let (Some(&inner), Some(&outer)) = (ids.first(), ids.last()) else {
+                continue;
+            };
+            let boundary = |s: f64, id: i32, outer_side: bool| {
+                let (a, b) = road.lanes.boundaries(k, id, s);
+                road.to_world(s, if outer_side { b } else { a })
+            };
+            let mut surface = Vec::with_capacity(stations.len() * 6);
+            for w in stations.windows(2) {
+                let (l0, l1) = (boundary(w[0], inner, false), boundary(w[1], inner, false));
+                let (r0, r1) = (boundary(w[0], outer, true), boundary(w[1], outer, true));
+                for p in [l0, r0, l1, l1, r0, r1] {
+                    surface.push(point(p, -0.01));
+                }
+            }
+            triangles.push(fg::TriangleListPrimitive {
+                pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+                points: surface,
+                color: Some(grey),
+                colors: vec![],
+                indices: vec![],
+            });
+            let strip = |id: i32, outer_side: bool| -> Vec<fg::Point3> {
+                stations
+                    .iter()
+                    .map(|&s| point(boundary(s, id, outer_side), 0.02))
+                    .collect()
+            };
+            lines.push(line(fg::line_primitive::Type::LineStrip, strip(inner, false)));
+            lines.push(line(fg::line_primitive::Type::LineStrip, strip(outer, true)));
+            // Between lanes: 3 m dashes every 12 m of s.
+            for &id in ids.iter().take(ids.len() - 1) {
+                let mut dashes = Vec::new();
+                let mut s = sec.s;
+                while s < end {
+                    dashes.push(point(boundary(s, id, true), 0.02));
+                    dashes.push(point(boundary((s + 3.0).min(end), id, true), 0.02));
+                    s += 12.0;
+                }
+                lines.push(line(fg::line_primitive::Type::LineList, dashes));
+            }
+        }
+    }
+    fg::SceneUpdate {
+        deletions: vec![],
+        entities: vec![fg::SceneEntity {
+            timestamp: Some(stamp(0)),
+            frame_id: WORLD_FRAME.into(),
+            id: "road".into(),
+            lifetime: None,
+            frame_locked: false,
+            metadata: vec![],
+            arrows: vec![],
+            cubes: vec![],
+            spheres: vec![],
+            cylinders: vec![],
+            lines,
+            triangles,
+            texts: vec![],
+            models: vec![],
+        }],
+    }
+}
 
 pub(super) fn road_scene(road: &Road) -> fg::SceneUpdate {
     let lane_line = |y: f64, dashed: bool| -> fg::LinePrimitive {

@@ -266,7 +266,10 @@ impl<S: MessageSink> Recorder<S> {
             pending_decisions: Vec::new(),
             spare_pairs: Vec::new(),
             scene: scene_msg,
-            road_msg: viewer::road_scene(&world.road),
+            road_msg: match world.network.as_deref() {
+                Some(net) => viewer::network_scene(net),
+                None => viewer::road_scene(&world.road),
+            },
             ids,
         })
     }

@@ -13,6 +13,7 @@
 //! - longitudinal headway loop: k_p = 0.1 1/s², k_d = 0.7 1/s (ω_n = 0.32 rad/s, ζ = 1.1).
 
 use crate::world::driver::{Disposition, LaneChange};
+use crate::world::place::{Place, curvature_at};
 use crate::world::vehicle::{VehicleParams, VehicleState};
 
 const G: f64 = 9.81;
@@ -105,6 +106,35 @@ pub fn lateral_steer(
     let delta = demand * (p.wheelbase_m() + k * v * v) / (v * v);
     let limit = steering_limit_rad(p, d, s.speed_mps);
     delta.clamp(-limit, limit)
+}
+
+/// The lateral PD of [`lateral_steer`] on a road network, in the road's Frenet frame: the
+/// error is the reference t minus the vehicle's t (from its place), its rate the reference's
+/// minus the vehicle's velocity across the road. Curvature feed-forward: the steady steer of
+/// the lane's curve at the reference, (L + K v²)·κ(t_ref), is added to the PD's so the driver
+/// is not always behind on a curve. Eq. 5's comfort limit bounds the manoeuvre (the PD's part);
+/// the curve itself takes what the road demands, up to the physical limit δ_pl.
+pub fn lateral_steer_on_lane(
+    p: &VehicleParams,
+    d: Disposition,
+    gains: &LateralGains,
+    s: &VehicleState,
+    place: &Place,
+    t_ref: (f64, f64, f64),
+) -> f64 {
+    let (vx, vy) = s.world_velocity();
+    let (_, t_dot) = place.along_across(vx, vy);
+    let v = s.speed_mps.max(1.0);
+    let e = t_ref.0 - place.at.t;
+    let e_dot = t_ref.1 - t_dot;
+    let demand =
+        t_ref.2 + gains.omega_radps * gains.omega_radps * e + 2.0 * gains.zeta * gains.omega_radps * e_dot;
+    let k = p.understeer_rad_per_mps2();
+    let reach = p.wheelbase_m() + k * v * v;
+    let limit = steering_limit_rad(p, d, s.speed_mps);
+    let manoeuvre = (demand * reach / (v * v)).clamp(-limit, limit);
+    let curve = reach * curvature_at(place.road_curvature, t_ref.0);
+    (curve + manoeuvre).clamp(-p.max_steer_rad, p.max_steer_rad)
 }
 
 /// Longitudinal PD gains (see the module doc).

@@ -9,6 +9,14 @@ use super::frenet::{self, Samples};
 use super::geometry::{Pose, ReferenceLine};
 use super::lanes::Lanes;
 
+/// A lane narrower than this (m) is not there for driving: an acceleration lane before it has
+/// opened, a lane after its taper has closed.
+pub const MIN_LANE_WIDTH_M: f64 = 0.01;
+
+/// Most lanes one walk of the lane graph visits: a bound on the work of a walk through a
+/// network with many short lanes.
+const MAX_WALK_LANES: usize = 4096;
+
 /// Which end of a road a link touches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Contact {
@@ -317,6 +325,15 @@ impl Network {
         let on_road = |r: usize, hint: Option<f64>| -> Option<(f64, Location)> {
             let road = &self.roads[r];
             let (s, t) = road.project(x, y, hint);
+            // The projection clamps s to the road's ends: a point past an end is not on it.
+            if s <= 0.0 || s >= road.length {
+                let p = road.pose_at(s);
+                let (sin, cos) = p.hdg.sin_cos();
+                let along = (x - p.x) * cos + (y - p.y) * sin;
+                if (s <= 0.0 && along < -1e-9) || (s >= road.length && along > 1e-9) {
+                    return None;
+                }
+            }
             let (section, lane) = road.lanes.lane_at(s, t)?;
             let off = (t - road.lanes.center_t(section, lane, s)).abs();
             let lane = LaneRef {
@@ -344,6 +361,121 @@ impl Network {
             }
         }
         best.map(|(_, l)| l)
+    }
+
+    /// The lanes of `section` of road `road` a vehicle drives at `s`, from the centre outward:
+    /// the right-hand lanes (traffic keeps right and runs along s) of a drivable type that have
+    /// a width there. Lane number k of the plugin ABI (1 = leftmost) is entry k - 1.
+    pub fn driving_lanes(&self, road: usize, section: usize, s: f64) -> Vec<i32> {
+        let Some(r) = self.roads.get(road) else {
+            return vec![];
+        };
+        let Some(sec) = r.lanes.sections.get(section) else {
+            return vec![];
+        };
+        sec.right
+            .iter()
+            .filter(|l| l.drivable() && r.lanes.width(section, l.id, s) > MIN_LANE_WIDTH_M)
+            .map(|l| l.id)
+            .collect()
+    }
+
+    /// The lanes a vehicle in `lane` goes on to in its direction of travel (along s), entered
+    /// at their start.
+    pub fn lanes_ahead(&self, lane: LaneRef) -> impl Iterator<Item = LaneRef> {
+        self.lanes_after(lane, true)
+            .into_iter()
+            .filter(|n| n.entered_at == Contact::Start)
+            .map(|n| n.lane)
+    }
+
+    /// The lanes a vehicle in `lane` came from, left at their end.
+    pub fn lanes_behind(&self, lane: LaneRef) -> impl Iterator<Item = LaneRef> {
+        self.lanes_after(lane, false)
+            .into_iter()
+            .filter(|n| n.entered_at == Contact::End)
+            .map(|n| n.lane)
+    }
+
+    /// Where lane `lane` (its section) starts and ends on its road.
+    pub fn lane_span(&self, lane: LaneRef) -> (f64, f64) {
+        let r = &self.roads[lane.road];
+        (
+            r.lanes.sections[lane.section].s,
+            r.lanes.section_end(lane.section, r.length),
+        )
+    }
+
+    /// The distance along the lane graph from (`from`, `s`) forward to (`to`, `to_s`), when `to`
+    /// is ahead within `max` m (the shortest way when lanes branch and join).
+    pub fn distance_ahead(&self, from: LaneRef, s: f64, to: LaneRef, to_s: f64, max: f64) -> Option<f64> {
+        let mut best: Option<f64> = None;
+        let mut stack = vec![(from, s, 0.0)];
+        let mut seen = 0usize;
+        while let Some((lane, entry, done)) = stack.pop() {
+            seen += 1;
+            if seen > MAX_WALK_LANES {
+                break;
+            }
+            if lane == to && to_s >= entry {
+                let d = done + to_s - entry;
+                best = Some(best.map_or(d, |b: f64| b.min(d)));
+                continue;
+            }
+            let (_, end) = self.lane_span(lane);
+            let next = done + (end - entry).max(0.0);
+            if next > max || best.is_some_and(|b| next >= b) {
+                continue;
+            }
+            for n in self.lanes_ahead(lane) {
+                stack.push((n, self.lane_span(n).0, next));
+            }
+        }
+        best.filter(|d| *d <= max)
+    }
+
+    /// How far ahead along the lane graph lane `lane` ends, from `s`: where it has no lane to go
+    /// on in, or that lane has no width (a lane drop, the end of an acceleration lane). The end
+    /// of a road that leads nowhere (the edge of the network, where traffic leaves) is no lane
+    /// end. None: no end within `max` m.
+    pub fn lane_end_ahead(&self, lane: LaneRef, s: f64, max: f64) -> Option<f64> {
+        let mut worst: Option<f64> = None;
+        let mut stack = vec![(lane, s, 0.0)];
+        let mut seen = 0usize;
+        while let Some((l, entry, done)) = stack.pop() {
+            seen += 1;
+            if seen > MAX_WALK_LANES {
+                break;
+            }
+            let (_, end) = self.lane_span(l);
+            let reach = done + (end - entry).max(0.0);
+            let road = &self.roads[l.road];
+            let last_section = l.section + 1 == road.lanes.sections.len();
+            let next: Vec<LaneRef> = self
+                .lanes_ahead(l)
+                .filter(|n| {
+                    let (start, _) = self.lane_span(*n);
+                    self.roads[n.road].lanes.width(n.section, n.lane, start) > MIN_LANE_WIDTH_M
+                })
+                .collect();
+            if next.is_empty() {
+                if last_section && road.successor.is_none() {
+                    // The edge of the network: the road goes on out of it.
+                    return None;
+                }
+                // Ends here; where lanes branch, the end that is furthest counts (the lane goes
+                // on, one way or another, that far).
+                worst = Some(worst.map_or(reach, |w: f64| w.max(reach)));
+                continue;
+            }
+            if reach > max {
+                return None;
+            }
+            for n in next {
+                stack.push((n, self.lane_span(n).0, reach));
+            }
+        }
+        worst.filter(|d| *d <= max)
     }
 
     /// Every road's junction links grouped, for tests and the docs: road id -> (predecessor,

@@ -80,6 +80,7 @@
 pub mod limits;
 mod located;
 mod raw;
+mod road;
 mod traffic;
 mod types;
 mod units;

@@ -58,6 +58,8 @@ pub(super) struct RawRoad {
     pub(super) lanes: Option<Spanned<i64>>,
     pub(super) lane_width: Option<Spanned<f64>>,
     pub(super) length: Option<Spanned<f64>>,
+    /// An OpenDRIVE file, relative to the scenario's folder (scenario::network).
+    pub(super) opendrive: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -145,6 +147,8 @@ pub(super) struct RawVehicle {
     pub(super) vehicle_type: Option<Spanned<String>>,
     pub(super) lane: Spanned<i64>,
     pub(super) x: Spanned<f64>,
+    /// On a road network: the road (its id in the file) `x` is along.
+    pub(super) road: Option<Spanned<String>>,
     pub(super) speed: Spanned<Speed>,
     pub(super) desired_speed: Option<Spanned<Speed>>,
     pub(super) q: Option<Spanned<f64>>,

@@ -31,6 +31,9 @@ pub struct Scenario {
     /// compare floating-point times to decide when drivers decide.
     pub decision_every_steps: u32,
     pub road: RoadSpec,
+    /// `[road] opendrive`: the road network the run drives on; `road` then holds the most
+    /// lanes driven side by side anywhere on it and the first driven lane's width.
+    pub network: Option<NetworkSpec>,
     pub record: RecordSpec,
     pub perception: PerceptionSpec,
     /// `[measure]`: where and from when the summary counts; None counts the whole run.
@@ -47,6 +50,17 @@ pub struct Scenario {
     /// `[plugins.NAME]` tables, by the plugin reference they name.
     pub plugins: BTreeMap<String, PluginRunSpec>,
     pub source: ScenarioSource,
+}
+
+/// A road network read from an OpenDRIVE file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkSpec {
+    /// The path as the scenario gives it, and as it was opened.
+    pub file: String,
+    pub opened: PathBuf,
+    pub network: std::sync::Arc<crate::road::Network>,
+    /// What the file used that was left out, one line each (`opendrive::Notice`).
+    pub notices: Vec<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -219,8 +233,10 @@ pub struct VehicleSpec {
     pub params: VehicleParams,
     /// 1 = leftmost.
     pub lane: u32,
-    /// Longitudinal position of the centre.
+    /// Longitudinal position of the centre (s along `road` on a network).
     pub x_m: f64,
+    /// On a network: the index of the road the vehicle starts on.
+    pub road: Option<usize>,
     pub speed_mps: f64,
     pub desired_speed_mps: f64,
     pub q: f64,

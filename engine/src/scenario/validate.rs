@@ -11,8 +11,7 @@ use toml::Spanned;
 use super::limits;
 use super::located::{Ctx, Result, line_col};
 use super::raw::{
-    RawLaneChange, RawMeasure, RawPerception, RawPluginRun, RawProp, RawRecord, RawRoad, RawScenario,
-    RawVehicle,
+    RawLaneChange, RawMeasure, RawPerception, RawPluginRun, RawProp, RawRecord, RawScenario, RawVehicle,
 };
 use super::traffic::resolve_traffic;
 use super::types::*;
@@ -29,7 +28,11 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
     let name = resolve_name(ctx, &raw, path)?;
     let (physics_dt_s, decision_period_s, decision_every_steps, duration_s) = resolve_timing(ctx, &raw)?;
     let seed = resolve_seed(ctx, &raw)?;
-    let road = resolve_road(ctx, raw.road.as_ref())?;
+    let network = super::road::resolve_network(ctx, &raw, path)?;
+    let road = match &network {
+        Some(n) => super::road::road_spec_of(&n.network),
+        None => super::road::resolve_road(ctx, raw.road.as_ref())?,
+    };
     let mut record = resolve_record(ctx, raw.record.as_ref())?;
     let perception = resolve_perception(ctx, raw.perception.as_ref())?;
     let measure = resolve_measure(ctx, raw.measure.as_ref(), &road)?;
@@ -44,7 +47,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
     let vehicles = raw
         .vehicle
         .iter()
-        .map(|table| resolve_vehicle(ctx, table, &road, &types))
+        .map(|table| resolve_vehicle(ctx, table, &road, network.as_ref(), &types))
         .collect::<Result<Vec<_>>>()?;
     let traffic = match &raw.traffic {
         None => None,
@@ -68,6 +71,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
             id: &t.get_ref().id,
             table: t.span(),
             lane: v.lane,
+            road: v.road,
             x_m: v.x_m,
             length_m: v.params.length_m,
         })
@@ -76,6 +80,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
             id: &t.get_ref().id,
             table: t.span(),
             lane: p.lane,
+            road: None,
             x_m: p.x_m,
             length_m: p.params.length_m,
         }))
@@ -93,6 +98,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
         decision_period_s,
         decision_every_steps,
         road,
+        network,
         record,
         perception,
         measure,
@@ -324,43 +330,6 @@ fn resolve_seed(ctx: &Ctx, raw: &RawScenario) -> Result<u64> {
     })
 }
 
-/// `[road]`.
-fn resolve_road(ctx: &Ctx, raw: Option<&RawRoad>) -> Result<RoadSpec> {
-    let default = RawRoad::default();
-    let road_raw = raw.unwrap_or(&default);
-    let lanes = match &road_raw.lanes {
-        Some(v) => match u32::try_from(*v.get_ref()) {
-            Ok(l) if l >= 1 => ctx.within(v.span(), f64::from(l), &limits::LANES, "`lanes`")? as u32,
-            _ => {
-                return Err(ctx.err(
-                    v.span(),
-                    format!("`lanes` must be at least 1, not {}", v.get_ref()),
-                    Some("the number of lanes of the road, e.g. 3".to_owned()),
-                ));
-            }
-        },
-        None => DEFAULT_LANES,
-    };
-    let road = RoadSpec {
-        lanes,
-        lane_width_m: match &road_raw.lane_width {
-            Some(v) => {
-                let w = ctx.positive(v, "`lane_width`", "the lane width is in metres, e.g. 3.3")?;
-                ctx.within(v.span(), w, &limits::LANE_WIDTH, "`lane_width`")?
-            }
-            None => DEFAULT_LANE_WIDTH_M,
-        },
-        length_m: match &road_raw.length {
-            Some(v) => {
-                let l = ctx.positive(v, "`length`", "the road length is in metres, e.g. 1000.0")?;
-                ctx.within(v.span(), l, &limits::ROAD_LENGTH, "`length`")?
-            }
-            None => DEFAULT_ROAD_LENGTH_M,
-        },
-    };
-    Ok(road)
-}
-
 /// `[record]`, its `track_pairs` still to be checked against the ids (`resolve_track_pairs`).
 fn resolve_record(ctx: &Ctx, raw: Option<&RawRecord>) -> Result<RecordSpec> {
     let default = RawRecord::default();
@@ -522,14 +491,24 @@ fn resolve_vehicle(
     ctx: &Ctx,
     table: &Spanned<RawVehicle>,
     road: &RoadSpec,
+    network: Option<&NetworkSpec>,
     types: &VehicleTypes,
 ) -> Result<VehicleSpec> {
     let v = table.get_ref();
     check_id(ctx, &v.id, "vehicle")?;
     let who = format!("vehicle `{}`", v.id.get_ref());
     let (vehicle_type, params) = types.get(ctx, &v.vehicle_type, &who)?;
-    let lane = ctx.lane(&v.lane, &who, road.lanes)?;
-    let x_m = check_x(ctx, &v.x, &who, road)?;
+    let (on_road, lane, x_m) = match network {
+        Some(n) => super::road::place_vehicle(ctx, v, &who, n).map(|(r, l, s)| (Some(r), l, s))?,
+        None => {
+            super::road::refuse_road_key(ctx, v, &who)?;
+            (
+                None,
+                ctx.lane(&v.lane, &who, road.lanes)?,
+                check_x(ctx, &v.x, &who, road)?,
+            )
+        }
+    };
     let speed_mps = ctx.speed(&v.speed, &format!("{who}: `speed`"))?;
     let desired_speed_mps = match &v.desired_speed {
         Some(d) => ctx.speed(d, &format!("{who}: `desired_speed`"))?,
@@ -553,6 +532,7 @@ fn resolve_vehicle(
         params,
         lane,
         x_m,
+        road: on_road,
         speed_mps,
         desired_speed_mps,
         q,
@@ -706,6 +686,8 @@ struct Placed<'a> {
     id: &'a Spanned<String>,
     table: Range<usize>,
     lane: u32,
+    /// On a network, the road `x_m` is along; two vehicles on different roads never clash here.
+    road: Option<usize>,
     x_m: f64,
     length_m: f64,
 }
@@ -735,16 +717,15 @@ fn check_placement(ctx: &Ctx, placed: &[Placed]) -> Result<()> {
     let longest = placed.iter().map(|p| p.length_m).fold(0.0, f64::max);
     let mut order: Vec<usize> = (0..placed.len()).collect();
     order.sort_by(|&i, &j| {
-        placed[i]
-            .lane
-            .cmp(&placed[j].lane)
+        (placed[i].road, placed[i].lane)
+            .cmp(&(placed[j].road, placed[j].lane))
             .then(placed[i].x_m.total_cmp(&placed[j].x_m))
     });
     let mut clash: Option<(usize, usize)> = None; // (later, earlier) in file order
     for (k, &i) in order.iter().enumerate() {
         for &j in &order[k + 1..] {
             let (p, q) = (&placed[i], &placed[j]);
-            if q.lane != p.lane || q.x_m - p.x_m >= (p.length_m + longest) / 2.0 {
+            if (q.road, q.lane) != (p.road, p.lane) || q.x_m - p.x_m >= (p.length_m + longest) / 2.0 {
                 break;
             }
             if q.x_m - p.x_m < (p.length_m + q.length_m) / 2.0 {

@@ -333,6 +333,7 @@ impl Simulation {
                     peak_icol: 0.0,
                     stats: Default::default(),
                     active: true,
+                    place: None,
                 };
                 v.active = set_replay_pose(&mut v, t, 0);
                 v

@@ -103,11 +103,15 @@ impl Simulation {
             },
             run_seed: seed,
         };
+        let network = scenario
+            .network
+            .as_ref()
+            .map(|n| std::sync::Arc::clone(&n.network));
         for spec in &scenario.vehicles {
             let (instance, label) =
                 builder.slot_for(&spec.plugin, &spec.config_json, &spec.id, &spec.span)?;
             builder.slots[instance].vehicles.push(vehicles.len() as u32);
-            vehicles.push(plugin_vehicle(
+            let mut vehicle = plugin_vehicle(
                 spec.id.clone(),
                 label,
                 spec.params,
@@ -118,7 +122,11 @@ impl Simulation {
                 spec.desired_speed_mps,
                 spec.q,
                 instance,
-            ));
+            );
+            if let (Some(net), Some(r)) = (&network, spec.road) {
+                super::vehicles::place_on_network(&mut vehicle, net, r, spec.lane, spec.x_m);
+            }
+            vehicles.push(vehicle);
         }
         let traffic = match &scenario.traffic {
             None => None,
@@ -162,7 +170,8 @@ impl Simulation {
             }
         }
         let tracked_peaks = vec![0.0; tracked_pairs.len()];
-        let world = World::new(road, vehicles);
+        let mut world = World::new(road, vehicles);
+        world.network = network;
         let run_info = RunInfo {
             scenario_name: scenario.name.clone(),
             scenario_file_name: scenario
@@ -185,6 +194,7 @@ impl Simulation {
             clock: Clock::new(scenario.physics_dt_s, scenario.decision_period_s, duration_s),
             slots,
             lane_index: LaneIndex::default(),
+            network_index: Default::default(),
             sweep_order: Vec::with_capacity(n),
             xs: Vec::with_capacity(n),
             candidates: Vec::with_capacity(4 * n),

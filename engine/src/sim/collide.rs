@@ -70,10 +70,17 @@ impl Simulation {
                     v.stats.peak_icol = v.stats.peak_icol.max(icol);
                 }
             }
-            if counted && ba.lane == bb.lane {
-                let (f, l) = if ba.x_m < bb.x_m { (a, b) } else { (b, a) };
+            // Along the road: world x on the straight highway, s on a network's road (a pair on
+            // two roads, or two lanes, has no TTC).
+            let along = |b: &crate::world::vehicle::Body| b.at.map_or(b.x_m, |at| at.s);
+            let same_lane = match (ba.at, bb.at) {
+                (Some(pa), Some(pb)) => pa.lane == pb.lane,
+                _ => ba.lane == bb.lane,
+            };
+            if counted && same_lane {
+                let (f, l) = if along(&ba) < along(&bb) { (a, b) } else { (b, a) };
                 let (bf, bl) = (self.world.bodies[f as usize], self.world.bodies[l as usize]);
-                let gap = bl.x_m - bf.x_m - (bl.length_m + bf.length_m) / 2.0;
+                let gap = along(&bl) - along(&bf) - (bl.length_m + bf.length_m) / 2.0;
                 if let Some(ttc) = metrics::time_to_collision(gap, bf.speed_x_mps, bl.speed_x_mps) {
                     self.world.vehicles[f as usize].stats.ttc(ttc);
                 }

@@ -8,12 +8,14 @@ use laneplay_abi::ffi::*;
 use super::{
     DecisionBatch, EventKind, EventRecord, LaneChangeSummary, Observer, PluginFailure, SimError, Simulation,
 };
-use crate::perception;
+use crate::perception::network::{self, NetworkIndex};
+use crate::perception::{self, LaneIndex, PerceptionModel};
 use crate::physics::control;
 use crate::plugin;
-use crate::world::Vehicle;
+use crate::road::geometry::angle_diff;
 use crate::world::driver::{Driver, LaneChange};
 use crate::world::road::Road;
+use crate::world::{Vehicle, World};
 
 impl Simulation {
     pub(super) fn decide<'o>(
@@ -27,6 +29,7 @@ impl Simulation {
             world,
             slots,
             lane_index,
+            network_index,
             perception,
             perception_rngs,
             events,
@@ -35,25 +38,15 @@ impl Simulation {
             threads,
             ..
         } = self;
-        lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
+        rebuild_indexes(world, lane_index, network_index);
         let want_traces = observer.is_some();
         for slot in slots.iter_mut() {
             // Every driver's observation in parallel chunks: each reads the bodies and its own
             // vehicle, and draws from its own noise stream (`sim::parallel`).
-            let (seen, lane_index, perception) = (&*world, &*lane_index, &*perception);
+            let (seen, lane_index, network_index, perception) =
+                (&*world, &*lane_index, &*network_index, &*perception);
             let observe = |vi: u32, rng: &mut _, obs: &mut LpObservation| {
-                let v = &seen.vehicles[vi as usize];
-                fill_own_state(obs, v, vi, &seen.road, t, perception.visibility_m);
-                perception::observe_neighbors(
-                    &seen.road,
-                    lane_index,
-                    &seen.bodies,
-                    vi as usize,
-                    v.disposition.q,
-                    perception,
-                    rng,
-                    obs,
-                );
+                observe_one(seen, lane_index, network_index, perception, vi, t, rng, obs);
             };
             threads.for_each_at(perception_rngs, &slot.vehicles, &mut slot.observations, &observe);
             let plugin = slot.instance.plugin;
@@ -95,8 +88,9 @@ impl Simulation {
                     t_s: t,
                     message,
                 })?;
-                let road = world.road;
                 let v = &mut world.vehicles[vi as usize];
+                // On a network a lane change is set out in the vehicle's lane frame.
+                let road = v.place.map_or(world.road, |p| p.frame());
                 if let Some(note) = lane_request_note(v, d) {
                     let text = format!("plugin {} at step {step} (t = {t:.2} s): {note}", plugin.id);
                     warn(warnings, observer.as_deref_mut(), step, Some(&v.id), text)?;
@@ -141,22 +135,22 @@ impl Simulation {
         let Simulation {
             world,
             lane_index,
+            network_index,
             perception,
             perception_rngs,
             ..
         } = self;
-        let v = world.vehicles.get(vi as usize)?;
+        world.vehicles.get(vi as usize)?;
         let mut rng = perception_rngs.get(vi as usize)?.clone();
-        lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
+        rebuild_indexes(world, lane_index, network_index);
         let mut obs = LpObservation::default();
-        fill_own_state(&mut obs, v, vi, &world.road, t, perception.visibility_m);
-        perception::observe_neighbors(
-            &world.road,
+        observe_one(
+            world,
             lane_index,
-            &world.bodies,
-            vi as usize,
-            v.disposition.q,
+            network_index,
             perception,
+            vi,
+            t,
             &mut rng,
             &mut obs,
         );
@@ -231,6 +225,67 @@ fn batch_names(world: &crate::world::World, vehicles: &[u32]) -> String {
     }
 }
 
+/// The lane index of the straight road, or the network's.
+fn rebuild_indexes(world: &World, lane_index: &mut LaneIndex, network_index: &mut NetworkIndex) {
+    if world.network.is_some() {
+        network_index.rebuild(&world.bodies, &world.on_road);
+    } else {
+        lane_index.rebuild(&world.road, &world.bodies, &world.on_road);
+    }
+}
+
+/// Vehicle `vi`'s observation: its own state and what perception shows it. On a road network
+/// both are in its lane frame (world::place): x along the road, y across it with lane k's
+/// centre at -(k-1)·w, heading relative to the road's; on the straight highway that frame is
+/// the world's.
+#[allow(clippy::too_many_arguments)]
+fn observe_one(
+    world: &World,
+    lane_index: &LaneIndex,
+    network_index: &NetworkIndex,
+    model: &PerceptionModel,
+    vi: u32,
+    t: f64,
+    rng: &mut impl rand::Rng,
+    obs: &mut LpObservation,
+) {
+    let v = &world.vehicles[vi as usize];
+    let q = v.disposition.q;
+    match (world.network.as_deref(), v.place) {
+        (Some(net), Some(place)) => {
+            fill_own_state(obs, v, vi, &place.frame(), t, model.visibility_m);
+            obs.lane_count = place.count;
+            obs.x_m = place.at.s;
+            obs.y_m = place.lane_y;
+            obs.heading_rad = angle_diff(v.state.heading_rad, place.road_heading);
+            network::observe_on_network(
+                net,
+                network_index,
+                &world.bodies,
+                vi as usize,
+                &place,
+                q,
+                model,
+                rng,
+                obs,
+            );
+        }
+        _ => {
+            fill_own_state(obs, v, vi, &world.road, t, model.visibility_m);
+            perception::observe_neighbors(
+                &world.road,
+                lane_index,
+                &world.bodies,
+                vi as usize,
+                q,
+                model,
+                rng,
+                obs,
+            );
+        }
+    }
+}
+
 fn fill_own_state(obs: &mut LpObservation, v: &Vehicle, vi: u32, road: &Road, t: f64, visibility: f64) {
     let s = &v.state;
     obs.struct_size = std::mem::size_of::<LpObservation>() as u32;
@@ -293,12 +348,14 @@ fn apply_decision(
         } else {
             v.disposition.lane_change_time_s()
         };
+        // y in the frame `road` is: the world's, or on a network the vehicle's lane frame.
+        let y_now = v.place.map_or(v.state.y_m, |p| p.lane_y);
         v.lane_change = Some(LaneChange::new(
             v.lane,
             to,
             t,
             duration,
-            v.state.y_m,
+            y_now,
             road.lane_center_y(to),
         ));
         events.push(EventRecord::vehicle(

@@ -22,6 +22,7 @@ mod build;
 mod collide;
 mod decide;
 mod motion;
+mod network;
 mod observer;
 pub mod parallel;
 mod seeds;
@@ -199,6 +200,8 @@ pub struct Simulation {
     clock: Clock,
     slots: Vec<InstanceSlot>,
     lane_index: LaneIndex,
+    /// The same for a run on a road network: vehicles by lane of the network.
+    network_index: crate::perception::network::NetworkIndex,
     sweep_order: Vec<u32>,
     xs: Vec<f64>,
     candidates: Vec<(u32, u32)>,

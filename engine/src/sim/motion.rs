@@ -20,12 +20,13 @@ impl Simulation {
         let (lateral, longitudinal) = (self.lateral, self.longitudinal);
         let World {
             road,
+            network,
             vehicles,
             bodies,
             on_road,
             ..
         } = &mut self.world;
-        let (road, bodies) = (&*road, &*bodies);
+        let (road, bodies, network) = (&*road, &*bodies, network.as_deref());
         // Plugin-driven vehicles in parallel chunks: each reads the bodies of the step before
         // and its own standing command, and writes only itself (`sim::parallel`).
         self.threads.for_each_of(vehicles, on_road, &|vi, v| {
@@ -33,24 +34,53 @@ impl Simulation {
                 return;
             };
             let i = vi as usize;
-            let y_ref = match &v.lane_change {
-                Some(lc) => control::lane_change_reference(lc, t),
-                None => (road.lane_center_y(v.lane), 0.0, 0.0),
+            // On a road network: the road's frame, the lane graph, and the lane's end (sim::network).
+            let on_network = network.zip(v.place);
+            let steer = match on_network {
+                Some((net, place)) => {
+                    let t_ref = super::network::lane_reference(net, v, &place, t);
+                    control::lateral_steer_on_lane(
+                        &v.params,
+                        v.disposition,
+                        &lateral,
+                        &v.state,
+                        &place,
+                        t_ref,
+                    )
+                }
+                None => {
+                    let y_ref = match &v.lane_change {
+                        Some(lc) => control::lane_change_reference(lc, t),
+                        None => (road.lane_center_y(v.lane), 0.0, 0.0),
+                    };
+                    control::lateral_steer(&v.params, v.disposition, &lateral, &v.state, y_ref)
+                }
             };
-            let steer = control::lateral_steer(&v.params, v.disposition, &lateral, &v.state, y_ref);
+            let lane_end = on_network.and_then(|(net, place)| super::network::lane_end(net, v, &place));
             let accel = if d.long_mode == LP_LONG_ACCEL {
-                control::physical_accel(&v.params, d.long_value)
+                let wanted = control::physical_accel(&v.params, d.long_value);
+                // Whatever it asks for, a vehicle stops before the end of its lane.
+                let stop = lane_end
+                    .and_then(|e| control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, e));
+                stop.map_or(wanted, |s| wanted.min(s))
             } else {
                 let leader = d.leader.and_then(|l| {
                     let b = bodies[l as usize];
+                    if !b.active || l as usize == i {
+                        return None;
+                    }
+                    if let Some((net, place)) = on_network {
+                        return super::network::leader_gap(net, &place, v.params.length_m, &b);
+                    }
                     let gap = b.x_m - v.state.x_m - (b.length_m + v.params.length_m) / 2.0;
                     // A leader that fell behind (we passed it) or left the road is no longer
                     // followed.
-                    (b.active && b.x_m > v.state.x_m && l as usize != i).then_some(LeaderGap {
+                    (b.x_m > v.state.x_m).then_some(LeaderGap {
                         gap_m: gap,
                         speed_mps: b.speed_x_mps,
                     })
                 });
+                let leader = super::network::nearer(leader, lane_end);
                 let comfort = control::longitudinal_accel(
                     &v.params,
                     v.disposition,
@@ -108,6 +138,7 @@ impl Simulation {
     }
 
     pub(super) fn update_lanes(&mut self) {
+        self.locate_on_network();
         let t = self.clock.t_s();
         let step = self.clock.step;
         let World {
@@ -122,7 +153,9 @@ impl Simulation {
             if v.is_replayed() {
                 continue;
             }
-            v.lane = road.lane_at(v.state.y_m);
+            if v.place.is_none() {
+                v.lane = road.lane_at(v.state.y_m);
+            }
             if let Some(lc) = v.lane_change
                 && lc.is_complete(t)
             {
@@ -147,10 +180,12 @@ impl Simulation {
     }
 }
 
-/// The step counts where it ends: after the warm-up, inside the section.
+/// The step counts where it ends: after the warm-up, inside the section. Distance is counted
+/// along the road (world x on the straight highway).
 fn count_step(v: &mut Vehicle, measure: Option<MeasureSpec>, t: f64, dt: f64) {
     if measure.is_none_or(|m| m.counts(t + dt, v.state.x_m)) {
-        let (vx, _) = v.state.world_velocity();
+        let (vx, vy) = v.state.world_velocity();
+        let vx = v.place.map_or(vx, |p| p.along_across(vx, vy).0);
         v.stats.step(vx, v.state.accel_mps2, dt);
     } else {
         v.stats.pause();

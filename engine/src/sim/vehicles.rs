@@ -3,8 +3,10 @@
 
 use laneplay_abi::ffi::LP_LONG_SPEED;
 
+use crate::road::network::{LaneRef, Location, Network};
 use crate::scenario::PropSpec;
 use crate::world::driver::{Disposition, Driver, PluginDriver, PropPath, ScheduledLaneChange};
+use crate::world::place::Place;
 use crate::world::road::Road;
 use crate::world::vehicle::{VehicleParams, VehicleState};
 use crate::world::{PROP_LABEL, Vehicle};
@@ -50,7 +52,45 @@ pub(super) fn plugin_vehicle(
         peak_icol: 0.0,
         stats: Default::default(),
         active: true,
+        place: None,
     }
+}
+
+/// Put vehicle `v` at the centre of lane `number` (1 = leftmost driven lane) at `s` along road
+/// `road` of `net`, heading along the lane: its world pose from the road's geometry, and its
+/// place. False when no such lane is driven there (the scenario's checks make that not happen).
+pub(super) fn place_on_network(v: &mut Vehicle, net: &Network, road: usize, number: u32, s: f64) -> bool {
+    let r = &net.roads[road];
+    let section = r.lanes.section_at(s);
+    let Some(&id) = net
+        .driving_lanes(road, section, s)
+        .get(number.saturating_sub(1) as usize)
+    else {
+        return false;
+    };
+    let t = r.lanes.center_t(section, id, s);
+    let (x, y) = r.to_world(s, t);
+    let at = Location {
+        lane: LaneRef {
+            road,
+            section,
+            lane: id,
+        },
+        s,
+        t,
+    };
+    let Some(place) = Place::of(net, at) else {
+        return false;
+    };
+    v.state.x_m = x;
+    v.state.y_m = y;
+    v.state.heading_rad = place.road_heading;
+    v.lane = place.number;
+    v.place = Some(place);
+    if let Driver::Plugin(d) = &mut v.driver {
+        d.target_lane = place.number;
+    }
+    true
 }
 
 /// A prop of the scenario at the centre of its lane, on its schedule of lane changes.
@@ -86,5 +126,6 @@ pub(super) fn prop_vehicle(spec: &PropSpec, road: &Road) -> Vehicle {
         peak_icol: 0.0,
         stats: Default::default(),
         active: true,
+        place: None,
     }
 }

@@ -1,13 +1,18 @@
 //! The simulated world at one instant: the road and every vehicle with its driver state. The
 //! step pipeline (`sim`) advances it; perception, collision and the log read it. The world is
-//! plain data: `road` (lanes and geometry), `vehicle` (parameters, state, the body others see),
-//! `driver` (disposition, the driver kinds, the lane change under way).
+//! plain data: `road` (the straight highway), `vehicle` (parameters, state, the body others
+//! see), `driver` (disposition, the driver kinds, the lane change under way), `place` (where a
+//! vehicle is on a road network, when the run has one: `crate::road`).
 
 pub mod driver;
+pub mod place;
 pub mod road;
 pub mod vehicle;
 
+use std::sync::Arc;
+
 use driver::{Disposition, Driver, LaneChange};
+use place::Place;
 use road::Road;
 use vehicle::{Body, VehicleParams, VehicleState};
 
@@ -36,6 +41,8 @@ pub struct Vehicle {
     /// False once the vehicle has left the road (traffic runs): it keeps its index, so ids stay
     /// stable, but no stage sees it any more.
     pub active: bool,
+    /// Where it is on the road network, when the run has one (None on the straight highway).
+    pub place: Option<Place>,
 }
 
 impl Vehicle {
@@ -71,21 +78,26 @@ impl Vehicle {
 
     pub fn body(&self) -> Body {
         let (sin_h, cos_h) = self.state.heading_rad.sin_cos();
-        let (vx, _) = self.state.world_velocity_from((sin_h, cos_h));
+        let (vx, vy) = self.state.world_velocity_from((sin_h, cos_h));
+        // On a network, others see the speed along the road and the lateral position in the lane
+        // frame; on the straight highway these are the world's.
+        let (vx, lane_y) = match &self.place {
+            Some(p) => (p.along_across(vx, vy).0, p.lane_y),
+            None => (vx, self.state.y_m),
+        };
         let toward = |from: u32, to: u32| if to > from { 1 } else { -1 };
         let (changing, changed_m) = match (&self.driver, &self.lane_change) {
             (Driver::Replay(r), _) => match r.lane_change_progress {
                 Some(_) if r.target_lane != r.lane_change_from => (
                     toward(r.lane_change_from, r.target_lane),
-                    (self.state.y_m - r.lane_change_from_y_m).abs(),
+                    (lane_y - r.lane_change_from_y_m).abs(),
                 ),
                 _ => (0, 0.0),
             },
             // A return is no lane change to the cars around: it stays in its lane.
-            (_, Some(lc)) if !lc.is_return() => (
-                toward(lc.from_lane, lc.to_lane),
-                (self.state.y_m - lc.y_from_m).abs(),
-            ),
+            (_, Some(lc)) if !lc.is_return() => {
+                (toward(lc.from_lane, lc.to_lane), (lane_y - lc.y_from_m).abs())
+            }
             (_, Some(_)) => (0, 0.0),
             (_, None) => (0, 0.0),
         };
@@ -103,6 +115,7 @@ impl Vehicle {
             sin_h,
             cos_h,
             active: self.active,
+            at: self.place.map(|p| p.at),
         }
     }
 }
@@ -110,6 +123,9 @@ impl Vehicle {
 #[derive(Debug)]
 pub struct World {
     pub road: Road,
+    /// The road network the run drives on, when it has one (`[road] opendrive`); `road` is then
+    /// only the lane count and width plugins are created with.
+    pub network: Option<Arc<crate::road::Network>>,
     /// Every vehicle of the run, on the road or not; a vehicle's index never changes.
     pub vehicles: Vec<Vehicle>,
     /// `vehicles[i].body()`, refreshed once per step for the vehicles on the road.
@@ -127,6 +143,7 @@ impl World {
         let bodies = vehicles.iter().map(Vehicle::body).collect();
         let mut world = World {
             road,
+            network: None,
             vehicles,
             bodies,
             on_road: Vec::new(),
@@ -230,6 +247,7 @@ mod tests {
             peak_icol: 0.0,
             stats: Default::default(),
             active,
+            place: None,
         }
     }
 

@@ -138,7 +138,7 @@ pub struct Body {
     pub x_m: f64,
     pub y_m: f64,
     pub heading_rad: f64,
-    /// speed along the road (world x)
+    /// speed along the road (world x on the straight highway)
     pub speed_x_mps: f64,
     pub accel_mps2: f64,
     pub length_m: f64,
@@ -154,4 +154,7 @@ pub struct Body {
     pub cos_h: f64,
     /// On the road (traffic runs remove vehicles that have left).
     pub active: bool,
+    /// Where it is on the road network, when the run has one. There, `speed_x_mps` is the speed
+    /// along the road and `changed_m` is measured in the lane frame (world::place).
+    pub at: Option<crate::road::network::Location>,
 }

@@ -26,6 +26,8 @@ use rand_distr::StandardNormal;
 use crate::world::road::Road;
 use crate::world::vehicle::Body;
 
+pub mod network;
+
 /// Default visibility distance d_v (docs/model.md, "Perception").
 pub const DEFAULT_VISIBILITY_M: f64 = 100.0;
 

@@ -1,0 +1,295 @@
+//! Driving on roads with geometry (docs/roads.md): vehicles on OpenDRIVE roads stay in their
+//! lanes on curves, a lane change on a curve ends in the target lane, and the bundled samples
+//! are driven for 60 s with no vehicle off its lanes or past the end of its lane.
+//!
+//! In process, with the bundled plugins (`cargo build --workspace` first).
+
+use std::path::{Path, PathBuf};
+
+use laneplay::scenario::Scenario;
+use laneplay::sim::{SimOptions, Simulation};
+
+#[allow(dead_code)]
+mod support;
+
+fn samples() -> PathBuf {
+    support::repo_root().join("scenarios/roads/opendrive")
+}
+
+/// A road of three right-hand lanes (3.5 m): `straight` m of line, then an arc of radius
+/// `radius` (to the left) for `arc` m.
+fn curve_xodr(straight: f64, radius: f64, arc: f64) -> String {
+    let lane = |id: i32| {
+        format!(
+            r#"<lane id="{id}" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>"#
+        )
+    };
+    let (x1, y1, h1) = (straight, 0.0, 0.0);
+    format!(
+        r#"<?xml version="1.0"?>
+<OpenDRIVE>
+  <header revMajor="1" revMinor="6" name="curve"/>
+  <road id="1" junction="-1" length="{total}">
+    <planView>
+      <geometry s="0" x="0" y="0" hdg="0" length="{straight}"><line/></geometry>
+      <geometry s="{straight}" x="{x1}" y="{y1}" hdg="{h1}" length="{arc}"><arc curvature="{k}"/></geometry>
+    </planView>
+    <lanes>
+      <laneSection s="0">
+        <center><lane id="0" type="none" level="false"/></center>
+        <right>{l1}{l2}{l3}</right>
+      </laneSection>
+    </lanes>
+  </road>
+</OpenDRIVE>
+"#,
+        total = straight + arc,
+        k = 1.0 / radius,
+        l1 = lane(-1),
+        l2 = lane(-2),
+        l3 = lane(-3),
+    )
+}
+
+fn scenario(dir: &Path, road: &str, body: &str, duration: f64) -> Scenario {
+    let text =
+        format!("name = \"roads\"\nduration = {duration}\nseed = 3\n[road]\nopendrive = \"{road}\"\n{body}");
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, &text).expect("write scenario");
+    Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Per vehicle: the largest distance of its centre from its lane's centre over the steps when
+/// no lane change was under way; every lane change that ended, as (to lane, lane it ended in,
+/// distance from that lane's centre 2 s later); how often a vehicle was off its lanes.
+struct Tracked {
+    worst_off_center_m: Vec<f64>,
+    /// The roads each vehicle drove on (indices), in the order it reached them.
+    roads: Vec<Vec<usize>>,
+    changes: Vec<(u32, u32, f64)>,
+    off_lanes: usize,
+}
+
+fn drive(s: &Scenario, from_s: f64) -> Tracked {
+    let mut sim = Simulation::new(s, &SimOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let n = sim.world().vehicles.len();
+    let mut worst = vec![0.0f64; n];
+    let steps = (s.duration_s / s.physics_dt_s).round() as u64;
+    let mut off_lanes = 0;
+    let mut under_way = vec![None; n];
+    // (vehicle, to lane, lane at its end, step to measure the offset at)
+    let mut ended: Vec<(usize, u32, u32, u64)> = Vec::new();
+    let mut changes = Vec::new();
+    let mut roads: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for step in 0..steps {
+        sim.step(None).unwrap_or_else(|e| panic!("{e}"));
+        let net = sim.world().network.clone().expect("a network run");
+        for (i, v) in sim.world().vehicles.iter().enumerate() {
+            if !v.active {
+                continue;
+            }
+            let place = v.place.expect("every vehicle has a place");
+            // Its place is where it is now: no driven lane holding it means it left its lanes.
+            match laneplay::world::place::Place::locate(&net, v.state.x_m, v.state.y_m, Some(&place)) {
+                Some(p) if p.at.lane == place.at.lane => {}
+                _ => off_lanes += 1,
+            }
+            if roads[i].last() != Some(&place.at.lane.road) {
+                roads[i].push(place.at.lane.road);
+            }
+            if v.lane_change.is_none() && place.at.s >= from_s {
+                worst[i] = worst[i].max((place.at.t - place.center_t).abs());
+            }
+            if let (Some(lc), None) = (under_way[i], v.lane_change) {
+                let lc: laneplay::world::driver::LaneChange = lc;
+                if !lc.is_return() {
+                    ended.push((i, lc.to_lane, v.lane, step + 200));
+                }
+            }
+            under_way[i] = v.lane_change;
+            for &(j, to, lane, at) in &ended {
+                if j == i && at == step {
+                    changes.push((to, lane, (place.at.t - place.center_t).abs()));
+                }
+            }
+        }
+    }
+    Tracked {
+        worst_off_center_m: worst,
+        roads,
+        changes,
+        off_lanes,
+    }
+}
+
+fn track(radius: f64, speed: f64) -> f64 {
+    let dir = support::scratch(&format!("curve-{radius}"));
+    std::fs::write(dir.join("curve.xodr"), curve_xodr(150.0, radius, 1200.0)).expect("write road");
+    let body = format!("[[vehicle]]\nid = \"a\"\nlane = 2\nx = 20.0\nspeed = {speed}\nplugin = \"idm\"\n");
+    let s = scenario(&dir, "curve.xodr", &body, 40.0);
+    let t = drive(&s, 0.0);
+    assert_eq!(t.off_lanes, 0);
+    t.worst_off_center_m[0]
+}
+
+#[test]
+fn vehicles_keep_to_their_lane_centre_on_curves() {
+    // Straight into the arc with no spiral: the step in curvature is the hardest case.
+    let at_250 = track(250.0, 30.0);
+    let at_100 = track(100.0, 20.0);
+    eprintln!(
+        "worst distance from the lane centre: R 250 m at 30 m/s {at_250:.3} m, R 100 m at 20 m/s {at_100:.3} m"
+    );
+    assert!(at_250 < 0.3, "R 250 m at 30 m/s: {at_250} m off the lane centre");
+    assert!(at_100 < 0.3, "R 100 m at 20 m/s: {at_100} m off the lane centre");
+}
+
+#[test]
+fn a_lane_change_on_a_curve_ends_in_the_target_lane() {
+    // On an arc of radius 250 m: a Stackelberg driver behind a slow one in lane 2 overtakes.
+    let dir = support::scratch("curve-change");
+    std::fs::write(dir.join("curve.xodr"), curve_xodr(50.0, 250.0, 1400.0)).expect("write road");
+    let body = "[[vehicle]]\nid = \"slow\"\nlane = 2\nx = 160.0\nspeed = 15.0\nplugin = \"idm\"\n\
+                [[vehicle]]\nid = \"fast\"\nlane = 2\nx = 100.0\nspeed = 25.0\nplugin = \"stackelberg\"\n";
+    let s = scenario(&dir, "curve.xodr", body, 40.0);
+    let t = drive(&s, 0.0);
+    eprintln!(
+        "lane changes (to, ended in, off centre 2 s later): {:?}",
+        t.changes
+    );
+    assert_eq!(t.off_lanes, 0);
+    assert!(!t.changes.is_empty(), "the fast driver did not change lanes");
+    for (to, lane, off) in &t.changes {
+        assert_eq!(to, lane, "a change to lane {to} ended in lane {lane}");
+        assert!(*off < 0.3, "{off} m off the target lane's centre");
+    }
+}
+
+/// The bundled samples, each driven for 60 s by IDM and Stackelberg traffic: no vehicle leaves
+/// its lanes, and none passes the end of its lane.
+#[test]
+fn the_bundled_samples_are_driven_for_a_minute() {
+    // (file, lanes of its first road, a ramp road to put two more vehicles on)
+    let cases = [
+        ("straight_500m.xodr", 1, None),
+        ("curve_r100.xodr", 1, None),
+        ("curves.xodr", 1, None),
+        ("highway_merge.xodr", 2, Some("1")),
+        ("highway_exit.xodr", 2, None),
+        ("highway_example_with_merge_and_split.xodr", 2, None),
+    ];
+    for (file, lanes, ramp) in cases {
+        let dir = support::scratch(&format!("sample-{file}"));
+        let path = samples().join(file);
+        let mut body = String::new();
+        for k in 0..6 {
+            let lane = 1 + k % lanes;
+            let plugin = if k % 2 == 0 { "idm" } else { "stackelberg" };
+            body += &format!(
+                "[[vehicle]]\nid = \"v{k}\"\nlane = {lane}\nx = {x}\nspeed = {v}\nplugin = \"{plugin}\"\n",
+                x = 5.0 + 12.0 * k as f64,
+                v = 12.0 + k as f64,
+            );
+        }
+        if let Some(r) = ramp {
+            for k in 0..2 {
+                body += &format!(
+                    "[[vehicle]]\nid = \"r{k}\"\nroad = \"{r}\"\nlane = 1\nx = {x}\nspeed = 14.0\nplugin = \"idm\"\n",
+                    x = 10.0 + 20.0 * k as f64,
+                );
+            }
+        }
+        let s = scenario(&dir, &path.display().to_string(), &body, 60.0);
+        let t = drive(&s, 0.0);
+        eprintln!(
+            "{file}: worst off centre {:?}, roads {:?}",
+            t.worst_off_center_m, t.roads
+        );
+        assert_eq!(t.off_lanes, 0, "{file}: vehicles off their lanes");
+        if ramp.is_some() {
+            // The ramp's vehicles drive through the junction onto the main road after it.
+            let after = s
+                .network
+                .as_ref()
+                .and_then(|n| n.network.road_index("2"))
+                .expect("road 2");
+            assert!(
+                t.roads[6..].iter().all(|r| r.contains(&after)),
+                "{file}: {:?}",
+                t.roads
+            );
+        }
+    }
+}
+
+/// Every mistake in a road, from the scenario or the road file, is a located error that says
+/// what to do; none is a panic.
+#[test]
+fn road_mistakes_are_located_errors() {
+    let dir = support::scratch("road-mistakes");
+    std::fs::write(dir.join("curve.xodr"), curve_xodr(100.0, 250.0, 300.0)).expect("write road");
+    // A gap of 2 m between the line and the arc.
+    std::fs::write(
+        dir.join("gap.xodr"),
+        curve_xodr(100.0, 250.0, 300.0).replace("x=\"100\"", "x=\"102\""),
+    )
+    .expect("write");
+    std::fs::write(dir.join("cut.xodr"), &curve_xodr(100.0, 250.0, 300.0)[..400]).expect("write");
+    let vehicle = "[[vehicle]]\nid = \"a\"\nlane = 1\nx = 20.0\nspeed = 20.0\nplugin = \"idm\"\n";
+    let cases: [(&str, String, &[&str]); 7] = [
+        (
+            "missing.xodr",
+            vehicle.into(),
+            &["scenario.toml:5:", "cannot read the OpenDRIVE file"],
+        ),
+        (
+            "gap.xodr",
+            vehicle.into(),
+            &["scenario.toml:5:", "gap.xodr:7:", "a gap of 2.000 m"],
+        ),
+        (
+            "cut.xodr",
+            vehicle.into(),
+            &["scenario.toml:5:", "cut.xodr:", "not well-formed XML"],
+        ),
+        (
+            "curve.xodr",
+            format!("lanes = 3\n{vehicle}"),
+            &["`lanes` and `opendrive` do not go together"],
+        ),
+        (
+            "curve.xodr",
+            vehicle.replace("lane = 1", "lane = 4"),
+            &["scenario.toml:8:", "lane 4 is not driven"],
+        ),
+        (
+            "curve.xodr",
+            vehicle.replace("lane = 1", "lane = 1\nroad = \"7\""),
+            &["\"7\" is not a road", "its roads are 1"],
+        ),
+        (
+            "curve.xodr",
+            format!("{vehicle}[traffic]\ndensity = 3\nspawn_speed = {{ fixed = 20.0 }}\n"),
+            &["[traffic] is not available on an OpenDRIVE road yet"],
+        ),
+    ];
+    for (road, body, needles) in cases {
+        let text =
+            format!("name = \"roads\"\nduration = 5.0\nseed = 3\n[road]\nopendrive = \"{road}\"\n{body}");
+        let path = dir.join("scenario.toml");
+        std::fs::write(&path, &text).expect("write scenario");
+        let e = Scenario::from_file(&path).expect_err("a mistake").to_string();
+        for n in needles {
+            assert!(e.contains(n), "{road}: `{n}` not in:\n{e}");
+        }
+    }
+    // `road` without an OpenDRIVE file.
+    let text = format!(
+        "name = \"x\"\n{}",
+        vehicle.replace("lane = 1", "lane = 1\nroad = \"1\"")
+    );
+    let e = Scenario::from_str(&text, Some(&dir.join("s.toml")))
+        .expect_err("refused")
+        .to_string();
+    assert!(e.contains("[road] has no `opendrive`"), "{e}");
+}
