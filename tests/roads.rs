@@ -293,3 +293,103 @@ fn road_mistakes_are_located_errors() {
         .to_string();
     assert!(e.contains("[road] has no `opendrive`"), "{e}");
 }
+
+/// The native `[road]` form: an on-ramp, a curve, an exit and a lane drop built into a network
+/// that vehicles drive; a mistake in a shape is a located error.
+#[test]
+fn the_native_highway_shapes_are_driven() {
+    let dir = support::scratch("native");
+    let road = "[road]\nlanes = 3\nlane_width = 3.5\nlength = 2000.0\n\
+                [[road.on_ramp]]\nat = 300.0\nlength = 200.0\n\
+                [[road.curve]]\nat = 600.0\nlength = 500.0\nradius = -400.0\n\
+                [[road.lane_drop]]\nat = 1000.0\n\
+                [[road.exit]]\nat = 1600.0\nlength = 150.0\n";
+    let mut body = String::from(road);
+    for k in 0..6 {
+        let plugin = if k % 2 == 0 { "idm" } else { "stackelberg" };
+        body += &format!(
+            "[[vehicle]]\nid = \"v{k}\"\nlane = {lane}\nx = {x}\nspeed = 25.0\nplugin = \"{plugin}\"\n",
+            lane = 1 + k % 2,
+            x = 20.0 + 30.0 * k as f64,
+        );
+    }
+    body +=
+        "[[vehicle]]\nid = \"ramp\"\nroad = \"ramp-0\"\nlane = 1\nx = 30.0\nspeed = 18.0\nplugin = \"idm\"\n";
+    let text = format!("name = \"native\"\nduration = 60.0\nseed = 3\n{body}");
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, &text).expect("write");
+    let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    let net = &s.network.as_ref().expect("a network").network;
+    let ids: Vec<&str> = net.roads.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(ids, ["main-0", "main-1", "main-2", "ramp-0", "exit-0"]);
+    let t = drive(&s, 0.0);
+    eprintln!(
+        "native: worst off centre {:?}, roads {:?}",
+        t.worst_off_center_m, t.roads
+    );
+    assert_eq!(t.off_lanes, 0);
+    // The main road's drivers go through both cuts; the ramp's driver onto the main road.
+    let main2 = net.road_index("main-2").expect("main-2");
+    assert!(t.roads[..6].iter().any(|r| r.contains(&main2)), "{:?}", t.roads);
+    assert!(
+        t.roads[6].contains(&net.road_index("main-1").expect("main-1")),
+        "{:?}",
+        t.roads[6]
+    );
+    // Mistakes in a shape.
+    for (shape, needle) in [
+        (
+            "[[road.curve]]\nat = 100.0\nlength = 200.0\nradius = 10.0\n",
+            "sharper than a highway's 30 m",
+        ),
+        (
+            "[[road.curve]]\nat = 100.0\nradius = 500.0\n",
+            "[[road.curve]] needs `length`",
+        ),
+        ("[[road.on_ramp]]\nat = 1900.0\nlength = 200.0\n", "off the road"),
+        (
+            "[[road.on_ramp]]\nat = 300.0\nlength = 200.0\n[[road.exit]]\nat = 500.0\nlength = 100.0\n",
+            "overlaps the on-ramp",
+        ),
+        (
+            "[[road.lane_drop]]\nat = 500.0\nradius = 3.0\n",
+            "takes no `radius`",
+        ),
+    ] {
+        let text = format!("name = \"x\"\n[road]\nlanes = 3\nlength = 2000.0\n{shape}");
+        std::fs::write(&path, &text).expect("write");
+        let e = Scenario::from_file(&path).expect_err("a mistake").to_string();
+        assert!(
+            e.contains(needle) && e.contains("scenario.toml:"),
+            "`{needle}` not in:\n{e}"
+        );
+    }
+}
+
+/// The bundled road scenarios (scenarios/roads/) run to their end, with no vehicle off its
+/// lanes, and each driver drives on the road the shape gives it.
+#[test]
+fn the_bundled_road_scenarios_run() {
+    let dir = support::repo_root().join("scenarios/roads");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("scenarios/roads")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 5, "{names:?}");
+    for path in names {
+        let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+        let plugins: std::collections::BTreeSet<&str> =
+            s.vehicles.iter().map(|v| v.plugin.as_str()).collect();
+        assert!(
+            plugins.contains("idm") && plugins.contains("stackelberg"),
+            "{}",
+            path.display()
+        );
+        let t = drive(&s, 0.0);
+        assert_eq!(t.off_lanes, 0, "{}: vehicles off their lanes", path.display());
+        // Every driver moved on along the network (none stood from the start).
+        assert!(t.roads.iter().all(|r| !r.is_empty()), "{}", path.display());
+    }
+}

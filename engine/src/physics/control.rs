@@ -225,6 +225,31 @@ pub fn emergency_accel(p: &VehicleParams, d: Disposition, speed_mps: f64, leader
     (needed > d.brake_limit_mps2().min(p.max_brake_mps2)).then(|| -needed.min(p.max_brake_mps2))
 }
 
+/// A plugin's direct acceleration command `wanted`, held back for a standstill ahead (the end
+/// of a lane, which the plugin may not know of): where the headway loop of
+/// [`longitudinal_accel`] would weigh the standstill (a gap under twice the reference gap),
+/// its approach is blended with the command in the same proportion, and the result never
+/// exceeds the command. Far from the standstill the command is untouched.
+pub fn approach_stop(
+    p: &VehicleParams,
+    d: Disposition,
+    gains: &LongitudinalGains,
+    speed_mps: f64,
+    wanted: f64,
+    stop: LeaderGap,
+) -> f64 {
+    let v = speed_mps;
+    let d_ref = 2.0 + v * d.headway_time_s();
+    let w = (2.0 - stop.gap_m / d_ref).clamp(0.0, 1.0);
+    if w <= 0.0 {
+        return wanted;
+    }
+    let a_headway =
+        gains.kp_headway_per_s2 * (stop.gap_m - d_ref) + gains.kd_headway_per_s * (stop.speed_mps - v);
+    let (lo, hi) = driver_accel_bounds(p, d);
+    (w * a_headway + (1.0 - w) * wanted).clamp(lo, hi).min(wanted)
+}
+
 /// Clamp a plugin's direct acceleration command to the vehicle's physical limits only: a plugin
 /// that commands accelerations owns its comfort limits.
 pub fn physical_accel(p: &VehicleParams, a: f64) -> f64 {

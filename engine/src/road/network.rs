@@ -434,11 +434,12 @@ impl Network {
         best.filter(|d| *d <= max)
     }
 
-    /// How far ahead along the lane graph lane `lane` ends, from `s`: where it has no lane to go
-    /// on in, or that lane has no width (a lane drop, the end of an acceleration lane). The end
-    /// of a road that leads nowhere (the edge of the network, where traffic leaves) is no lane
-    /// end. None: no end within `max` m.
-    pub fn lane_end_ahead(&self, lane: LaneRef, s: f64, max: f64) -> Option<f64> {
+    /// How far ahead along the lane graph lane `lane` ends, from `s`, for a vehicle that needs
+    /// `min_width` m of lane: where the lane narrows below that (a taper), or has no lane to go
+    /// on in (a lane drop, the end of an acceleration lane). The end of a road that leads
+    /// nowhere (the edge of the network, where traffic leaves) is no lane end. None: no end
+    /// within `max` m.
+    pub fn lane_end_ahead(&self, lane: LaneRef, s: f64, max: f64, min_width: f64) -> Option<f64> {
         let mut worst: Option<f64> = None;
         let mut stack = vec![(lane, s, 0.0)];
         let mut seen = 0usize;
@@ -448,8 +449,13 @@ impl Network {
                 break;
             }
             let (_, end) = self.lane_span(l);
-            let reach = done + (end - entry).max(0.0);
             let road = &self.roads[l.road];
+            if let Some(narrow) = narrows(road, l, entry, end, min_width) {
+                let at = done + (narrow - entry).max(0.0);
+                worst = Some(worst.map_or(at, |w: f64| w.max(at)));
+                continue;
+            }
+            let reach = done + (end - entry).max(0.0);
             let last_section = l.section + 1 == road.lanes.sections.len();
             let next: Vec<LaneRef> = self
                 .lanes_ahead(l)
@@ -492,6 +498,35 @@ impl Network {
             .map(|r| (r.id.clone(), (name(r.predecessor), name(r.successor))))
             .collect()
     }
+}
+
+/// Where lane `l` of `road` first gets narrower than `min_width` between `from` and `to` (its
+/// section's stretch), if it does: found in half-metre steps, then to a millimetre by
+/// bisection. A lane whose width records are all constant is not searched.
+fn narrows(road: &Road, l: LaneRef, from: f64, to: f64, min_width: f64) -> Option<f64> {
+    let lane = road.lanes.sections.get(l.section)?.lane(l.lane)?;
+    if lane.width.iter().all(|w| w.b == 0.0 && w.c == 0.0 && w.d == 0.0) {
+        return (road.lanes.width(l.section, l.lane, from) < min_width).then_some(from);
+    }
+    let too_narrow = |s: f64| road.lanes.width(l.section, l.lane, s) < min_width;
+    let steps = ((to - from) / 0.5).ceil().max(1.0) as usize;
+    let mut before = from;
+    for i in 0..=steps {
+        let s = (from + (to - from) * i as f64 / steps as f64).min(to);
+        if too_narrow(s) {
+            if i == 0 {
+                return Some(from);
+            }
+            let (mut lo, mut hi) = (before, s);
+            while hi - lo > 1e-3 {
+                let mid = 0.5 * (lo + hi);
+                if too_narrow(mid) { hi = mid } else { lo = mid }
+            }
+            return Some(lo);
+        }
+        before = s;
+    }
+    None
 }
 
 /// How far from its reference line a road's lanes reach, at most (m).

@@ -58,8 +58,29 @@ pub(super) struct RawRoad {
     pub(super) lanes: Option<Spanned<i64>>,
     pub(super) lane_width: Option<Spanned<f64>>,
     pub(super) length: Option<Spanned<f64>>,
-    /// An OpenDRIVE file, relative to the scenario's folder (scenario::network).
+    /// An OpenDRIVE file, relative to the scenario's folder (scenario::road).
     pub(super) opendrive: Option<Spanned<String>>,
+    /// The native shapes (`[[road.curve]]`, ...: road::highway).
+    #[serde(default)]
+    pub(super) curve: Vec<Spanned<RawShape>>,
+    #[serde(default)]
+    pub(super) on_ramp: Vec<Spanned<RawShape>>,
+    #[serde(default)]
+    pub(super) exit: Vec<Spanned<RawShape>>,
+    #[serde(default)]
+    pub(super) lane_drop: Vec<Spanned<RawShape>>,
+}
+
+/// One shape of the native `[road]` form; which keys a kind takes is checked in scenario::road.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawShape {
+    pub(super) at: Spanned<f64>,
+    pub(super) length: Option<Spanned<f64>>,
+    pub(super) radius: Option<Spanned<f64>>,
+    pub(super) spiral: Option<Spanned<f64>>,
+    pub(super) taper: Option<Spanned<f64>>,
+    pub(super) ramp: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]

@@ -16,6 +16,7 @@ use super::raw::{RawRoad, RawScenario, RawVehicle};
 use super::types::{DEFAULT_LANE_WIDTH_M, DEFAULT_LANES, DEFAULT_ROAD_LENGTH_M, NetworkSpec, RoadSpec};
 use super::units::num;
 use crate::road::Network;
+use crate::road::highway::{Curve, Exit, Highway, LaneDrop, OnRamp};
 
 /// The network `[road] opendrive` names, if it names one.
 pub(super) fn resolve_network(
@@ -27,9 +28,23 @@ pub(super) fn resolve_network(
         return Ok(None);
     };
     let Some(file) = road.opendrive.as_ref() else {
-        return Ok(None);
+        return resolve_highway(ctx, raw, road, path);
     };
     refuse_straight_keys(ctx, road)?;
+    if let Some(shape) = road
+        .curve
+        .iter()
+        .chain(&road.on_ramp)
+        .chain(&road.exit)
+        .chain(&road.lane_drop)
+        .next()
+    {
+        return Err(ctx.err(
+            shape.span(),
+            "[road]: curves, ramps, exits and lane drops describe the native highway; with `opendrive` the file gives the road",
+            Some("remove them, or remove `opendrive`".into()),
+        ));
+    }
     let written = file.get_ref().clone();
     let folder = path
         .and_then(Path::parent)
@@ -87,6 +102,295 @@ pub(super) fn resolve_network(
         network: Arc::new(network),
         notices: read.notices.iter().map(|n| n.to_string()).collect(),
     }))
+}
+
+/// What a network run does not have yet.
+fn refuse_not_yet(ctx: &Ctx, raw: &RawScenario) -> Result<()> {
+    if let Some(t) = raw.traffic.as_ref() {
+        return Err(not_yet(
+            ctx,
+            t.span(),
+            "[traffic]",
+            "place the vehicles with [[vehicle]] tables",
+        ));
+    }
+    if let Some(p) = raw.prop.first() {
+        return Err(not_yet(
+            ctx,
+            p.span(),
+            "[[prop]]",
+            "use a [[vehicle]] with the idm plugin",
+        ));
+    }
+    if let Some(m) = raw.measure.as_ref() {
+        return Err(not_yet(
+            ctx,
+            m.span(),
+            "[measure]",
+            "leave it out: the whole run is counted",
+        ));
+    }
+    Ok(())
+}
+
+/// The native highway: `[road]` with `[[road.curve]]`, `[[road.on_ramp]]`, `[[road.exit]]` or
+/// `[[road.lane_drop]]` (road::highway); None when it has none of them (the straight highway of
+/// the paper, run as it always was).
+fn resolve_highway(
+    ctx: &Ctx,
+    raw: &RawScenario,
+    road: &RawRoad,
+    path: Option<&Path>,
+) -> Result<Option<NetworkSpec>> {
+    if road.curve.is_empty() && road.on_ramp.is_empty() && road.exit.is_empty() && road.lane_drop.is_empty() {
+        return Ok(None);
+    }
+    let base = resolve_road(ctx, Some(road))?;
+    let length = base.length_m;
+    let mut hw = Highway {
+        lanes: base.lanes,
+        lane_width_m: base.lane_width_m,
+        length_m: length,
+        ..Highway::default()
+    };
+    // Every stretch a shape takes along the main road, to refuse overlaps: (from, to, span, what).
+    let mut taken: Vec<(f64, f64, std::ops::Range<usize>, String)> = Vec::new();
+    for c in &road.curve {
+        let sh = c.get_ref();
+        let at = along(ctx, &sh.at, "[[road.curve]] `at`", length)?;
+        let len = required(
+            ctx,
+            c,
+            &sh.length,
+            "[[road.curve]]",
+            "length",
+            "the curve's length along the road, m",
+        )?;
+        let radius = *required_value(
+            ctx,
+            c,
+            &sh.radius,
+            "[[road.curve]]",
+            "radius",
+            "m, positive to the left, negative to the right",
+        )?
+        .get_ref();
+        let r = sh.radius.as_ref().map_or(c.span(), Spanned::span);
+        if !radius.is_finite() || radius.abs() < MIN_RADIUS_M {
+            return Err(ctx.err(
+                r,
+                format!(
+                    "[[road.curve]] `radius` = {} m is sharper than a highway's {MIN_RADIUS_M} m",
+                    num(radius)
+                ),
+                Some("the radius in metres: positive turns left, negative right".into()),
+            ));
+        }
+        let spiral = match &sh.spiral {
+            Some(v) => ctx.finite(v, "[[road.curve]] `spiral`")?.max(0.0),
+            None => DEFAULT_SPIRAL_M.min(len / 2.0),
+        };
+        if 2.0 * spiral > len {
+            return Err(ctx.err(
+                c.span(),
+                format!(
+                    "[[road.curve]]: two spirals of {} m do not fit in its {} m",
+                    num(spiral),
+                    num(len)
+                ),
+                Some("the spirals are inside the curve's length: make `spiral` at most half of it".into()),
+            ));
+        }
+        refuse_unused(ctx, &sh.taper, "[[road.curve]]", "taper")?;
+        refuse_unused(ctx, &sh.ramp, "[[road.curve]]", "ramp")?;
+        taken.push((at, at + len, c.span(), "curve".into()));
+        hw.curves.push(Curve {
+            at_m: at,
+            length_m: len,
+            radius_m: radius,
+            spiral_m: spiral,
+        });
+    }
+    check_overlaps(ctx, &mut taken, length)?;
+    let mut zones = Vec::new();
+    for r in &road.on_ramp {
+        let sh = r.get_ref();
+        let at = along(ctx, &sh.at, "[[road.on_ramp]] `at`", length)?;
+        let len = required(
+            ctx,
+            r,
+            &sh.length,
+            "[[road.on_ramp]]",
+            "length",
+            "the acceleration lane's length at full width, m",
+        )?;
+        let taper = optional(ctx, &sh.taper, "[[road.on_ramp]] `taper`", DEFAULT_TAPER_M)?;
+        let ramp = optional(ctx, &sh.ramp, "[[road.on_ramp]] `ramp`", DEFAULT_RAMP_M)?;
+        refuse_unused(ctx, &sh.radius, "[[road.on_ramp]]", "radius")?;
+        refuse_unused(ctx, &sh.spiral, "[[road.on_ramp]]", "spiral")?;
+        zones.push((at, at + len + taper, r.span(), "on-ramp".into()));
+        hw.on_ramps.push(OnRamp {
+            at_m: at,
+            length_m: len,
+            taper_m: taper,
+            ramp_m: ramp,
+        });
+    }
+    for e in &road.exit {
+        let sh = e.get_ref();
+        let at = along(ctx, &sh.at, "[[road.exit]] `at`", length)?;
+        let len = required(
+            ctx,
+            e,
+            &sh.length,
+            "[[road.exit]]",
+            "length",
+            "the deceleration lane's length at full width, m",
+        )?;
+        let taper = optional(ctx, &sh.taper, "[[road.exit]] `taper`", DEFAULT_TAPER_M)?;
+        let ramp = optional(ctx, &sh.ramp, "[[road.exit]] `ramp`", DEFAULT_RAMP_M)?;
+        refuse_unused(ctx, &sh.radius, "[[road.exit]]", "radius")?;
+        refuse_unused(ctx, &sh.spiral, "[[road.exit]]", "spiral")?;
+        zones.push((at - len - taper, at, e.span(), "exit".into()));
+        hw.exits.push(Exit {
+            at_m: at,
+            length_m: len,
+            taper_m: taper,
+            ramp_m: ramp,
+        });
+    }
+    for d in &road.lane_drop {
+        let sh = d.get_ref();
+        let at = along(ctx, &sh.at, "[[road.lane_drop]] `at`", length)?;
+        let taper = optional(ctx, &sh.taper, "[[road.lane_drop]] `taper`", DEFAULT_DROP_TAPER_M)?;
+        refuse_unused(ctx, &sh.length, "[[road.lane_drop]]", "length")?;
+        refuse_unused(ctx, &sh.radius, "[[road.lane_drop]]", "radius")?;
+        refuse_unused(ctx, &sh.spiral, "[[road.lane_drop]]", "spiral")?;
+        refuse_unused(ctx, &sh.ramp, "[[road.lane_drop]]", "ramp")?;
+        zones.push((at - taper, at, d.span(), "lane drop".into()));
+        hw.lane_drops.push(LaneDrop {
+            at_m: at,
+            taper_m: taper,
+        });
+    }
+    if hw.lane_drops.len() as u32 >= hw.lanes {
+        let span = road.lane_drop.last().map_or(0..0, Spanned::span);
+        return Err(ctx.err(
+            span,
+            format!(
+                "[road]: {} lane drops on a road of {} lanes leave none",
+                hw.lane_drops.len(),
+                hw.lanes
+            ),
+            Some("a lane drop takes the rightmost lane away; keep at least one".into()),
+        ));
+    }
+    check_overlaps(ctx, &mut zones, length)?;
+    refuse_not_yet(ctx, raw)?;
+    let network = hw.network();
+    Ok(Some(NetworkSpec {
+        file: "[road]".into(),
+        opened: path.map(Path::to_path_buf).unwrap_or_default(),
+        network: Arc::new(network),
+        notices: vec![],
+    }))
+}
+
+/// Default lengths of the native shapes (m): a curve's spirals, a ramp's taper and its road, a
+/// lane drop's taper (docs/scenarios.md).
+const DEFAULT_SPIRAL_M: f64 = 60.0;
+const DEFAULT_TAPER_M: f64 = 50.0;
+const DEFAULT_RAMP_M: f64 = 200.0;
+const DEFAULT_DROP_TAPER_M: f64 = 100.0;
+/// The sharpest curve of the native highway (m).
+const MIN_RADIUS_M: f64 = 30.0;
+
+/// An `at` within the road.
+fn along(ctx: &Ctx, v: &Spanned<f64>, what: &str, length: f64) -> Result<f64> {
+    let x = ctx.finite(v, what)?;
+    if !(0.0..=length).contains(&x) {
+        return Err(ctx.err(
+            v.span(),
+            format!(
+                "{what} = {} m is not on the road, which runs from 0 to {} m",
+                num(x),
+                num(length)
+            ),
+            Some("`at` is metres along the main road".into()),
+        ));
+    }
+    Ok(x)
+}
+
+fn required_value<'a, T>(
+    ctx: &Ctx,
+    table: &Spanned<super::raw::RawShape>,
+    v: &'a Option<Spanned<T>>,
+    kind: &str,
+    key: &str,
+    help: &str,
+) -> Result<&'a Spanned<T>> {
+    v.as_ref()
+        .ok_or_else(|| ctx.err(table.span(), format!("{kind} needs `{key}`"), Some(help.into())))
+}
+
+fn required(
+    ctx: &Ctx,
+    table: &Spanned<super::raw::RawShape>,
+    v: &Option<Spanned<f64>>,
+    kind: &str,
+    key: &str,
+    help: &str,
+) -> Result<f64> {
+    let v = required_value(ctx, table, v, kind, key, help)?;
+    ctx.positive(v, &format!("{kind} `{key}`"), help)
+}
+
+fn optional(ctx: &Ctx, v: &Option<Spanned<f64>>, what: &str, default: f64) -> Result<f64> {
+    match v {
+        Some(v) => ctx.positive(v, what, "a length in metres"),
+        None => Ok(default),
+    }
+}
+
+fn refuse_unused(ctx: &Ctx, v: &Option<Spanned<f64>>, kind: &str, key: &str) -> Result<()> {
+    match v {
+        Some(v) => Err(ctx.err(
+            v.span(),
+            format!("{kind} takes no `{key}`"),
+            Some("docs/scenarios.md lists each shape's keys".into()),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Stretches that must not overlap each other nor leave the road.
+fn check_overlaps(
+    ctx: &Ctx,
+    taken: &mut [(f64, f64, std::ops::Range<usize>, String)],
+    length: f64,
+) -> Result<()> {
+    for (from, to, span, what) in taken.iter() {
+        if *from < 0.0 || *to > length {
+            return Err(ctx.err(
+                span.clone(),
+                format!(
+                    "the {what} runs from {} to {} m, off the road (0 to {} m)",
+                    num(*from),
+                    num(*to),
+                    num(length)
+                ),
+                Some("move it, shorten it, or lengthen the road".into()),
+            ));
+        }
+    }
+    taken.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for w in taken.windows(2) {
+        if w[1].0 < w[0].1 {
+            return Err(ctx.err(w[1].2.clone(), format!("the {} from {} m overlaps the {} from {} to {} m", w[1].3, num(w[1].0), w[0].3, num(w[0].0), num(w[0].1)), Some("shapes of the same kind (curves; ramps, exits and lane drops) take stretches of their own".into())));
+        }
+    }
+    Ok(())
 }
 
 fn not_yet(ctx: &Ctx, span: std::ops::Range<usize>, what: &str, help: &str) -> super::ScenarioError {

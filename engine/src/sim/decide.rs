@@ -255,6 +255,10 @@ fn observe_one(
         (Some(net), Some(place)) => {
             fill_own_state(obs, v, vi, &place.frame(), t, model.visibility_m);
             obs.lane_count = place.count;
+            // A lane change's target lane may have ended ahead of the vehicle: the observation
+            // never names a lane that is not there.
+            obs.lane = obs.lane.clamp(1, place.count);
+            obs.target_lane = obs.target_lane.clamp(1, place.count);
             obs.x_m = place.at.s;
             obs.y_m = place.lane_y;
             obs.heading_rad = angle_diff(v.state.heading_rad, place.road_heading);

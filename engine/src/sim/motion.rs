@@ -59,10 +59,17 @@ impl Simulation {
             let lane_end = on_network.and_then(|(net, place)| super::network::lane_end(net, v, &place));
             let accel = if d.long_mode == LP_LONG_ACCEL {
                 let wanted = control::physical_accel(&v.params, d.long_value);
-                // Whatever it asks for, a vehicle stops before the end of its lane.
-                let stop = lane_end
-                    .and_then(|e| control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, e));
-                stop.map_or(wanted, |s| wanted.min(s))
+                // Whatever it asks for, a vehicle stops before the end of its lane: comfortably
+                // when it can, as hard as it must when not.
+                match lane_end {
+                    Some(end) => {
+                        let (q, speed) = (v.disposition, v.state.speed_mps);
+                        let held = control::approach_stop(&v.params, q, &longitudinal, speed, wanted, end);
+                        let hard = control::emergency_accel(&v.params, q, speed, end);
+                        hard.map_or(held, |h| held.min(h))
+                    }
+                    None => wanted,
+                }
             } else {
                 let leader = d.leader.and_then(|l| {
                     let b = bodies[l as usize];
@@ -160,7 +167,8 @@ impl Simulation {
                 && lc.is_complete(t)
             {
                 v.lane_change = None;
-                v.lane = lc.to_lane;
+                // On a network the lane is where the vehicle is (the target may have ended).
+                v.lane = v.place.map_or(lc.to_lane, |p| p.number);
                 // A return ends where it began; its abort event already closed the change.
                 if lc.is_return() {
                     continue;

@@ -15,6 +15,9 @@ use crate::world::vehicle::Body;
 /// How far ahead a leader is followed along the lane graph, and a lane's end looked for (m).
 pub const LOOK_AHEAD_M: f64 = 250.0;
 
+/// Width a lane needs beyond a vehicle's own to be driven on (m): 10 cm a side.
+pub const LANE_MARGIN_M: f64 = 0.2;
+
 /// The lateral reference (t, ṫ, ẗ) across the road: the own lane's centre, or during a lane
 /// change the quintic (eq. 3-5) measured from the target lane's centre here, so that it stays
 /// on the target lane across sections and roads and wherever that lane's width changes.
@@ -52,7 +55,8 @@ pub(super) fn lane_end(net: &Network, v: &Vehicle, place: &Place) -> Option<Lead
             }),
         None => place.lane(),
     };
-    let d = net.lane_end_ahead(lane, place.at.s, LOOK_AHEAD_M)?;
+    // The vehicle stops where its lane gets narrower than itself and a margin.
+    let d = net.lane_end_ahead(lane, place.at.s, LOOK_AHEAD_M, v.params.width_m + LANE_MARGIN_M)?;
     Some(LeaderGap {
         gap_m: d - v.params.length_m / 2.0,
         speed_mps: 0.0,
