@@ -479,7 +479,7 @@ fn validate_plugin_passes_the_bundled_plugins_and_fails_each_fault_for_its_reaso
             stderr(&out)
         );
         assert!(
-            stdout(&out).contains("10 of 10 checks passed"),
+            stdout(&out).contains("11 of 11 checks passed"),
             "{}",
             stdout(&out)
         );

@@ -140,7 +140,7 @@ fn validate_plugin_passes_it_with_a_model() {
     let out = laneplay(&dir, &["validate-plugin", &lib, "--config", &config]);
     assert!(out.status.success(), "{}{}", stdout(&out), stderr(&out));
     assert!(
-        stdout(&out).contains("10 of 10 checks passed"),
+        stdout(&out).contains("11 of 11 checks passed"),
         "{}",
         stdout(&out)
     );

@@ -393,3 +393,97 @@ fn the_bundled_road_scenarios_run() {
         assert!(t.roads.iter().all(|r| !r.is_empty()), "{}", path.display());
     }
 }
+
+/// ABI 1.3's road fields: a driver on the acceleration lane is told where it ends, that the lane
+/// to its left goes on (a change to the left demanded), and one on a curve its curvature; on
+/// the straight highway the fields say there is nothing to know.
+#[test]
+fn observations_describe_the_road() {
+    use laneplay_abi::ffi::*;
+    let dir = support::scratch("road-fields");
+    let text = "name = \"fields\"\nduration = 20.0\nseed = 1\n\
+                [road]\nlanes = 2\nlane_width = 3.5\nlength = 2000.0\n\
+                [[road.on_ramp]]\nat = 300.0\nlength = 200.0\ntaper = 50.0\n\
+                [[road.curve]]\nat = 800.0\nlength = 600.0\nradius = 250.0\nspiral = 50.0\n\
+                [[vehicle]]\nid = \"acc\"\nroad = \"main-1\"\nlane = 3\nx = 50.0\nspeed = 20.0\nplugin = \"idm\"\n\
+                [[vehicle]]\nid = \"curve\"\nroad = \"main-1\"\nlane = 1\nx = 400.0\nspeed = 20.0\nplugin = \"idm\"\n";
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).expect("write");
+    let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(&s, &SimOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let acc = sim.next_observation(0).expect("an observation");
+    // 200 m at full width from s = 0 of main-1, then the taper: from s = 50 it ends for a car
+    // 1.61 m wide after 150 m plus the part of the taper still wider than 1.81 m.
+    assert_eq!((acc.lane, acc.lane_count), (3, 3));
+    assert!(
+        acc.lane_end_m > 150.0 && acc.lane_end_m < 200.0,
+        "{}",
+        acc.lane_end_m
+    );
+    assert_eq!(acc.demanded_change, LP_DEMAND_LEFT);
+    assert_eq!(acc.demanded_change_m, acc.lane_end_m);
+    assert_eq!(acc.road_flags, LP_ROAD_LANE_LEFT);
+    // The lane to its right would open nowhere; the one to its left goes on.
+    assert!(acc.left_lane_m.is_infinite() && acc.right_lane_m.is_infinite());
+    assert_eq!((acc.s_m, acc.curvature_1pm), (50.0, 0.0));
+    let curve = sim.next_observation(1).expect("an observation");
+    assert_eq!(curve.demanded_change, LP_DEMAND_NONE);
+    assert!(curve.lane_end_m.is_infinite());
+    // 100 m before the curve: straight here; 2 s ahead at 20 m/s still straight.
+    assert_eq!((curve.curvature_1pm, curve.preview_m), (0.0, 40.0));
+    // Drive on into the arc and look again.
+    for _ in 0..1400 {
+        sim.step(None).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let on_arc = sim.next_observation(1).expect("an observation");
+    // Lane 1's centre is 1.75 m right of the reference line (t = -1.75), on the outside of this
+    // left curve: κ = (1/250)/(1 - κ·t) = (1/250)/(1 + 1.75/250).
+    let k = (1.0 / 250.0) / (1.0 + 1.75 / 250.0);
+    assert!(
+        (on_arc.curvature_1pm - k).abs() < 1e-9,
+        "{}",
+        on_arc.curvature_1pm
+    );
+    assert!((on_arc.curvature_preview_1pm - k).abs() < 1e-9);
+    // The straight highway.
+    let demo = Scenario::from_str(laneplay::DEMO_SCENARIO, None).expect("the demo");
+    let mut sim = Simulation::new(&demo, &SimOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let o = sim.next_observation(0).expect("an observation");
+    assert_eq!((o.s_m, o.t_m), (o.x_m, o.y_m));
+    assert!(o.lane_end_m.is_infinite() && o.demanded_change == LP_DEMAND_NONE);
+    assert_eq!(
+        o.road_flags,
+        LP_ROAD_LANE_LEFT | LP_ROAD_LANE_RIGHT,
+        "v1 is in lane 2 of 3"
+    );
+}
+
+/// A plugin built against ABI 1.0 (a 1.0-sized descriptor, which reads only the 1.0
+/// observation) drives on a road network as it drives the straight highway.
+#[test]
+fn an_abi_1_0_plugin_drives_on_a_network() {
+    let dir = support::scratch("roads-abi-1-0");
+    let lib = dir.join("libtrace10.so");
+    support::compile_c_plugin(
+        &support::repo_root().join("tests/fixtures/trace_plugin.c"),
+        &lib,
+        &["-DAS_ABI_1_0"],
+    );
+    let text = format!(
+        "name = \"old\"\nduration = 10.0\nseed = 1\n[road]\nlanes = 2\nlength = 1000.0\n\
+         [[road.curve]]\nat = 100.0\nlength = 400.0\nradius = 300.0\n\
+         [[vehicle]]\nid = \"a\"\nlane = 1\nx = 20.0\nspeed = 20.0\nplugin = \"{lib}\"\n\
+         [[vehicle]]\nid = \"b\"\nlane = 2\nx = 40.0\nspeed = 22.0\nplugin = \"{lib}\"\n",
+        lib = lib.display()
+    );
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).expect("write");
+    let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    let t = drive(&s, 0.0);
+    assert_eq!(t.off_lanes, 0);
+    assert!(
+        t.worst_off_center_m.iter().all(|w| *w < 0.3),
+        "{:?}",
+        t.worst_off_center_m
+    );
+}

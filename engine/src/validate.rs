@@ -46,6 +46,10 @@ pub const CHECKS: &[Check] = &[
         what: "six vehicles for 3 s: echoed vehicle ids, lanes on the road, finite values",
     },
     Check {
+        name: "roads",
+        what: "on a curved highway with an on-ramp (ABI 1.3's road fields, the lane frame): valid decisions",
+    },
+    Check {
         name: "wider-stride",
         what: "observations 64 bytes further apart (a newer host): the same decisions",
     },
@@ -108,6 +112,18 @@ fn run(name: &str, path: &Path, config: &str) -> Result<String, String> {
         "decisions" => batches(path, config).map(|b| {
             let n: usize = b.iter().map(|(_, _, o)| o.len()).sum();
             format!("{n} decisions in {} ticks, all valid", b.len())
+        }),
+        "roads" => batches_on(ROADS, path, config).map(|b| {
+            let n: usize = b.iter().map(|(_, _, o)| o.len()).sum();
+            let ends = b
+                .iter()
+                .flat_map(|(_, _, o)| o)
+                .filter(|o| o.lane_end_m.is_finite())
+                .count();
+            format!(
+                "{n} decisions in {} ticks ({ends} with the own lane ending ahead), all valid",
+                b.len()
+            )
         }),
         "wider-stride" => {
             let b = batches(path, config)?;
@@ -332,7 +348,70 @@ plugin = "P"
 /// Every decision tick's observations from a short run the plugin drives: (step, t, batch).
 /// The run checks every decision as any run does, so a bad one fails here with its message.
 fn batches(path: &Path, config: &str) -> Result<Vec<(u64, f64, Vec<LpObservation>)>, String> {
-    let text = ROAD.replace(
+    batches_on(ROAD, path, config)
+}
+
+/// A curved highway with an on-ramp (`road::highway`): two drivers on the acceleration lane,
+/// whose end ABI 1.3 tells them, and four on the main road ahead of and into the curve.
+const ROADS: &str = r#"name = "validate-plugin-roads"
+duration = 6.0
+seed = 42
+[road]
+lanes = 2
+length = 1500.0
+[[road.on_ramp]]
+at = 200.0
+length = 120.0
+taper = 40.0
+[[road.curve]]
+at = 450.0
+length = 400.0
+radius = 200.0
+[[vehicle]]
+id = "r1"
+road = "main-1"
+lane = 3
+x = 40.0
+speed = 22.0
+plugin = "P"
+[[vehicle]]
+id = "r2"
+road = "main-1"
+lane = 3
+x = 10.0
+speed = 20.0
+plugin = "P"
+[[vehicle]]
+id = "m1"
+road = "main-1"
+lane = 1
+x = 150.0
+speed = 25.0
+plugin = "P"
+[[vehicle]]
+id = "m2"
+road = "main-1"
+lane = 2
+x = 120.0
+speed = 24.0
+plugin = "P"
+[[vehicle]]
+id = "m3"
+road = "main-1"
+lane = 2
+x = 60.0
+speed = 27.0
+plugin = "P"
+[[vehicle]]
+id = "m4"
+lane = 1
+x = 150.0
+speed = 28.0
+plugin = "P"
+"#;
+
+fn batches_on(road: &str, path: &Path, config: &str) -> Result<Vec<(u64, f64, Vec<LpObservation>)>, String> {
+    let text = road.replace(
         "plugin = \"P\"",
         &format!("plugin = {:?}", path.display().to_string()),
     );

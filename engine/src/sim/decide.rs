@@ -259,6 +259,7 @@ fn observe_one(
             // never names a lane that is not there.
             obs.lane = obs.lane.clamp(1, place.count);
             obs.target_lane = obs.target_lane.clamp(1, place.count);
+            super::network::fill_road(obs, net, v, &place);
             obs.x_m = place.at.s;
             obs.y_m = place.lane_y;
             obs.heading_rad = angle_diff(v.state.heading_rad, place.road_heading);
@@ -276,6 +277,7 @@ fn observe_one(
         }
         _ => {
             fill_own_state(obs, v, vi, &world.road, t, model.visibility_m);
+            super::network::fill_straight_road(obs, v, world.road.lanes);
             perception::observe_neighbors(
                 &world.road,
                 lane_index,

@@ -1,8 +1,13 @@
 //! The step on a road network (`[road] opendrive`): every vehicle placed on its road and lane
 //! from its world pose after it moved, the vehicles that drove out of the network leaving it,
 //! and what control needs of the road: the lateral reference in the road's frame, the gap to a
-//! leader along the lane graph, and the end of a lane as a standstill to stop at. On the
+//! leader along the lane graph, the end of a lane as a standstill to stop at, and what ABI 1.3
+//! tells a driver of the road ahead (`road_view`, `fill_road`). On the
 //! straight highway none of this runs: `motion` keeps the world frame as it always had.
+
+use laneplay_abi::ffi::{
+    LP_DEMAND_LEFT, LP_DEMAND_NONE, LP_DEMAND_RIGHT, LP_ROAD_LANE_LEFT, LP_ROAD_LANE_RIGHT, LpObservation,
+};
 
 use super::{EventKind, EventRecord, Simulation};
 use crate::physics::control::{self, LeaderGap};
@@ -61,6 +66,163 @@ pub(super) fn lane_end(net: &Network, v: &Vehicle, place: &Place) -> Option<Lead
         gap_m: d - v.params.length_m / 2.0,
         speed_mps: 0.0,
     })
+}
+
+/// What ABI 1.3 tells a driver of the road (the header's `lp_observation.road_flags` ..
+/// `preview_m`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RoadView {
+    pub left: bool,
+    pub right: bool,
+    pub lane_end_m: f64,
+    pub left_lane_m: f64,
+    pub right_lane_m: f64,
+    pub curvature: f64,
+    pub curvature_preview: f64,
+    pub preview_m: f64,
+    /// -1 left, +1 right, 0 none; and within how far.
+    pub demand: i8,
+    pub demand_m: f64,
+}
+
+/// How far apart the road is looked at along the lane for [`road_view`] (m).
+const VIEW_STEP_M: f64 = 2.0;
+
+/// The preview distance: 2 s at `speed`, at least 30 m.
+pub(super) fn preview_m(speed: f64) -> f64 {
+    (2.0 * speed).max(30.0)
+}
+
+/// The road ahead of vehicle `v` at `place`: its lane's end, where the lanes beside it end or
+/// open, the curvature here and at the preview distance, and the change the road demands (its
+/// lane ends while the lane beside goes on further).
+fn road_view(net: &Network, v: &Vehicle, place: &Place) -> RoadView {
+    let preview = preview_m(v.state.speed_mps);
+    let need = v.params.width_m + LANE_MARGIN_M;
+    let lane_end_m = net
+        .lane_end_ahead(place.lane(), place.at.s, LOOK_AHEAD_M, need)
+        .unwrap_or(f64::INFINITY);
+    let (left, right) = (place.number > 1, place.number < place.count);
+    let (mut left_lane_m, mut right_lane_m) = (f64::INFINITY, f64::INFINITY);
+    let mut curvature_preview = place.curvature;
+    for (d, lane, s) in walk_lane(net, place.lane(), place.at.s) {
+        let lanes = net.driving_lanes(lane.road, lane.section, s);
+        let Some(k) = lanes.iter().position(|&id| id == lane.lane) else {
+            break;
+        };
+        if left_lane_m.is_infinite() && (k > 0) != left {
+            left_lane_m = d;
+        }
+        if right_lane_m.is_infinite() && (k + 1 < lanes.len()) != right {
+            right_lane_m = d;
+        }
+        if d <= preview {
+            let road = &net.roads[lane.road];
+            let t = road.lanes.center_t(lane.section, lane.lane, s);
+            curvature_preview = crate::world::place::curvature_at(road.pose_at(s).curvature, t);
+        }
+    }
+    let goes_on = |exists: bool, ends: f64| exists && ends > lane_end_m;
+    let demand = if lane_end_m.is_infinite() {
+        0
+    } else if goes_on(left, left_lane_m) {
+        -1
+    } else if goes_on(right, right_lane_m) {
+        1
+    } else {
+        0
+    };
+    RoadView {
+        left,
+        right,
+        lane_end_m,
+        left_lane_m,
+        right_lane_m,
+        curvature: place.curvature,
+        curvature_preview,
+        preview_m: preview,
+        demand,
+        demand_m: if demand == 0 { f64::INFINITY } else { lane_end_m },
+    }
+}
+
+/// ABI 1.3's road fields of `obs` for vehicle `v` at `place` on a network.
+pub(super) fn fill_road(obs: &mut LpObservation, net: &Network, v: &Vehicle, place: &Place) {
+    let view = road_view(net, v, place);
+    obs.road_flags = lane_flags(view.left, view.right);
+    obs.demanded_change = match view.demand {
+        -1 => LP_DEMAND_LEFT,
+        1 => LP_DEMAND_RIGHT,
+        _ => LP_DEMAND_NONE,
+    };
+    obs.s_m = place.at.s;
+    obs.t_m = place.at.t;
+    obs.lane_end_m = view.lane_end_m;
+    obs.demanded_change_m = view.demand_m;
+    obs.left_lane_m = view.left_lane_m;
+    obs.right_lane_m = view.right_lane_m;
+    obs.curvature_1pm = view.curvature;
+    obs.curvature_preview_1pm = view.curvature_preview;
+    obs.preview_m = view.preview_m;
+}
+
+/// The straight highway as ABI 1.3 describes a road: its `lanes` all the way, no ends, no
+/// curvature, s and t the world's x and y.
+pub(super) fn fill_straight_road(obs: &mut LpObservation, v: &Vehicle, lanes: u32) {
+    obs.road_flags = lane_flags(v.lane > 1, v.lane < lanes);
+    obs.demanded_change = LP_DEMAND_NONE;
+    obs.s_m = v.state.x_m;
+    obs.t_m = v.state.y_m;
+    obs.lane_end_m = f64::INFINITY;
+    obs.demanded_change_m = f64::INFINITY;
+    obs.left_lane_m = f64::INFINITY;
+    obs.right_lane_m = f64::INFINITY;
+    obs.curvature_1pm = 0.0;
+    obs.curvature_preview_1pm = 0.0;
+    obs.preview_m = preview_m(v.state.speed_mps);
+}
+
+/// `lp_observation.road_flags` for lanes to the left and right.
+fn lane_flags(left: bool, right: bool) -> u32 {
+    let mut flags = 0;
+    if left {
+        flags |= LP_ROAD_LANE_LEFT;
+    }
+    if right {
+        flags |= LP_ROAD_LANE_RIGHT;
+    }
+    flags
+}
+
+/// Points every [`VIEW_STEP_M`] along the lane from (`lane`, `s`) to [`LOOK_AHEAD_M`] ahead:
+/// (distance, lane, s), following the lane graph (the lane of the same id where it branches).
+fn walk_lane(
+    net: &Network,
+    mut lane: crate::road::LaneRef,
+    mut s: f64,
+) -> Vec<(f64, crate::road::LaneRef, f64)> {
+    let mut out = Vec::new();
+    let mut d = 0.0;
+    while d <= LOOK_AHEAD_M {
+        out.push((d, lane, s));
+        let (_, end) = net.lane_span(lane);
+        if s + VIEW_STEP_M <= end {
+            s += VIEW_STEP_M;
+        } else {
+            let mut next = net.lanes_ahead(lane);
+            let first = next.next();
+            let same = std::iter::once(first)
+                .flatten()
+                .chain(next)
+                .find(|n| n.lane == lane.lane);
+            let Some(n) = same.or(first) else { break };
+            let over = s + VIEW_STEP_M - end;
+            lane = n;
+            s = net.lane_span(n).0 + over.min(net.lane_span(n).1 - net.lane_span(n).0);
+        }
+        d += VIEW_STEP_M;
+    }
+    out
 }
 
 /// The nearer of two gaps.

@@ -43,9 +43,10 @@ extern "C" {
 typedef char lp_requires_64_bit_pointers[(sizeof(void *) == 8) ? 1 : -1];
 
 #define LP_ABI_MAJOR 1
-#define LP_ABI_MINOR 2 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace/vehicle_name, lp_plugin_v1.trace_*;
+#define LP_ABI_MINOR 3 /* 1.1 added traces: lp_batch_in.flags, lp_batch_out.emit_trace/vehicle_name, lp_plugin_v1.trace_*;
                         * 1.2 added lane-change cues (LP_NEIGHBOR_CHANGING_*, lp_observation.merging)
-                        * and giving a change up (lp_decision.flags, LP_OBS_RETURNING) */
+                        * and giving a change up (lp_decision.flags, LP_OBS_RETURNING);
+                        * 1.3 added the road (lp_observation.road_flags .. preview_m, LP_ROAD_*, LP_DEMAND_*) */
 
 #if defined(_WIN32)
 #define LP_EXPORT __declspec(dllexport)
@@ -141,6 +142,21 @@ typedef struct lp_neighbor {
 #define LP_OBS_RETURNING 2u          /* 1.2: with LANE_CHANGE_ACTIVE: the change was given up and the
                                       * vehicle is returning to `lane` (== target_lane) */
 
+/* lp_observation.road_flags (1.3) */
+#define LP_ROAD_LANE_LEFT 1u  /* a lane is driven to the left of the vehicle's lane here */
+#define LP_ROAD_LANE_RIGHT 2u /* a lane is driven to the right of it here */
+
+/* lp_observation.demanded_change (1.3): the lane change the road demands, because the vehicle's
+ * lane ends (a lane drop, the end of an acceleration lane) while the lane beside it goes on */
+#define LP_DEMAND_NONE 0u
+#define LP_DEMAND_LEFT 1u
+#define LP_DEMAND_RIGHT 2u
+
+/* On a road network (a curved road, ramps, an OpenDRIVE file) the own state above and every
+ * neighbour are given in the vehicle's lane frame: x along the road (s), y across it with lane
+ * k's centre at -(k-1)*lane_width_m, headings relative to the road's; lanes are numbered from 1
+ * at the left among the lanes driven where the vehicle is, and lane_count is how many are driven
+ * there. On the straight highway the lane frame is the world frame. */
 typedef struct lp_observation {
     uint32_t struct_size;
     uint32_t flags;
@@ -167,6 +183,21 @@ typedef struct lp_observation {
     lp_neighbor neighbors[LP_NEIGHBOR_SLOTS];
     /* 1.2 */
     lp_neighbor merging[LP_MERGING_SLOTS]; /* LP_MERGING_*; zero from a 1.1 host */
+    /* 1.3: the road (docs/plugins.md, "Roads"); zero from a 1.2 host (check struct_size). Distances
+     * are along the lane graph, and INFINITY where nothing happens within the engine's look-ahead
+     * (250 m). On the straight highway: s_m = x_m, t_m = y_m, no lane ends, curvature 0. */
+    uint32_t road_flags;            /* LP_ROAD_* */
+    uint32_t demanded_change;       /* LP_DEMAND_* */
+    double s_m;                     /* along the vehicle's road (each road's s starts at 0) */
+    double t_m;                     /* across it from the road's reference line, left positive */
+    double lane_end_m;              /* how far ahead its lane ends for it (narrower than it, or no lane on) */
+    double demanded_change_m;       /* within how far the demanded change must be made; INFINITY for none */
+    double left_lane_m;             /* with LP_ROAD_LANE_LEFT: how far ahead the lane to the left ends;
+                                     * without: how far ahead one opens */
+    double right_lane_m;            /* the same to the right */
+    double curvature_1pm;           /* of the lane's centre line here, 1/m, positive turning left */
+    double curvature_preview_1pm;   /* of the lane's centre line preview_m ahead */
+    double preview_m;               /* the preview distance: 2 s at the vehicle's speed, at least 30 m */
 } lp_observation;
 
 /* ---- decision: what one driver wants ------------------------------------------------------ */

@@ -6,7 +6,7 @@
 use std::ffi::{c_char, c_void};
 
 pub const LP_ABI_MAJOR: u32 = 1;
-pub const LP_ABI_MINOR: u32 = 2;
+pub const LP_ABI_MINOR: u32 = 3;
 
 /// Sizes of the ABI 1.0 structs: the smallest struct_size (and stride) a reader accepts.
 pub const LP_CREATE_INFO_V1_0_SIZE: usize = 56;
@@ -42,6 +42,14 @@ pub const LP_NEIGHBOR_CHANGING_RIGHT: u32 = 4;
 pub const LP_MERGING_LEFT: usize = 0;
 pub const LP_MERGING_RIGHT: usize = 1;
 pub const LP_MERGING_SLOTS: usize = 2;
+
+/// `lp_observation.road_flags` (1.3).
+pub const LP_ROAD_LANE_LEFT: u32 = 1;
+pub const LP_ROAD_LANE_RIGHT: u32 = 2;
+/// `lp_observation.demanded_change` (1.3).
+pub const LP_DEMAND_NONE: u32 = 0;
+pub const LP_DEMAND_LEFT: u32 = 1;
+pub const LP_DEMAND_RIGHT: u32 = 2;
 pub const LP_OBS_LANE_CHANGE_ACTIVE: u32 = 1;
 pub const LP_OBS_RETURNING: u32 = 2;
 
@@ -120,6 +128,19 @@ pub struct LpObservation {
     pub neighbors: [LpNeighbor; LP_NEIGHBOR_SLOTS],
     /// 1.2: vehicles two lanes away heading for the lane beside the driver (`LP_MERGING_*`).
     pub merging: [LpNeighbor; LP_MERGING_SLOTS],
+    /// 1.3: the road (the header's comments; docs/plugins.md, "Roads"). `LP_ROAD_*`.
+    pub road_flags: u32,
+    /// `LP_DEMAND_*`.
+    pub demanded_change: u32,
+    pub s_m: f64,
+    pub t_m: f64,
+    pub lane_end_m: f64,
+    pub demanded_change_m: f64,
+    pub left_lane_m: f64,
+    pub right_lane_m: f64,
+    pub curvature_1pm: f64,
+    pub curvature_preview_1pm: f64,
+    pub preview_m: f64,
 }
 
 #[repr(C)]

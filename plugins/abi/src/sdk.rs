@@ -749,9 +749,10 @@ mod tests {
     #[test]
     fn v1_0_sizes_are_todays_sizes() {
         // 1.1 appended fields to lp_batch_in, lp_batch_out and lp_plugin_v1; 1.2 the two
-        // merging slots to lp_observation, flags to lp_decision and warn to lp_batch_out.
+        // merging slots to lp_observation, flags to lp_decision and warn to lp_batch_out; 1.3
+        // the road (two u32 and nine f64) to lp_observation.
         assert_eq!(CREATE_INFO_V1_0_SIZE, size_of::<LpCreateInfo>());
-        assert_eq!(OBSERVATION_V1_0_SIZE + 2 * 72, size_of::<LpObservation>());
+        assert_eq!(OBSERVATION_V1_0_SIZE + 2 * 72 + 80, size_of::<LpObservation>());
         assert_eq!(DECISION_V1_0_SIZE + 8, size_of::<LpDecision>());
         assert_eq!(BATCH_IN_V1_0_SIZE + 8, size_of::<LpBatchIn>());
         assert_eq!(BATCH_OUT_V1_0_SIZE + 32, size_of::<LpBatchOut>());

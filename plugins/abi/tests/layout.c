@@ -106,6 +106,17 @@ int main(void) {
     FIELD(lp_observation, visibility_m);
     ARRAY_FIELD(lp_observation, neighbors, lp_neighbor);
     ARRAY_FIELD(lp_observation, merging, lp_neighbor);
+    FIELD(lp_observation, road_flags);
+    FIELD(lp_observation, demanded_change);
+    FIELD(lp_observation, s_m);
+    FIELD(lp_observation, t_m);
+    FIELD(lp_observation, lane_end_m);
+    FIELD(lp_observation, demanded_change_m);
+    FIELD(lp_observation, left_lane_m);
+    FIELD(lp_observation, right_lane_m);
+    FIELD(lp_observation, curvature_1pm);
+    FIELD(lp_observation, curvature_preview_1pm);
+    FIELD(lp_observation, preview_m);
 
     SIZE(lp_decision);
     FIELD(lp_decision, struct_size);
@@ -185,6 +196,11 @@ int main(void) {
     CONST(LP_MERGING_LEFT);
     CONST(LP_MERGING_RIGHT);
     CONST(LP_MERGING_SLOTS);
+    CONST(LP_ROAD_LANE_LEFT);
+    CONST(LP_ROAD_LANE_RIGHT);
+    CONST(LP_DEMAND_NONE);
+    CONST(LP_DEMAND_LEFT);
+    CONST(LP_DEMAND_RIGHT);
     CONST(LP_OBS_LANE_CHANGE_ACTIVE);
     CONST(LP_OBS_RETURNING);
     CONST(LP_DECISION_ABORT_LANE_CHANGE);

@@ -131,6 +131,17 @@ fn rust_facts() -> Vec<String> {
             visibility_m,
             neighbors,
             merging,
+            road_flags,
+            demanded_change,
+            s_m,
+            t_m,
+            lane_end_m,
+            demanded_change_m,
+            left_lane_m,
+            right_lane_m,
+            curvature_1pm,
+            curvature_preview_1pm,
+            preview_m,
         ]
     );
     layout!(
@@ -205,7 +216,7 @@ fn rust_facts() -> Vec<String> {
         ]
     );
 
-    let constants: [(&str, i64); 32] = [
+    let constants: [(&str, i64); 37] = [
         ("LP_ABI_MAJOR", LP_ABI_MAJOR.into()),
         ("LP_ABI_MINOR", LP_ABI_MINOR.into()),
         ("LP_CREATE_INFO_V1_0_SIZE", LP_CREATE_INFO_V1_0_SIZE as i64),
@@ -234,6 +245,11 @@ fn rust_facts() -> Vec<String> {
         ("LP_MERGING_LEFT", LP_MERGING_LEFT as i64),
         ("LP_MERGING_RIGHT", LP_MERGING_RIGHT as i64),
         ("LP_MERGING_SLOTS", LP_MERGING_SLOTS as i64),
+        ("LP_ROAD_LANE_LEFT", LP_ROAD_LANE_LEFT.into()),
+        ("LP_ROAD_LANE_RIGHT", LP_ROAD_LANE_RIGHT.into()),
+        ("LP_DEMAND_NONE", LP_DEMAND_NONE.into()),
+        ("LP_DEMAND_LEFT", LP_DEMAND_LEFT.into()),
+        ("LP_DEMAND_RIGHT", LP_DEMAND_RIGHT.into()),
         ("LP_OBS_LANE_CHANGE_ACTIVE", LP_OBS_LANE_CHANGE_ACTIVE.into()),
         ("LP_OBS_RETURNING", LP_OBS_RETURNING.into()),
         (
