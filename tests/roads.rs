@@ -84,6 +84,11 @@ fn drive(s: &Scenario, from_s: f64) -> Tracked {
     for step in 0..steps {
         sim.step(None).unwrap_or_else(|e| panic!("{e}"));
         let net = sim.world().network.clone().expect("a network run");
+        // Traffic adds vehicles as the run goes.
+        let now = sim.world().vehicles.len();
+        worst.resize(now, 0.0);
+        under_way.resize(now, None);
+        roads.resize(now, Vec::new());
         for (i, v) in sim.world().vehicles.iter().enumerate() {
             if !v.active {
                 continue;
@@ -269,8 +274,8 @@ fn road_mistakes_are_located_errors() {
         ),
         (
             "curve.xodr",
-            format!("{vehicle}[traffic]\ndensity = 3\nspawn_speed = {{ fixed = 20.0 }}\n"),
-            &["[traffic] is not available on an OpenDRIVE road yet"],
+            format!("{vehicle}[[prop]]\nid = \"p\"\nlane = 2\nx = 50.0\nspeed = 20.0\n"),
+            &["[[prop]] is not available on a road network yet"],
         ),
     ];
     for (road, body, needles) in cases {
@@ -380,8 +385,16 @@ fn the_bundled_road_scenarios_run() {
     assert_eq!(names.len(), 5, "{names:?}");
     for path in names {
         let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
-        let plugins: std::collections::BTreeSet<&str> =
-            s.vehicles.iter().map(|v| v.plugin.as_str()).collect();
+        let traffic = s
+            .traffic
+            .iter()
+            .flat_map(|t| t.population.iter().map(|p| p.plugin.as_str()));
+        let plugins: std::collections::BTreeSet<&str> = s
+            .vehicles
+            .iter()
+            .map(|v| v.plugin.as_str())
+            .chain(traffic)
+            .collect();
         assert!(
             plugins.contains("idm") && plugins.contains("stackelberg"),
             "{}",
@@ -389,7 +402,7 @@ fn the_bundled_road_scenarios_run() {
         );
         let t = drive(&s, 0.0);
         assert_eq!(t.off_lanes, 0, "{}: vehicles off their lanes", path.display());
-        // Every driver moved on along the network (none stood from the start).
+        // Every driver was placed on the network (traffic too, as it entered).
         assert!(t.roads.iter().all(|r| !r.is_empty()), "{}", path.display());
     }
 }
@@ -485,5 +498,46 @@ fn an_abi_1_0_plugin_drives_on_a_network() {
         t.worst_off_center_m.iter().all(|w| *w < 0.3),
         "{:?}",
         t.worst_off_center_m
+    );
+}
+
+/// Traffic on a network: vehicles enter on the main road and on the ramp by their shares, the
+/// density is held, and vehicles leave at the network's two ends (the main road's and the
+/// exit's), none off its lanes.
+#[test]
+fn traffic_enters_on_the_main_road_and_the_ramp_and_leaves_at_both_ends() {
+    let dir = support::scratch("net-traffic");
+    let text = "name = \"net-traffic\"\nduration = 90.0\nseed = 7\n\
+                [road]\nlanes = 2\nlength = 1500.0\n\
+                [[road.on_ramp]]\nat = 400.0\nlength = 250.0\n\
+                [[road.exit]]\nat = 1100.0\nlength = 150.0\n\
+                [traffic]\ndensity = 16\ngroups = 3\nspawn_speed = { uniform = [\"80 km/h\", \"110 km/h\"] }\n\
+                [[traffic.population]]\nplugin = \"idm\"\nshare = 0.5\n\
+                [[traffic.population]]\nplugin = \"stackelberg\"\nshare = 0.5\n\
+                [[traffic.entry]]\nroad = \"main-0\"\nshare = 0.75\n\
+                [[traffic.entry]]\nroad = \"ramp-0\"\nshare = 0.25\n";
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).expect("write");
+    let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    let net = std::sync::Arc::clone(&s.network.as_ref().expect("a network").network);
+    let t = drive(&s, 0.0);
+    assert_eq!(t.off_lanes, 0);
+    let (main0, ramp, exit, main2) = ["main-0", "ramp-0", "exit-0", "main-2"]
+        .map(|id| net.road_index(id).expect(id))
+        .into();
+    // The initial cast is placed anywhere; later vehicles enter on an entry road.
+    let entered: Vec<usize> = t.roads[16..].iter().filter_map(|r| r.first().copied()).collect();
+    assert!(entered.len() > 20, "{} entered", entered.len());
+    assert!(entered.iter().all(|&r| r == main0 || r == ramp), "{entered:?}");
+    let from_ramp = entered.iter().filter(|&&r| r == ramp).count();
+    assert!(
+        from_ramp > 0 && from_ramp < entered.len() / 2,
+        "{from_ramp} of {} from the ramp",
+        entered.len()
+    );
+    assert!(t.roads.iter().any(|r| r.contains(&exit)), "nobody took the exit");
+    assert!(
+        t.roads.iter().any(|r| r.contains(&main2)),
+        "nobody passed the exit"
     );
 }

@@ -93,6 +93,17 @@ pub(super) struct RawTraffic {
     pub(super) safe_gap: Option<RawSafeGap>,
     #[serde(default)]
     pub(super) population: Vec<Spanned<RawPopulation>>,
+    /// On a road network: the roads new vehicles enter on, with their shares (scenario::road).
+    #[serde(default)]
+    pub(super) entry: Vec<Spanned<RawEntry>>,
+}
+
+/// `[[traffic.entry]]`: a road traffic enters the network on.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawEntry {
+    pub(super) road: Spanned<String>,
+    pub(super) share: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]

@@ -1,9 +1,9 @@
 //! `[road]`: the straight highway (`lanes`, `lane_width`, `length`), or with `opendrive =
 //! "roads/x.xodr"` a road network. The file is read (path
 //! relative to the scenario's folder) and checked by `crate::opendrive`, whose located error
-//! is shown under the scenario's own; vehicles are placed by road, lane number and s. What a
-//! network run does not have yet (traffic inflow, props, `[measure]`) is refused here, at the
-//! table that asks for it.
+//! is shown under the scenario's own; vehicles are placed by road, lane number and s, and
+//! traffic enters on the roads `[[traffic.entry]]` names. What a network run does not have yet
+//! (props, `[measure]`) is refused here, at the table that asks for it.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -12,8 +12,10 @@ use toml::Spanned;
 
 use super::limits;
 use super::located::{Ctx, Result};
-use super::raw::{RawRoad, RawScenario, RawVehicle};
-use super::types::{DEFAULT_LANE_WIDTH_M, DEFAULT_LANES, DEFAULT_ROAD_LENGTH_M, NetworkSpec, RoadSpec};
+use super::raw::{RawRoad, RawScenario, RawTraffic, RawVehicle};
+use super::types::{
+    DEFAULT_LANE_WIDTH_M, DEFAULT_LANES, DEFAULT_ROAD_LENGTH_M, NetworkSpec, RoadSpec, TrafficEntry,
+};
 use super::units::num;
 use crate::road::Network;
 use crate::road::highway::{Curve, Exit, Highway, LaneDrop, OnRamp};
@@ -72,12 +74,13 @@ pub(super) fn resolve_network(
             Some("vehicles drive on the right-hand lanes of a driving type (docs/roads.md)".into()),
         ));
     }
-    if let Some(t) = raw.traffic.as_ref() {
-        return Err(not_yet(
-            ctx,
-            t.span(),
-            "[traffic]",
-            "place the vehicles with [[vehicle]] tables",
+    if let Some(t) = raw.traffic.as_ref()
+        && let Some(l) = t.get_ref().lanes.as_ref()
+    {
+        return Err(ctx.err(
+            l.span(),
+            "[traffic] `lanes` is for the straight highway: on a road network a new vehicle takes one of its entry road's lanes",
+            Some("remove `lanes`; [[traffic.entry]] tables choose the roads".into()),
         ));
     }
     if let Some(p) = raw.prop.first() {
@@ -106,12 +109,13 @@ pub(super) fn resolve_network(
 
 /// What a network run does not have yet.
 fn refuse_not_yet(ctx: &Ctx, raw: &RawScenario) -> Result<()> {
-    if let Some(t) = raw.traffic.as_ref() {
-        return Err(not_yet(
-            ctx,
-            t.span(),
-            "[traffic]",
-            "place the vehicles with [[vehicle]] tables",
+    if let Some(t) = raw.traffic.as_ref()
+        && let Some(l) = t.get_ref().lanes.as_ref()
+    {
+        return Err(ctx.err(
+            l.span(),
+            "[traffic] `lanes` is for the straight highway: on a road network a new vehicle takes one of its entry road's lanes",
+            Some("remove `lanes`; [[traffic.entry]] tables choose the roads".into()),
         ));
     }
     if let Some(p) = raw.prop.first() {
@@ -393,10 +397,89 @@ fn check_overlaps(
     Ok(())
 }
 
+/// `[[traffic.entry]]` on the network `spec`: each names a road and a share (the shares are
+/// normalised). Without any, traffic enters on every road that starts the network (no road or
+/// junction before it, outside junctions), in proportion to its lanes.
+pub(super) fn resolve_entries(
+    ctx: &Ctx,
+    raw: &Spanned<RawTraffic>,
+    network: Option<&NetworkSpec>,
+) -> Result<Vec<TrafficEntry>> {
+    let entries = &raw.get_ref().entry;
+    let Some(spec) = network else {
+        return match entries.first() {
+            Some(e) => Err(ctx.err(
+                e.span(),
+                "[[traffic.entry]] names a road of a road network, and [road] has none",
+                Some("remove it: on the straight highway traffic enters at x = 0".into()),
+            )),
+            None => Ok(vec![]),
+        };
+    };
+    let net = &spec.network;
+    let mut out = Vec::new();
+    for e in entries {
+        let id = &e.get_ref().road;
+        let road = net.road_index(id.get_ref()).ok_or_else(|| {
+            ctx.err(
+                id.span(),
+                format!(
+                    "[[traffic.entry]]: \"{}\" is not a road of {}",
+                    id.get_ref(),
+                    spec.file
+                ),
+                None,
+            )
+        })?;
+        if net.driving_lanes(road, 0, 0.0).is_empty() {
+            return Err(ctx.err(
+                id.span(),
+                format!(
+                    "[[traffic.entry]]: road \"{}\" has no lane driven at its start",
+                    id.get_ref()
+                ),
+                None,
+            ));
+        }
+        let share = match &e.get_ref().share {
+            Some(v) => ctx.positive(
+                v,
+                "[[traffic.entry]] `share`",
+                "a positive weight; shares are normalised",
+            )?,
+            None => 1.0,
+        };
+        out.push(TrafficEntry { road, share });
+    }
+    if out.is_empty() {
+        for (r, road) in net.roads.iter().enumerate() {
+            let lanes = net.driving_lanes(r, 0, 0.0).len();
+            if road.predecessor.is_none() && road.junction.is_none() && lanes > 0 {
+                out.push(TrafficEntry {
+                    road: r,
+                    share: lanes as f64,
+                });
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(ctx.err(
+            raw.span(),
+            format!("[traffic]: {} has no road for traffic to enter on", spec.file),
+            Some("name one with a [[traffic.entry]] table".into()),
+        ));
+    }
+    let total: f64 = out.iter().map(|e| e.share).sum();
+    for e in &mut out {
+        e.share /= total;
+    }
+    Ok(out)
+}
+
 fn not_yet(ctx: &Ctx, span: std::ops::Range<usize>, what: &str, help: &str) -> super::ScenarioError {
     ctx.err(
         span,
-        format!("{what} is not available on an OpenDRIVE road yet (issue 26 brings it)"),
+        format!("{what} is not available on a road network yet"),
         Some(help.into()),
     )
 }

@@ -180,5 +180,6 @@ pub(super) fn resolve_traffic(
         lanes: lanes_allowed,
         safe_gap,
         population,
+        entries: Vec::new(),
     })
 }

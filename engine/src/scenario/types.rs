@@ -87,6 +87,16 @@ pub struct TrafficSpec {
     pub safe_gap: SafeGap,
     /// Who drives: each new vehicle draws an entry with probability `share`.
     pub population: Vec<PopulationEntry>,
+    /// On a road network: the roads new vehicles enter on (their start), each drawn with
+    /// probability `share`; the lane among that road's lanes. Empty on the straight highway.
+    pub entries: Vec<TrafficEntry>,
+}
+
+/// `[[traffic.entry]]`, resolved: a road of the network (its index) and its share.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrafficEntry {
+    pub road: usize,
+    pub share: f64,
 }
 
 /// How spawn speeds are drawn.

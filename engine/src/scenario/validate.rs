@@ -51,7 +51,11 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
         .collect::<Result<Vec<_>>>()?;
     let traffic = match &raw.traffic {
         None => None,
-        Some(t) => Some(resolve_traffic(ctx, t, road.lanes, &types)?),
+        Some(t) => {
+            let mut spec = resolve_traffic(ctx, t, road.lanes, &types)?;
+            spec.entries = super::road::resolve_entries(ctx, t, network.as_ref())?;
+            Some(spec)
+        }
     };
     let plugins = resolve_plugin_runs(ctx, &raw.plugins, &vehicles, traffic.as_ref())?;
     let props = raw

@@ -8,6 +8,7 @@
 use laneplay_abi::ffi::{
     LP_DEMAND_LEFT, LP_DEMAND_NONE, LP_DEMAND_RIGHT, LP_ROAD_LANE_LEFT, LP_ROAD_LANE_RIGHT, LpObservation,
 };
+use rand::Rng as _;
 
 use super::{EventKind, EventRecord, Simulation};
 use crate::physics::control::{self, LeaderGap};
@@ -260,6 +261,9 @@ impl Simulation {
             }
         }
         for i in leaving {
+            if let Some(t) = self.traffic.as_mut() {
+                t.exits += 1;
+            }
             let v = &self.world.vehicles[i as usize];
             if let Driver::Plugin(d) = &v.driver {
                 self.slots[d.instance].remove(i);
@@ -289,4 +293,158 @@ fn out_of_network(net: &Network, prev: &Place, x: f64, y: f64) -> bool {
     let end = road.pose_at(road.length);
     let (sin, cos) = end.hdg.sin_cos();
     (x - end.x) * cos + (y - end.y) * sin > 0.0
+}
+
+impl Simulation {
+    /// Traffic on a network at t = 0: `density` vehicles at random on the roads outside
+    /// junctions (a road drawn in proportion to its length, s and a lane driven there uniformly),
+    /// each with a safe gap along the lanes to every vehicle placed before; as on the straight
+    /// highway, at least half must fit.
+    pub(super) fn network_initial_traffic(
+        mut self,
+        density: u32,
+        line: usize,
+        column: usize,
+        file: String,
+    ) -> Result<Simulation, super::SimError> {
+        let Some(net) = self.world.network.clone() else {
+            return Ok(self);
+        };
+        let roads: Vec<usize> = (0..net.roads.len())
+            .filter(|&r| net.roads[r].junction.is_none())
+            .collect();
+        let total: f64 = roads.iter().map(|&r| net.roads[r].length).sum();
+        let (mut placed, mut attempts) = (0, 0);
+        while placed < density {
+            if attempts >= super::traffic::ATTEMPTS_PER_VEHICLE * density || roads.is_empty() {
+                if 2 * placed >= density {
+                    break;
+                }
+                return Err(super::SimError::TrafficPlacement {
+                    file,
+                    line,
+                    column,
+                    density,
+                    length_m: total,
+                    placed,
+                    attempts,
+                });
+            }
+            attempts += 1;
+            let Some(t) = self.traffic.as_mut() else { break };
+            let (entry, _, speed) = t.draw();
+            let length = t.spec.population[entry].params.length_m;
+            let mut u = t.rng.random_range(0.0..total.max(f64::MIN_POSITIVE));
+            let mut road = roads[0];
+            for &r in &roads {
+                if u < net.roads[r].length {
+                    road = r;
+                    break;
+                }
+                u -= net.roads[r].length;
+            }
+            let len = net.roads[road].length;
+            if len <= length {
+                continue;
+            }
+            let s = t.rng.random_range(length / 2.0..len - length / 2.0);
+            let section = net.roads[road].lanes.section_at(s);
+            let lanes = net.driving_lanes(road, section, s);
+            if lanes.is_empty() {
+                continue;
+            }
+            let number = t.rng.random_range(0..lanes.len()) as u32 + 1;
+            let lane = crate::road::LaneRef {
+                road,
+                section,
+                lane: lanes[number as usize - 1],
+            };
+            if safe_on_network(&self.world, &net, lane, s, length, speed, &t.spec.safe_gap) {
+                self.spawn_on_network(entry, road, number, s, speed);
+                placed += 1;
+            }
+        }
+        self.events.clear(); // the initial cast is not "entering"
+        Ok(self)
+    }
+
+    /// Traffic on a network, each step: while fewer than `density` vehicles are on it, one new
+    /// vehicle tries to enter at the start of an entry road (drawn by share, rear at s = 0) in a
+    /// lane driven there, and waits for a later step when the gap is not safe. Vehicles leave
+    /// at the network's edges (`locate_on_network` counts them).
+    pub(super) fn network_traffic_step(&mut self) {
+        let (Some(net), Some(t)) = (self.world.network.clone(), self.traffic.as_mut()) else {
+            return;
+        };
+        if t.done() || self.world.on_road.len() as u32 >= t.spec.density {
+            return;
+        }
+        let (entry, _, speed) = t.draw();
+        let length = t.spec.population[entry].params.length_m;
+        let u: f64 = t.rng.random();
+        let mut acc = 0.0;
+        let mut road = t.spec.entries.last().map_or(0, |e| e.road);
+        for e in &t.spec.entries {
+            acc += e.share;
+            if u < acc {
+                road = e.road;
+                break;
+            }
+        }
+        let s = length / 2.0;
+        let lanes = net.driving_lanes(road, 0, s);
+        if lanes.is_empty() {
+            return;
+        }
+        let number = t.rng.random_range(0..lanes.len()) as u32 + 1;
+        let lane = crate::road::LaneRef {
+            road,
+            section: 0,
+            lane: lanes[number as usize - 1],
+        };
+        let gap = t.spec.safe_gap;
+        if safe_on_network(&self.world, &net, lane, s, length, speed, &gap) {
+            self.spawn_on_network(entry, road, number, s, speed);
+        }
+    }
+
+    /// A traffic vehicle of population entry `entry` at the centre of lane `number` at `s`
+    /// on `road`.
+    fn spawn_on_network(&mut self, entry: usize, road: usize, number: u32, s: f64, speed: f64) {
+        let Some(net) = self.world.network.clone() else {
+            return;
+        };
+        self.spawn(entry, number, s, speed);
+        let index = self.world.vehicles.len() - 1;
+        let v = &mut self.world.vehicles[index];
+        super::vehicles::place_on_network(v, &net, road, number, s);
+        self.world.bodies[index] = v.body();
+    }
+}
+
+/// Is there room for a vehicle of `length` at `speed` at (`lane`, `s`): a safe gap along the
+/// lane graph to every vehicle ahead of it and behind it there (the straight highway's rule,
+/// docs/model.md, "Props and traffic runs", measured along the lanes)?
+fn safe_on_network(
+    world: &crate::world::World,
+    net: &Network,
+    lane: crate::road::LaneRef,
+    s: f64,
+    length: f64,
+    speed: f64,
+    gap: &crate::scenario::SafeGap,
+) -> bool {
+    world.on_road.iter().all(|&i| {
+        let b = &world.bodies[i as usize];
+        let Some(at) = b.at else { return true };
+        let half = (b.length_m + length) / 2.0;
+        let reach = LOOK_AHEAD_M;
+        if let Some(d) = net.distance_ahead(lane, s, at.lane, at.s, reach) {
+            return d - half > gap.needed(speed, b.speed_x_mps);
+        }
+        if let Some(d) = net.distance_ahead(at.lane, at.s, lane, s, reach) {
+            return d - half > gap.needed(b.speed_x_mps, speed);
+        }
+        true
+    })
 }

@@ -28,7 +28,9 @@ impl Simulation {
         else {
             return Ok(self);
         };
-        const ATTEMPTS_PER_VEHICLE: u32 = 200;
+        if self.world.network.is_some() {
+            return self.network_initial_traffic(density, at.line, at.column, file);
+        }
         let length = self.world.road.length_m;
         let mut attempts = 0;
         let mut placed = 0;
@@ -112,6 +114,9 @@ impl Simulation {
     /// x = 0) in a drawn lane at a drawn speed, and waits for the next step when the gap there
     /// is not safe.
     pub(super) fn traffic_step(&mut self) {
+        if self.world.network.is_some() {
+            return self.network_traffic_step();
+        }
         let Some(t) = self.traffic.as_mut() else { return };
         let length = self.world.road.length_m;
         let step = self.clock.step;
@@ -148,6 +153,9 @@ impl Simulation {
         }
     }
 }
+
+/// How many tries, per vehicle, traffic placement makes before giving up.
+pub(super) const ATTEMPTS_PER_VEHICLE: u32 = 200;
 
 /// The state of a traffic run: the spawner's random stream and progress.
 pub(super) struct Traffic {
