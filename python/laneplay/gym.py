@@ -1,4 +1,5 @@
-"""laneplay as a Gymnasium environment: `laneplay/Highway-v0` (registered on import).
+"""laneplay as a Gymnasium environment: `laneplay/Highway-v0` and `laneplay/OnRamp-v0` (registered
+on import).
 
 One ego is driven by the agent; every other vehicle by its plugin from the scenario (traffic and
 mixed populations included), on the engine's own physics and perception. The ego is a plugin
@@ -211,6 +212,13 @@ def make_vec(num_envs, asynchronous=False, **kwargs):
 
 
 gymnasium.register(id="laneplay/Highway-v0", entry_point="laneplay.gym:HighwayEnv")
+# The ego on an on-ramp, merging into traffic through an acceleration lane that ends (the
+# bundled scenarios/gym-onramp.toml): the same environment on another road.
+gymnasium.register(
+    id="laneplay/OnRamp-v0",
+    entry_point="laneplay.gym:HighwayEnv",
+    kwargs={"scenario": _laneplay.GYM_ONRAMP_SCENARIO},
+)
 
 
 def register_rllib(name="laneplay-highway"):

@@ -427,13 +427,27 @@ impl Simulation {
             .ok_or_else(|| LaneplayError::new_err(format!("the run has no vehicle {vi}")))?;
         let road = &world.road;
         let d = PyDict::new(py);
-        d.set_item("x", v.state.x_m)?;
-        d.set_item("y", v.state.y_m)?;
+        // On a road network: x is the distance driven along the lanes (a road's own s starts
+        // again at every road), y is across them in the lane frame, and "within its edges" is
+        // on a lane that is driven; on the straight highway, the world's x and y.
+        let (x, y, within) = match (world.network.as_deref(), &v.place) {
+            (Some(net), Some(p)) => {
+                let on_lane =
+                    laneplay::world::place::Place::locate(net, v.state.x_m, v.state.y_m, Some(p)).is_some();
+                (v.stats.distance_m, p.lane_y, on_lane)
+            }
+            _ => (
+                v.state.x_m,
+                v.state.y_m,
+                v.state.y_m <= road.left_edge_y() && v.state.y_m >= road.right_edge_y(),
+            ),
+        };
+        d.set_item("x", x)?;
+        d.set_item("y", y)?;
         d.set_item("speed", v.state.speed_mps)?;
         d.set_item("accel", v.state.accel_mps2)?;
         d.set_item("lane", v.lane)?;
         d.set_item("on_road", v.active)?;
-        let within = v.state.y_m <= road.left_edge_y() && v.state.y_m >= road.right_edge_y();
         d.set_item("within_edges", within)?;
         d.set_item("crashes", v.stats.crashes)?;
         d.set_item("near_crashes", v.stats.near_crashes)?;
@@ -573,6 +587,10 @@ fn _laneplay(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("VERSION", laneplay::VERSION)?;
     m.add("DEMO_SCENARIO", laneplay::DEMO_SCENARIO)?;
     m.add("GYM_SCENARIO", include_str!("../../scenarios/gym-highway.toml"))?;
+    m.add(
+        "GYM_ONRAMP_SCENARIO",
+        include_str!("../../scenarios/gym-onramp.toml"),
+    )?;
     // Where this build's bundled plugins are: the workspace's target folders.
     let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let dirs: Vec<PathBuf> = ["release", "debug"]

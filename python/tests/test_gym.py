@@ -159,3 +159,29 @@ def test_the_vectorised_environment_steps_several_episodes_at_once(asynchronous)
         obs, rewards, terminated, truncated, info = envs.step(np.array([[0, 3], [1, 3]]))
     assert obs.shape == (2, 34) and rewards.shape == (2,)
     envs.close()
+
+
+def test_the_on_ramp_environment_runs_and_its_ego_starts_on_the_ramp():
+    """`laneplay/OnRamp-v0`: the same checker, the ego's lane the ramp's single lane at the start,
+    and an ego that asks to go left at the end of the acceleration lane is on the main road."""
+    env = gymnasium.make("laneplay/OnRamp-v0", duration=4.0)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+    env = gymnasium.make("laneplay/OnRamp-v0", duration=30.0)
+    _, info = env.reset(seed=2)
+    assert info["lane"] == 1  # the ramp has one lane
+    lanes, progress = [], []
+    for _ in range(300):
+        # Hold speed and ask for the lane to the left: on the ramp there is none (the request is
+        # refused and noted); on the acceleration lane it is the main road's right lane.
+        _, reward, terminated, truncated, info = env.step([1, 3])
+        lanes.append(info["lane"])
+        progress.append(info["x"])
+        if terminated or truncated:
+            break
+    env.close()
+    # On the acceleration lane the ego is lane 3 of 3; once it has merged, lane 2 or 1 of the
+    # main road's two.
+    assert 3 in lanes, lanes
+    assert lanes[-1] in (1, 2), lanes[-20:]
+    assert progress[-1] > 150.0, progress[-1]
