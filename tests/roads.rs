@@ -541,3 +541,58 @@ fn traffic_enters_on_the_main_road_and_the_ramp_and_leaves_at_both_ends() {
         "nobody passed the exit"
     );
 }
+
+/// Routes: a driver routed through the exit is told to change right, as far ahead as the exit
+/// leaves; once in the deceleration lane, nothing more; with no route, nothing. A share of the
+/// traffic is given the route.
+#[test]
+fn a_route_through_the_exit_demands_the_changes_to_reach_it() {
+    use laneplay_abi::ffi::*;
+    let dir = support::scratch("routes");
+    let text = "name = \"routes\"\nduration = 60.0\nseed = 4\n\
+                [road]\nlanes = 2\nlength = 2000.0\n\
+                [[road.exit]]\nat = 1200.0\nlength = 150.0\ntaper = 50.0\n\
+                [[vehicle]]\nid = \"out\"\nlane = 1\nx = 500.0\nspeed = 25.0\nroute = \"exit-0\"\nplugin = \"idm\"\n\
+                [[vehicle]]\nid = \"decel\"\nlane = 3\nx = 1100.0\nspeed = 20.0\nroute = \"exit-0\"\nplugin = \"idm\"\n\
+                [[vehicle]]\nid = \"on\"\nlane = 1\nx = 400.0\nspeed = 25.0\nplugin = \"idm\"\n\
+                [traffic]\ndensity = 8\ngroups = 2\nspawn_speed = { fixed = 25.0 }\n\
+                [[traffic.population]]\nplugin = \"idm\"\nshare = 1.0\n\
+                [[traffic.route]]\nvia = \"exit-0\"\nshare = 0.5\n";
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).expect("write");
+    let s = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(&s, &SimOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let out = sim.next_observation(0).expect("an observation");
+    assert_eq!(out.demanded_change, LP_DEMAND_RIGHT);
+    // The exit leaves at 1200 m, 700 m ahead: within the route's look-ahead of 1000 m.
+    assert!(
+        (out.demanded_change_m - 700.0).abs() < 1.0,
+        "{}",
+        out.demanded_change_m
+    );
+    let decel = sim.next_observation(1).expect("an observation");
+    assert_eq!(
+        decel.demanded_change, LP_DEMAND_NONE,
+        "the deceleration lane leads onto the exit"
+    );
+    let on = sim.next_observation(2).expect("an observation");
+    assert_eq!(on.demanded_change, LP_DEMAND_NONE);
+    for _ in 0..3000 {
+        sim.step(None).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let w = sim.world();
+    // Traffic: newcomers (t1, t2, ...) with and without the route, about half each.
+    let spawned: Vec<_> = w.vehicles.iter().filter(|v| v.id.starts_with('t')).collect();
+    assert!(spawned.len() >= 8, "{}", spawned.len());
+    // "decel" took the exit; its route is done.
+    assert!(w.vehicles[1].route.is_none() || !w.vehicles[1].active);
+    // Routed newcomers in lanes 1 and 2 (none of them changes lanes: IDM does not) keep their
+    // route as they pass the exit; about half of them were routed.
+    let routed = spawned.iter().filter(|v| v.route.is_some()).count();
+    eprintln!("{routed} of {} newcomers routed", spawned.len());
+    assert!(
+        routed > 0 && routed < spawned.len(),
+        "{routed} of {}",
+        spawned.len()
+    );
+}

@@ -434,6 +434,36 @@ impl Network {
         best.filter(|d| *d <= max)
     }
 
+    /// The distance along the lane graph from (`from`, `s`) to where it first enters road
+    /// `road` (0 when it is on it), within `max` m.
+    pub fn distance_to_road(&self, from: LaneRef, s: f64, road: usize, max: f64) -> Option<f64> {
+        if from.road == road {
+            return Some(0.0);
+        }
+        let mut best: Option<f64> = None;
+        let mut stack = vec![(from, s, 0.0)];
+        let mut seen = 0usize;
+        while let Some((lane, entry, done)) = stack.pop() {
+            seen += 1;
+            if seen > MAX_WALK_LANES {
+                break;
+            }
+            if lane.road == road {
+                best = Some(best.map_or(done, |b: f64| b.min(done)));
+                continue;
+            }
+            let (_, end) = self.lane_span(lane);
+            let next = done + (end - entry).max(0.0);
+            if next > max || best.is_some_and(|b| next >= b) {
+                continue;
+            }
+            for n in self.lanes_ahead(lane) {
+                stack.push((n, self.lane_span(n).0, next));
+            }
+        }
+        best
+    }
+
     /// How far ahead along the lane graph lane `lane` ends, from `s`, for a vehicle that needs
     /// `min_width` m of lane: where the lane narrows below that (a taper), or has no lane to go
     /// on in (a lane drop, the end of an acceleration lane). The end of a road that leads

@@ -96,6 +96,17 @@ pub(super) struct RawTraffic {
     /// On a road network: the roads new vehicles enter on, with their shares (scenario::road).
     #[serde(default)]
     pub(super) entry: Vec<Spanned<RawEntry>>,
+    /// On a road network: shares of the newcomers whose route passes through a road.
+    #[serde(default)]
+    pub(super) route: Vec<Spanned<RawRoute>>,
+}
+
+/// `[[traffic.route]]`: a share of the traffic routed through a road.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRoute {
+    pub(super) via: Spanned<String>,
+    pub(super) share: Spanned<f64>,
 }
 
 /// `[[traffic.entry]]`: a road traffic enters the network on.
@@ -181,6 +192,8 @@ pub(super) struct RawVehicle {
     pub(super) x: Spanned<f64>,
     /// On a road network: the road (its id in the file) `x` is along.
     pub(super) road: Option<Spanned<String>>,
+    /// On a road network: a road the vehicle's route passes through (an exit).
+    pub(super) route: Option<Spanned<String>>,
     pub(super) speed: Spanned<Speed>,
     pub(super) desired_speed: Option<Spanned<Speed>>,
     pub(super) q: Option<Spanned<f64>>,

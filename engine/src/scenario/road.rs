@@ -476,6 +476,86 @@ pub(super) fn resolve_entries(
     Ok(out)
 }
 
+/// A `[[vehicle]]`'s `route`: a road of the network its route passes through.
+pub(super) fn resolve_route(
+    ctx: &Ctx,
+    v: &RawVehicle,
+    network: Option<&NetworkSpec>,
+) -> Result<Option<usize>> {
+    let Some(id) = &v.route else { return Ok(None) };
+    let Some(spec) = network else {
+        return Err(ctx.err(
+            id.span(),
+            "`route` names a road of a road network, and [road] has none",
+            Some("remove it: the straight highway is one road".into()),
+        ));
+    };
+    spec.network.road_index(id.get_ref()).map(Some).ok_or_else(|| {
+        ctx.err(
+            id.span(),
+            format!("`route`: \"{}\" is not a road of {}", id.get_ref(), spec.file),
+            Some("name a road the vehicle should drive through, e.g. an exit".into()),
+        )
+    })
+}
+
+/// `[[traffic.route]]` tables: (road, share) of the newcomers routed through a road; the shares
+/// add up to at most 1 (the rest have no route).
+pub(super) fn resolve_routes(
+    ctx: &Ctx,
+    raw: &Spanned<RawTraffic>,
+    network: Option<&NetworkSpec>,
+) -> Result<Vec<(usize, f64)>> {
+    let routes = &raw.get_ref().route;
+    let Some(spec) = network else {
+        return match routes.first() {
+            Some(r) => Err(ctx.err(
+                r.span(),
+                "[[traffic.route]] names a road of a road network, and [road] has none",
+                None,
+            )),
+            None => Ok(vec![]),
+        };
+    };
+    let mut out = Vec::new();
+    let mut total = 0.0;
+    for r in routes {
+        let via = &r.get_ref().via;
+        let road = spec.network.road_index(via.get_ref()).ok_or_else(|| {
+            ctx.err(
+                via.span(),
+                format!(
+                    "[[traffic.route]]: \"{}\" is not a road of {}",
+                    via.get_ref(),
+                    spec.file
+                ),
+                None,
+            )
+        })?;
+        let share = *r.get_ref().share.get_ref();
+        if !(share.is_finite() && share > 0.0 && share <= 1.0) {
+            return Err(ctx.err(
+                r.get_ref().share.span(),
+                format!("[[traffic.route]] `share` = {} is not in (0, 1]", num(share)),
+                Some("the share of newcomers routed through the road".into()),
+            ));
+        }
+        total += share;
+        if total > 1.0 + 1e-9 {
+            return Err(ctx.err(
+                r.span(),
+                format!(
+                    "[[traffic.route]]: the shares add up to {}, more than 1",
+                    num(total)
+                ),
+                None,
+            ));
+        }
+        out.push((road, share));
+    }
+    Ok(out)
+}
+
 fn not_yet(ctx: &Ctx, span: std::ops::Range<usize>, what: &str, help: &str) -> super::ScenarioError {
     ctx.err(
         span,

@@ -181,5 +181,6 @@ pub(super) fn resolve_traffic(
         safe_gap,
         population,
         entries: Vec::new(),
+        routes: Vec::new(),
     })
 }

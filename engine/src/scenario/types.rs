@@ -90,6 +90,9 @@ pub struct TrafficSpec {
     /// On a road network: the roads new vehicles enter on (their start), each drawn with
     /// probability `share`; the lane among that road's lanes. Empty on the straight highway.
     pub entries: Vec<TrafficEntry>,
+    /// On a road network: (road index, share) of the newcomers routed through that road; the
+    /// rest have no route.
+    pub routes: Vec<(usize, f64)>,
 }
 
 /// `[[traffic.entry]]`, resolved: a road of the network (its index) and its share.
@@ -247,6 +250,8 @@ pub struct VehicleSpec {
     pub x_m: f64,
     /// On a network: the index of the road the vehicle starts on.
     pub road: Option<usize>,
+    /// On a network: a road its route passes through (`route`), by index.
+    pub route: Option<usize>,
     pub speed_mps: f64,
     pub desired_speed_mps: f64,
     pub q: f64,

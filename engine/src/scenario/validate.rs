@@ -54,6 +54,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
         Some(t) => {
             let mut spec = resolve_traffic(ctx, t, road.lanes, &types)?;
             spec.entries = super::road::resolve_entries(ctx, t, network.as_ref())?;
+            spec.routes = super::road::resolve_routes(ctx, t, network.as_ref())?;
             Some(spec)
         }
     };
@@ -537,6 +538,7 @@ fn resolve_vehicle(
         lane,
         x_m,
         road: on_road,
+        route: super::road::resolve_route(ctx, v, network)?,
         speed_mps,
         desired_speed_mps,
         q,

@@ -334,6 +334,7 @@ impl Simulation {
                     stats: Default::default(),
                     active: true,
                     place: None,
+                    route: None,
                 };
                 v.active = set_replay_pose(&mut v, t, 0);
                 v

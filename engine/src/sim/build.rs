@@ -125,6 +125,7 @@ impl Simulation {
             );
             if let (Some(net), Some(r)) = (&network, spec.road) {
                 super::vehicles::place_on_network(&mut vehicle, net, r, spec.lane, spec.x_m);
+                vehicle.route = spec.route;
             }
             vehicles.push(vehicle);
         }

@@ -106,7 +106,7 @@ fn road_view(net: &Network, v: &Vehicle, place: &Place) -> RoadView {
     let (left, right) = (place.number > 1, place.number < place.count);
     let (mut left_lane_m, mut right_lane_m) = (f64::INFINITY, f64::INFINITY);
     let mut curvature_preview = place.curvature;
-    for (d, lane, s) in walk_lane(net, place.lane(), place.at.s) {
+    for (d, lane, s) in walk_lane(net, place.lane(), place.at.s, LOOK_AHEAD_M) {
         let lanes = net.driving_lanes(lane.road, lane.section, s);
         let Some(k) = lanes.iter().position(|&id| id == lane.lane) else {
             break;
@@ -124,7 +124,7 @@ fn road_view(net: &Network, v: &Vehicle, place: &Place) -> RoadView {
         }
     }
     let goes_on = |exists: bool, ends: f64| exists && ends > lane_end_m;
-    let demand = if lane_end_m.is_infinite() {
+    let mut demand = if lane_end_m.is_infinite() {
         0
     } else if goes_on(left, left_lane_m) {
         -1
@@ -133,6 +133,14 @@ fn road_view(net: &Network, v: &Vehicle, place: &Place) -> RoadView {
     } else {
         0
     };
+    let mut demand_m = if demand == 0 { f64::INFINITY } else { lane_end_m };
+    // The route's demand, when it comes before the lane's.
+    if let Some(via) = v.route
+        && let Some((side, within)) = route_demand(net, place, via)
+        && within < demand_m
+    {
+        (demand, demand_m) = (side, within);
+    }
     RoadView {
         left,
         right,
@@ -143,8 +151,46 @@ fn road_view(net: &Network, v: &Vehicle, place: &Place) -> RoadView {
         curvature_preview,
         preview_m: preview,
         demand,
-        demand_m: if demand == 0 { f64::INFINITY } else { lane_end_m },
+        demand_m,
     }
+}
+
+/// How far along the lanes a route's road is looked for (m).
+pub const ROUTE_LOOK_AHEAD_M: f64 = 1000.0;
+
+/// The lane change a route through road `via` demands of a vehicle at `place`: none when its own
+/// lane leads onto `via`; else the side of the nearest lane driven here that does, or, when none
+/// here does yet (a deceleration lane still to open), the side of the first lane ahead that
+/// does; with the distance to where that lane reaches `via` (the change must be made by then).
+fn route_demand(net: &Network, place: &Place, via: usize) -> Option<(i8, f64)> {
+    if net
+        .distance_to_road(place.lane(), place.at.s, via, ROUTE_LOOK_AHEAD_M)
+        .is_some()
+    {
+        return None;
+    }
+    for (d, lane, s) in walk_lane(net, place.lane(), place.at.s, ROUTE_LOOK_AHEAD_M)
+        .into_iter()
+        .step_by(5)
+    {
+        let lanes = net.driving_lanes(lane.road, lane.section, s);
+        let Some(k) = lanes.iter().position(|&id| id == lane.lane) else {
+            break;
+        };
+        let mut order: Vec<usize> = (0..lanes.len()).filter(|&m| m != k).collect();
+        order.sort_by_key(|&m| m.abs_diff(k));
+        for m in order {
+            let other = crate::road::LaneRef {
+                lane: lanes[m],
+                ..lane
+            };
+            if let Some(rest) = net.distance_to_road(other, s, via, ROUTE_LOOK_AHEAD_M) {
+                let side = if m < k { -1 } else { 1 };
+                return Some((side, d + rest));
+            }
+        }
+    }
+    None
 }
 
 /// ABI 1.3's road fields of `obs` for vehicle `v` at `place` on a network.
@@ -195,16 +241,17 @@ fn lane_flags(left: bool, right: bool) -> u32 {
     flags
 }
 
-/// Points every [`VIEW_STEP_M`] along the lane from (`lane`, `s`) to [`LOOK_AHEAD_M`] ahead:
+/// Points every [`VIEW_STEP_M`] along the lane from (`lane`, `s`) to `max` m ahead:
 /// (distance, lane, s), following the lane graph (the lane of the same id where it branches).
 fn walk_lane(
     net: &Network,
     mut lane: crate::road::LaneRef,
     mut s: f64,
+    max: f64,
 ) -> Vec<(f64, crate::road::LaneRef, f64)> {
     let mut out = Vec::new();
     let mut d = 0.0;
-    while d <= LOOK_AHEAD_M {
+    while d <= max {
         out.push((d, lane, s));
         let (_, end) = net.lane_span(lane);
         if s + VIEW_STEP_M <= end {
@@ -258,6 +305,10 @@ impl Simulation {
             if let Some(p) = Place::locate(&net, v.state.x_m, v.state.y_m, v.place.as_ref()) {
                 v.lane = p.number;
                 v.place = Some(p);
+                // On the road its route passes through: the route is done.
+                if v.route == Some(p.at.lane.road) {
+                    v.route = None;
+                }
             }
         }
         for i in leaving {
@@ -414,10 +465,20 @@ impl Simulation {
         let Some(net) = self.world.network.clone() else {
             return;
         };
+        // Its route: drawn by the routes' shares (none for the rest).
+        let route = self.traffic.as_mut().and_then(|t| {
+            let u: f64 = t.rng.random();
+            let mut acc = 0.0;
+            t.spec.routes.iter().find_map(|&(via, share)| {
+                acc += share;
+                (u < acc).then_some(via)
+            })
+        });
         self.spawn(entry, number, s, speed);
         let index = self.world.vehicles.len() - 1;
         let v = &mut self.world.vehicles[index];
         super::vehicles::place_on_network(v, &net, road, number, s);
+        v.route = route;
         self.world.bodies[index] = v.body();
     }
 }

@@ -53,6 +53,7 @@ pub(super) fn plugin_vehicle(
         stats: Default::default(),
         active: true,
         place: None,
+        route: None,
     }
 }
 
@@ -127,5 +128,6 @@ pub(super) fn prop_vehicle(spec: &PropSpec, road: &Road) -> Vehicle {
         stats: Default::default(),
         active: true,
         place: None,
+        route: None,
     }
 }

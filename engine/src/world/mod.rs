@@ -43,6 +43,9 @@ pub struct Vehicle {
     pub active: bool,
     /// Where it is on the road network, when the run has one (None on the straight highway).
     pub place: Option<Place>,
+    /// On a network: a road its route passes through, until it is on it (ABI 1.3 tells the
+    /// driver the lane change the route demands).
+    pub route: Option<usize>,
 }
 
 impl Vehicle {
@@ -248,6 +251,7 @@ mod tests {
             stats: Default::default(),
             active,
             place: None,
+            route: None,
         }
     }
 

@@ -147,7 +147,8 @@ typedef struct lp_neighbor {
 #define LP_ROAD_LANE_RIGHT 2u /* a lane is driven to the right of it here */
 
 /* lp_observation.demanded_change (1.3): the lane change the road demands, because the vehicle's
- * lane ends (a lane drop, the end of an acceleration lane) while the lane beside it goes on */
+ * lane ends (a lane drop, the end of an acceleration lane) while the lane beside it goes on, or
+ * its route does (the exit it is routed through leaves from a lane on that side) */
 #define LP_DEMAND_NONE 0u
 #define LP_DEMAND_LEFT 1u
 #define LP_DEMAND_RIGHT 2u
