@@ -596,3 +596,51 @@ fn a_route_through_the_exit_demands_the_changes_to_reach_it() {
         spawned.len()
     );
 }
+
+/// The bundled samples carry traffic for 60 s: IDM and Stackelberg drivers held at a density by
+/// inflow on every road that starts the network, leaving at its edges, none off its lanes.
+#[test]
+fn the_bundled_samples_carry_traffic_for_a_minute() {
+    for file in [
+        "straight_500m.xodr",
+        "curve_r100.xodr",
+        "curves.xodr",
+        "highway_merge.xodr",
+        "highway_exit.xodr",
+        "highway_example_with_merge_and_split.xodr",
+    ] {
+        let dir = support::scratch(&format!("sample-traffic-{file}"));
+        let path = samples().join(file);
+        let body = "[traffic]\ndensity = 4\ngroups = 1000\nspawn_speed = { uniform = [12.0, 18.0] }\n\
+                    [[traffic.population]]\nplugin = \"idm\"\nshare = 0.5\n\
+                    [[traffic.population]]\nplugin = \"stackelberg\"\nshare = 0.5\n";
+        let s = scenario(&dir, &path.display().to_string(), body, 60.0);
+        let t = drive(&s, 0.0);
+        eprintln!("{file}: {} vehicles, roads {:?}", t.roads.len(), t.roads);
+        assert_eq!(t.off_lanes, 0, "{file}: vehicles off their lanes");
+        // More came than the 4 placed at the start: the traffic flowed through.
+        assert!(t.roads.len() > 6, "{file}: {} vehicles in 60 s", t.roads.len());
+    }
+}
+
+/// A run on an OpenDRIVE road replays from its log alone: the log carries the road file, so a
+/// replay from another folder, with the file gone, agrees message by message.
+#[test]
+fn a_run_on_an_opendrive_road_replays_from_its_log_alone() {
+    let dir = support::scratch("replay-road");
+    let road = support::repo_root().join("scenarios/roads/opendrive/highway_merge.xodr");
+    std::fs::copy(&road, dir.join("merge.xodr")).expect("copy the road");
+    let text = "name = \"replay-road\"\nduration = 8.0\nseed = 2\n[road]\nopendrive = \"merge.xodr\"\n\
+                [[vehicle]]\nid = \"a\"\nlane = 1\nx = 10.0\nspeed = 15.0\nplugin = \"idm\"\n\
+                [[vehicle]]\nid = \"b\"\nroad = \"1\"\nlane = 1\nx = 20.0\nspeed = 14.0\nplugin = \"stackelberg\"\n";
+    std::fs::write(dir.join("s.toml"), text).expect("write");
+    let out = support::laneplay(&dir, &["run", "s.toml", "-o", "run.mcap"]);
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    std::fs::remove_file(dir.join("merge.xodr")).expect("remove the road");
+    let elsewhere = support::scratch("replay-road-elsewhere");
+    let log = dir.join("run.mcap").display().to_string();
+    let out = support::laneplay(&elsewhere, &["replay", &log]);
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    let out = support::laneplay(&elsewhere, &["layout", &log]);
+    assert!(out.status.success(), "{}", support::stderr(&out));
+}

@@ -263,7 +263,10 @@ fn read_log(path: &Path, table: &mut Table) -> Result<(), String> {
     };
     let text = std::str::from_utf8(data)
         .map_err(|_| format!("{p}: the scenario attachment {name} is not UTF-8 text"))?;
-    let scenario = Scenario::from_str(text, None)
+    let road = head
+        .road_attachment()
+        .map(|(_, b)| String::from_utf8_lossy(b).into_owned());
+    let scenario = Scenario::from_str_with_road(text, None, road.as_deref())
         .map_err(|e| e.with_file(format!("{p} (attachment {name})")).to_string())?;
     let road = Road {
         lanes: scenario.road.lanes,

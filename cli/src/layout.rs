@@ -33,7 +33,11 @@ pub fn execute(args: LayoutArgs) -> Outcome {
                 ));
             };
             let text = String::from_utf8_lossy(bytes);
-            Scenario::from_str(&text, None).map_err(|e| {
+            // The road of a run on an OpenDRIVE file is in the log too.
+            let road = summary
+                .road_attachment()
+                .map(|(_, b)| String::from_utf8_lossy(b).into_owned());
+            Scenario::from_str_with_road(&text, None, road.as_deref()).map_err(|e| {
                 e.with_file(format!("{} (attachment {name})", path.display()))
                     .to_string()
             })?

@@ -182,7 +182,15 @@ pub fn replay(
     };
     let seed: u64 = metadata_number(meta, metadata::run::SEED, log_path).map_err(ReplayError)?;
     let duration_s: f64 = metadata_number(meta, metadata::run::DURATION_S, log_path).map_err(ReplayError)?;
-    let scenario = Scenario::from_str(text, None)
+    // The road the run drove on, from the log (an OpenDRIVE file need not be where it was).
+    let road = match head.road_attachment() {
+        Some((road_name, bytes)) => match std::str::from_utf8(bytes) {
+            Ok(t) => Some(t),
+            Err(_) => return fail(format!("{p}: the road attachment {road_name} is not UTF-8 text")),
+        },
+        None => None,
+    };
+    let scenario = Scenario::from_str_with_road(text, None, road)
         .map_err(|e| ReplayError(e.with_file(format!("{p} (attachment {name})")).to_string()))?;
 
     // Relative plugin paths resolve against the current folder (the scenario text carries no

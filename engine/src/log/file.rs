@@ -262,6 +262,17 @@ impl McapFile {
                 data: Cow::Borrowed(info.scenario_text.as_bytes()),
             })
             .map_err(|e| err(path, e))?;
+        if let Some((name, text)) = &info.road_file {
+            writer
+                .attach(&mcap::Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: name.clone(),
+                    media_type: format::ROAD_MEDIA_TYPE.into(),
+                    data: Cow::Borrowed(text.as_bytes()),
+                })
+                .map_err(|e| err(path, e))?;
+        }
         // On disk at once: a process that dies later leaves a file `laneplay recover` can read.
         writer.flush().map_err(|e| err(path, e))?;
         crate::plugin::log_opened(true);

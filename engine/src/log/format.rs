@@ -133,6 +133,11 @@ pub fn library() -> String {
 /// The media type of the scenario attachment (the scenario file, verbatim).
 pub const SCENARIO_MEDIA_TYPE: &str = "application/toml";
 
+/// The media type of the road attachment: the OpenDRIVE file the scenario's road was read from,
+/// verbatim, named by its path as the scenario gives it (a run on the straight highway or the
+/// native `[road]` shapes has none).
+pub const ROAD_MEDIA_TYPE: &str = "application/x-opendrive+xml";
+
 /// The log formats this engine reads. A new format number means what is recorded changed, so
 /// an older log cannot be compared with a new run field by field. Format 2 added the vehicle
 /// footprint (`length`, `width`) to `/laneplay/vehicles` and the start events of props' lane

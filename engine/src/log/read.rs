@@ -151,6 +151,14 @@ impl LogSummary {
             .map(|a| (a.name.as_str(), a.data.as_slice()))
     }
 
+    /// The OpenDRIVE file the run's road was read from, if it had one: (name, bytes).
+    pub fn road_attachment(&self) -> Option<(&str, &[u8])> {
+        self.attachments
+            .iter()
+            .find(|a| a.media_type == format::ROAD_MEDIA_TYPE)
+            .map(|a| (a.name.as_str(), a.data.as_slice()))
+    }
+
     /// The channel of `topic`, if the log has one.
     pub fn channel(&self, topic: &str) -> Option<&ChannelInfo> {
         self.channels.iter().find(|c| c.topic == topic)

@@ -480,7 +480,9 @@ impl Network {
             }
             let (_, end) = self.lane_span(l);
             let road = &self.roads[l.road];
-            if let Some(narrow) = narrows(road, l, entry, end, min_width) {
+            // Only as far as the look-ahead reaches: a long lane of varying width is not scanned whole.
+            let scan_to = end.min(entry + (max - done).max(0.0));
+            if let Some(narrow) = narrows(road, l, entry, scan_to, min_width) {
                 let at = done + (narrow - entry).max(0.0);
                 worst = Some(worst.map_or(at, |w: f64| w.max(at)));
                 continue;

@@ -99,6 +99,9 @@ pub fn read_toml_file(path: &Path, what: &str) -> Result<String, ScenarioError> 
 pub(super) struct Ctx<'a> {
     pub(super) text: &'a str,
     pub(super) file: String,
+    /// The text of the scenario's OpenDRIVE file when it is given rather than read (a replay
+    /// takes it from the log).
+    pub(super) road: Option<&'a str>,
     /// Byte offset of the start of every line, so the position of each of thousands of
     /// vehicles is a binary search, not a scan from the top of the file.
     pub(super) line_starts: Vec<usize>,

@@ -101,12 +101,24 @@ use raw::RawScenario;
 const NO_PATH_LABEL: &str = "<scenario>";
 
 impl Scenario {
-    /// Parses and validates scenario text. `path` is only used for error messages, the
-    /// default name and [`ScenarioSource::path`]; nothing is read from it.
+    /// Parses and validates scenario text. `path` is used for error messages, the default
+    /// name and [`ScenarioSource::path`], and its folder is where `[road] opendrive` is read
+    /// from (the working folder without a path).
     pub fn from_str(text: &str, path: Option<&Path>) -> Result<Scenario, ScenarioError> {
+        Scenario::from_str_with_road(text, path, None)
+    }
+
+    /// [`Scenario::from_str`] with the text of its OpenDRIVE file given (`road`) instead of read
+    /// from where `[road] opendrive` points: how a replay re-reads the road its log carries.
+    pub fn from_str_with_road(
+        text: &str,
+        path: Option<&Path>,
+        road: Option<&str>,
+    ) -> Result<Scenario, ScenarioError> {
         let ctx = Ctx {
             text,
             file: path.map_or_else(|| NO_PATH_LABEL.to_owned(), |p| p.display().to_string()),
+            road,
             line_starts: line_starts(text),
         };
         let raw: RawScenario = toml::from_str(text).map_err(|e| ctx.toml_error(&e))?;

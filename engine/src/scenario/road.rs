@@ -52,7 +52,22 @@ pub(super) fn resolve_network(
         .and_then(Path::parent)
         .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
     let opened = folder.join(&written);
-    let read = crate::opendrive::read_file(&opened).map_err(|e| {
+    let text: std::sync::Arc<str> = match ctx.road {
+        Some(t) => t.into(),
+        None => crate::files::read_text(&opened, crate::opendrive::MAX_BYTES)
+            .map_err(|why| {
+                ctx.err(
+                    file.span(),
+                    format!(
+                        "[road] `opendrive`: cannot read the OpenDRIVE file {}: {why}",
+                        opened.display()
+                    ),
+                    Some("the path is relative to the scenario's folder".into()),
+                )
+            })?
+            .into(),
+    };
+    let read = crate::opendrive::read_str(&text, &opened.display().to_string()).map_err(|e| {
         ctx.err(
             file.span(),
             format!("[road] `opendrive`: the road file cannot be used:\n  {e}"),
@@ -104,6 +119,7 @@ pub(super) fn resolve_network(
         opened,
         network: Arc::new(network),
         notices: read.notices.iter().map(|n| n.to_string()).collect(),
+        text: Some(text),
     }))
 }
 
@@ -297,6 +313,7 @@ fn resolve_highway(
         opened: path.map(Path::to_path_buf).unwrap_or_default(),
         network: Arc::new(network),
         notices: vec![],
+        text: None,
     }))
 }
 
@@ -352,10 +369,29 @@ fn required(
 
 fn optional(ctx: &Ctx, v: &Option<Spanned<f64>>, what: &str, default: f64) -> Result<f64> {
     match v {
-        Some(v) => ctx.positive(v, what, "a length in metres"),
+        Some(v) => {
+            let x = ctx.positive(v, what, "a length in metres")?;
+            // A ramp is a road of its own, sampled every 2 m to be located on: bounded as an
+            // OpenDRIVE road is.
+            if x > MAX_SHAPE_M {
+                return Err(ctx.err(
+                    v.span(),
+                    format!(
+                        "{what} = {} m is longer than the {} m a shape may be",
+                        num(x),
+                        num(MAX_SHAPE_M)
+                    ),
+                    Some("a length in metres".into()),
+                ));
+            }
+            Ok(x)
+        }
         None => Ok(default),
     }
 }
+
+/// The longest ramp or taper of the native highway (m).
+const MAX_SHAPE_M: f64 = 10_000.0;
 
 fn refuse_unused(ctx: &Ctx, v: &Option<Spanned<f64>>, kind: &str, key: &str) -> Result<()> {
     match v {

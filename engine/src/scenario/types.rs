@@ -61,6 +61,9 @@ pub struct NetworkSpec {
     pub network: std::sync::Arc<crate::road::Network>,
     /// What the file used that was left out, one line each (`opendrive::Notice`).
     pub notices: Vec<String>,
+    /// The OpenDRIVE file's text, as read (the log attaches it, so a replay needs no file);
+    /// None for the native highway.
+    pub text: Option<std::sync::Arc<str>>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -189,6 +189,11 @@ impl Simulation {
             decision_period_s: scenario.decision_period_s,
             plugins,
             replay_agents: None,
+            road_file: scenario.network.as_ref().and_then(|n| {
+                n.text
+                    .as_ref()
+                    .map(|t| (n.file.clone(), std::sync::Arc::clone(t)))
+            }),
         };
         Ok(Simulation {
             world,

@@ -170,6 +170,9 @@ pub struct RunInfo {
     pub plugins: Vec<PluginInfo>,
     /// The log the agents of a `--replay-agents` run came from.
     pub replay_agents: Option<ReplayAgentsInfo>,
+    /// The OpenDRIVE file the scenario's road is read from: (its path as the scenario writes
+    /// it, its text), for the log to attach.
+    pub road_file: Option<(String, std::sync::Arc<str>)>,
 }
 
 /// One plugin file a run loaded, as the scenario named it.
