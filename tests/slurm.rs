@@ -149,33 +149,38 @@ fn a_sweep_on_slurm_resumes_a_cancelled_shard_and_merges_to_the_one_machine_resu
     }
     let dir = scratch("slurm");
     let cluster = Cluster::start(&dir);
-    let out = dir.join("cluster-sweep");
-
-    let said = sweep_on_slurm(&cluster, &dir, &out);
-    assert!(said.contains("shards 1-3 of 3 submitted as array job"), "{said}");
-    let job = array_job(&said);
-    // Shard 2 is cancelled while it runs.
-    let task = format!("{job}_2");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let queue = cluster.queue();
-        if queue.iter().any(|l| l == &format!("{task} RUNNING")) {
+    // Shard 2 must be cancelled while it runs. A shard of 10 runs takes a few seconds, and the
+    // queue may report it RUNNING only late: when it finishes before the cancel lands, the test's
+    // premise did not happen (nothing about laneplay is wrong), so it tries again in a new folder.
+    let mut out = dir.join("cluster-sweep-1");
+    for attempt in 1..=3 {
+        out = dir.join(format!("cluster-sweep-{attempt}"));
+        let said = sweep_on_slurm(&cluster, &dir, &out);
+        assert!(said.contains("shards 1-3 of 3 submitted as array job"), "{said}");
+        let job = array_job(&said);
+        let task = format!("{job}_2");
+        let deadline = Instant::now() + Duration::from_secs(120);
+        loop {
+            let queue = cluster.queue();
+            if queue.iter().any(|l| l == &format!("{task} RUNNING")) {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline && queue.iter().any(|l| l.starts_with(&job)),
+                "shard 2 never ran: {queue:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let o = cluster.slurm("scancel", &[&task]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        cluster.wait_idle();
+        assert!(out.join("shards/1/shard.json").is_file() && out.join("shards/3/shard.json").is_file());
+        if !out.join("shards/2/shard.json").exists() {
             break;
         }
-        assert!(
-            Instant::now() < deadline && queue.iter().any(|l| l.starts_with(&job)),
-            "shard 2 never ran: {queue:?}"
-        );
-        std::thread::sleep(Duration::from_millis(20));
+        eprintln!("attempt {attempt}: shard 2 finished before its cancel landed; again");
+        assert!(attempt < 3, "shard 2 finished before its cancel in 3 attempts");
     }
-    let o = cluster.slurm("scancel", &[&task]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    cluster.wait_idle();
-    assert!(out.join("shards/1/shard.json").is_file() && out.join("shards/3/shard.json").is_file());
-    assert!(
-        !out.join("shards/2/shard.json").exists(),
-        "a cancelled shard left no shard.json"
-    );
     assert!(
         !out.join("results/runs.jsonl").exists(),
         "the merge waits for every shard"
