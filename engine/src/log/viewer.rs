@@ -234,6 +234,15 @@ pub(super) fn network_scene(net: &Network) -> fg::SceneUpdate {
             }
         }
     }
+    road_update(vec![], lines, triangles)
+}
+
+/// The `/road` scene: one entity, "road", in the world frame.
+fn road_update(
+    cubes: Vec<fg::CubePrimitive>,
+    lines: Vec<fg::LinePrimitive>,
+    triangles: Vec<fg::TriangleListPrimitive>,
+) -> fg::SceneUpdate {
     fg::SceneUpdate {
         deletions: vec![],
         entities: vec![fg::SceneEntity {
@@ -244,7 +253,7 @@ pub(super) fn network_scene(net: &Network) -> fg::SceneUpdate {
             frame_locked: false,
             metadata: vec![],
             arrows: vec![],
-            cubes: vec![],
+            cubes,
             spheres: vec![],
             cylinders: vec![],
             lines,
@@ -321,23 +330,5 @@ pub(super) fn road_scene(road: &Road) -> fg::SceneUpdate {
             a: 1.0,
         }),
     };
-    fg::SceneUpdate {
-        deletions: vec![],
-        entities: vec![fg::SceneEntity {
-            timestamp: Some(stamp(0)),
-            frame_id: WORLD_FRAME.into(),
-            id: "road".into(),
-            lifetime: None,
-            frame_locked: false,
-            metadata: vec![],
-            arrows: vec![],
-            cubes: vec![surface],
-            spheres: vec![],
-            cylinders: vec![],
-            lines,
-            triangles: vec![],
-            texts: vec![],
-            models: vec![],
-        }],
-    }
+    road_update(vec![surface], lines, vec![])
 }

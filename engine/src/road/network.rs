@@ -409,6 +409,26 @@ impl Network {
     /// The distance along the lane graph from (`from`, `s`) forward to (`to`, `to_s`), when `to`
     /// is ahead within `max` m (the shortest way when lanes branch and join).
     pub fn distance_ahead(&self, from: LaneRef, s: f64, to: LaneRef, to_s: f64, max: f64) -> Option<f64> {
+        self.shortest_ahead(from, s, max, |lane, entry| {
+            (lane == to && to_s >= entry).then_some(to_s - entry)
+        })
+    }
+
+    /// The distance along the lane graph from (`from`, `s`) to where it first enters road
+    /// `road` (0 when it is on it), within `max` m.
+    pub fn distance_to_road(&self, from: LaneRef, s: f64, road: usize, max: f64) -> Option<f64> {
+        self.shortest_ahead(from, s, max, |lane, _| (lane.road == road).then_some(0.0))
+    }
+
+    /// The shortest way ahead along the lane graph from (`from`, `s`), within `max` m, to a lane
+    /// where `reached(lane, s it is entered at)` says how much further the target is.
+    fn shortest_ahead(
+        &self,
+        from: LaneRef,
+        s: f64,
+        max: f64,
+        reached: impl Fn(LaneRef, f64) -> Option<f64>,
+    ) -> Option<f64> {
         let mut best: Option<f64> = None;
         let mut stack = vec![(from, s, 0.0)];
         let mut seen = 0usize;
@@ -417,8 +437,8 @@ impl Network {
             if seen > MAX_WALK_LANES {
                 break;
             }
-            if lane == to && to_s >= entry {
-                let d = done + to_s - entry;
+            if let Some(rest) = reached(lane, entry) {
+                let d = done + rest;
                 best = Some(best.map_or(d, |b: f64| b.min(d)));
                 continue;
             }
@@ -432,36 +452,6 @@ impl Network {
             }
         }
         best.filter(|d| *d <= max)
-    }
-
-    /// The distance along the lane graph from (`from`, `s`) to where it first enters road
-    /// `road` (0 when it is on it), within `max` m.
-    pub fn distance_to_road(&self, from: LaneRef, s: f64, road: usize, max: f64) -> Option<f64> {
-        if from.road == road {
-            return Some(0.0);
-        }
-        let mut best: Option<f64> = None;
-        let mut stack = vec![(from, s, 0.0)];
-        let mut seen = 0usize;
-        while let Some((lane, entry, done)) = stack.pop() {
-            seen += 1;
-            if seen > MAX_WALK_LANES {
-                break;
-            }
-            if lane.road == road {
-                best = Some(best.map_or(done, |b: f64| b.min(done)));
-                continue;
-            }
-            let (_, end) = self.lane_span(lane);
-            let next = done + (end - entry).max(0.0);
-            if next > max || best.is_some_and(|b| next >= b) {
-                continue;
-            }
-            for n in self.lanes_ahead(lane) {
-                stack.push((n, self.lane_span(n).0, next));
-            }
-        }
-        best
     }
 
     /// How far ahead along the lane graph lane `lane` ends, from `s`, for a vehicle that needs

@@ -234,20 +234,13 @@ fn resolve_highway(
     check_overlaps(ctx, &mut taken, length)?;
     let mut zones = Vec::new();
     for r in &road.on_ramp {
-        let sh = r.get_ref();
-        let at = along(ctx, &sh.at, "[[road.on_ramp]] `at`", length)?;
-        let len = required(
+        let (at, len, taper, ramp) = ramp_keys(
             ctx,
             r,
-            &sh.length,
             "[[road.on_ramp]]",
-            "length",
             "the acceleration lane's length at full width, m",
+            length,
         )?;
-        let taper = optional(ctx, &sh.taper, "[[road.on_ramp]] `taper`", DEFAULT_TAPER_M)?;
-        let ramp = optional(ctx, &sh.ramp, "[[road.on_ramp]] `ramp`", DEFAULT_RAMP_M)?;
-        refuse_unused(ctx, &sh.radius, "[[road.on_ramp]]", "radius")?;
-        refuse_unused(ctx, &sh.spiral, "[[road.on_ramp]]", "spiral")?;
         zones.push((at, at + len + taper, r.span(), "on-ramp".into()));
         hw.on_ramps.push(OnRamp {
             at_m: at,
@@ -257,20 +250,13 @@ fn resolve_highway(
         });
     }
     for e in &road.exit {
-        let sh = e.get_ref();
-        let at = along(ctx, &sh.at, "[[road.exit]] `at`", length)?;
-        let len = required(
+        let (at, len, taper, ramp) = ramp_keys(
             ctx,
             e,
-            &sh.length,
             "[[road.exit]]",
-            "length",
             "the deceleration lane's length at full width, m",
+            length,
         )?;
-        let taper = optional(ctx, &sh.taper, "[[road.exit]] `taper`", DEFAULT_TAPER_M)?;
-        let ramp = optional(ctx, &sh.ramp, "[[road.exit]] `ramp`", DEFAULT_RAMP_M)?;
-        refuse_unused(ctx, &sh.radius, "[[road.exit]]", "radius")?;
-        refuse_unused(ctx, &sh.spiral, "[[road.exit]]", "spiral")?;
         zones.push((at - len - taper, at, e.span(), "exit".into()));
         hw.exits.push(Exit {
             at_m: at,
@@ -325,6 +311,25 @@ const DEFAULT_RAMP_M: f64 = 200.0;
 const DEFAULT_DROP_TAPER_M: f64 = 100.0;
 /// The sharpest curve of the native highway (m).
 const MIN_RADIUS_M: f64 = 30.0;
+
+/// The keys an on-ramp and an exit share: `at`, `length` (its extra lane at full width),
+/// `taper` and `ramp`; neither takes `radius` or `spiral`.
+fn ramp_keys(
+    ctx: &Ctx,
+    table: &Spanned<super::raw::RawShape>,
+    kind: &str,
+    length_help: &str,
+    road_length: f64,
+) -> Result<(f64, f64, f64, f64)> {
+    let sh = table.get_ref();
+    let at = along(ctx, &sh.at, &format!("{kind} `at`"), road_length)?;
+    let len = required(ctx, table, &sh.length, kind, "length", length_help)?;
+    let taper = optional(ctx, &sh.taper, &format!("{kind} `taper`"), DEFAULT_TAPER_M)?;
+    let ramp = optional(ctx, &sh.ramp, &format!("{kind} `ramp`"), DEFAULT_RAMP_M)?;
+    refuse_unused(ctx, &sh.radius, kind, "radius")?;
+    refuse_unused(ctx, &sh.spiral, kind, "spiral")?;
+    Ok((at, len, taper, ramp))
+}
 
 /// An `at` within the road.
 fn along(ctx: &Ctx, v: &Spanned<f64>, what: &str, length: f64) -> Result<f64> {
