@@ -1,5 +1,5 @@
 //! The physics' accuracy contract (docs/performance.md, "The accuracy contract"): on each of the
-//! contract's scenarios, today's integrator is within its bounds against RK4 at a hundredth of
+//! contract's scenarios, the integrator is within its bounds against RK4 at a hundredth of
 //! the step, and the harness itself is exact (fed its own scheme, the errors are zero).
 
 use laneplay::accuracy::{self, CONTRACT, Errors, REFERENCE_SUBSTEPS};
@@ -24,7 +24,7 @@ fn the_harness_fed_its_own_scheme_finds_no_error() {
 }
 
 #[test]
-fn todays_scheme_keeps_the_contract_on_every_scenario() {
+fn the_scheme_keeps_the_contract_on_every_scenario() {
     for (path, duration) in CONTRACT {
         let r = accuracy::measure(&scenario(path), *duration, REFERENCE_SUBSTEPS).unwrap();
         assert!(

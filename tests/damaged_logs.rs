@@ -79,9 +79,19 @@ fn a_flipped_bit_inside_a_compressed_chunk_is_damage_in_that_chunk() {
     let recs = records(&bytes);
     let chunks: Vec<_> = recs.iter().filter(|r| r.1 == 0x06).collect();
     assert!(chunks.len() >= 3, "a chunk per second: {chunks:?}");
-    // The middle of the third chunk's data: the first two still read.
+    // The middle of the third chunk's data: the first two still read. Whether zstd notices a
+    // flipped bit itself ("does not decompress") or only the chunk's CRC does depends on the
+    // bytes around it, so the test takes the first byte from the middle on where the CRC is
+    // what catches it (zstd's own detection is in the single-bit loop below).
     let (at, _, len) = *chunks[2];
-    std::fs::write(dir.join("d.mcap"), flipped(&bytes, at + len / 2, 4)).unwrap();
+    let crc_caught = (0..256).find(|k| {
+        std::fs::write(dir.join("d.mcap"), flipped(&bytes, at + len / 2 + k, 4)).unwrap();
+        stderr(&laneplay(&dir, &["inspect", "d.mcap"])).contains("does not match its CRC")
+    });
+    assert!(
+        crc_caught.is_some(),
+        "no flip in 256 bytes left the chunk decompressible"
+    );
     let where_ = format!("is damaged at byte {at}: the chunk at byte {at} (log time ");
     every_reader_refuses(
         &dir,

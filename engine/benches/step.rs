@@ -15,7 +15,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use laneplay::log::sink::{ChannelSpec, MessageSink, RecordError};
 use laneplay::log::write::{RecordOptions, Recorder};
 use laneplay::physics::collision::{Rect, collision_index};
-use laneplay::physics::dynamics::integrate;
+use laneplay::physics::dynamics::{integrate_baseline, integrate_from};
 use laneplay::scenario::{Scenario, generated};
 use laneplay::sim::{SimOptions, Simulation, Threads};
 use laneplay::world::vehicle::{VehicleParams, VehicleState};
@@ -83,14 +83,37 @@ fn step(c: &mut Criterion) {
 }
 
 fn kernels(c: &mut Criterion) {
+    // A thousand independent vehicles, as a step integrates them (their latencies overlap), in
+    // a lane change's range of states; the scheme and the one it replaced.
     let p = VehicleParams::default();
-    let mut s = VehicleState {
-        speed_mps: 30.0,
-        heading_rad: 0.01,
-        ..Default::default()
-    };
-    c.bench_function("integrate one vehicle (RK4)", |b| {
-        b.iter(|| integrate(&p, black_box(&mut s), 0.5, 0.001, 0.01))
+    let fleet: Vec<VehicleState> = (0..1000)
+        .map(|i| VehicleState {
+            speed_mps: 20.0 + f64::from(i % 15),
+            heading_rad: 0.001 * f64::from(i % 7),
+            lateral_speed_mps: 0.05 * f64::from(i % 5),
+            yaw_rate_radps: 0.01 * f64::from(i % 3),
+            ..Default::default()
+        })
+        .collect();
+    let sin_cos: Vec<(f64, f64)> = fleet.iter().map(|s| s.heading_rad.sin_cos()).collect();
+    let mut states = fleet.clone();
+    c.bench_function("integrate 1000 vehicles", |b| {
+        b.iter(|| {
+            states.copy_from_slice(&fleet);
+            for (s, sc) in states.iter_mut().zip(&sin_cos) {
+                integrate_from(&p, s, 0.5, 0.001, 0.01, *sc);
+            }
+            black_box(&states);
+        })
+    });
+    c.bench_function("integrate 1000 vehicles, the RK4 it replaced", |b| {
+        b.iter(|| {
+            states.copy_from_slice(&fleet);
+            for (s, sc) in states.iter_mut().zip(&sin_cos) {
+                integrate_baseline(&p, s, 0.5, 0.001, 0.01, *sc);
+            }
+            black_box(&states);
+        })
     });
     let a = Rect::new(0.0, 0.0, 0.0, 4.5, 1.8);
     let other = Rect::new(8.0, 1.2, 0.02, 4.5, 1.8);

@@ -1,6 +1,6 @@
 //! The accuracy contract of the physics (docs/performance.md, "The accuracy contract"): how far
 //! the integrator's states are from a reference solution of the same model, so a faster scheme
-//! can be shown to be at least as accurate before it replaces today's.
+//! can be shown to be at least as accurate before it replaces the one the contract was set against.
 //!
 //! A scenario is run as usual. Every step, each driven vehicle's commands (the acceleration and
 //! steering angle the step applied, which its state records) are fed to a reference integration
@@ -36,7 +36,7 @@ pub const CONTRACT: &[(&str, Option<f64>)] = &[
 ];
 
 /// The contract's floors: a scheme whose error is within these is accurate enough whatever
-/// today's error is.
+/// the bound is.
 pub const FLOOR: Errors = Errors {
     position_m: 1e-3,
     heading_rad: 1e-5,
@@ -44,11 +44,12 @@ pub const FLOOR: Errors = Errors {
     yaw_rate_radps: 1e-4,
 };
 
-/// The contract's bounds: today's scheme (RK4 at 0.01 s, the lateral system frozen at the
-/// step's starting speed) on the contract's scenarios, as `laneplay accuracy` measured it when
-/// the contract was set (rounded up in the third digit). A new scheme must stay within these,
-/// or within [`FLOOR`], on each scenario and field.
-pub const TODAY: &[(&str, Errors)] = &[
+/// The contract's bounds: the errors of the scheme it was set against (RK4 at 0.01 s, the
+/// lateral system frozen at the step's starting speed; `dynamics::integrate_baseline`) on the
+/// contract's scenarios, as `laneplay accuracy` measured them at commit 54d7790 (rounded up in
+/// the third digit). A new scheme must stay within these, or within [`FLOOR`], on each
+/// scenario and field.
+pub const BOUNDS: &[(&str, Errors)] = &[
     (
         "accuracy-lane-change-30",
         errors(9.92e-3, 3.60e-5, 4.18e-12, 1.68e-5),
@@ -78,7 +79,7 @@ const fn errors(position_m: f64, heading_rad: f64, speed_mps: f64, yaw_rate_radp
 
 /// The contract's bound for the scenario named `name`, if it is one of the contract's.
 pub fn bound(name: &str) -> Option<Errors> {
-    TODAY.iter().find(|(n, _)| *n == name).map(|(_, e)| *e)
+    BOUNDS.iter().find(|(n, _)| *n == name).map(|(_, e)| *e)
 }
 
 /// The largest differences from the reference.
@@ -126,7 +127,7 @@ pub struct Report {
     pub max: Errors,
 }
 
-/// Measure today's integrator on `scenario` (for `duration_s` when given) against RK4 at
+/// Measure the integrator on `scenario` (for `duration_s` when given) against RK4 at
 /// `substeps` per step.
 pub fn measure(scenario: &Scenario, duration_s: Option<f64>, substeps: u32) -> Result<Report, SimError> {
     let options = SimOptions {

@@ -102,7 +102,7 @@ impl Simulation {
                 emergency.map_or(comfort, |e| comfort.min(e))
             };
             // The body was made from this state (same heading), so its sine and cosine are the
-            // ones the first RK4 stage needs: bit for bit what computing them again gives.
+            // ones the step needs: bit for bit what computing them again gives.
             let own = &bodies[i];
             let sin_cos = if own.heading_rad.to_bits() == v.state.heading_rad.to_bits() {
                 (own.sin_h, own.cos_h)
