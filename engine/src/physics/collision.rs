@@ -11,7 +11,10 @@
 //! confirms contact independently and the two are tested against each other.
 //!
 //! Broad phase: sort-and-sweep along x. Pairs whose centres are more than `BROAD_PHASE_M`
-//! apart are skipped: their gap exceeds 25 m, so I_col < e^-25 ≈ 1e-11.
+//! apart are skipped: their gap exceeds 25 m, so I_col < e^-25 ≈ 1e-11. Of the rest, a pair
+//! whose gaps along the two length axes alone put I_col below `ICOL_FLOOR` (`beyond_floor`,
+//! a few products instead of eight corners, sixteen projections and an exponential) has no
+//! narrow phase: its I_col counts as 0.
 
 use std::collections::BTreeMap;
 
@@ -20,6 +23,9 @@ use parry2d_f64::query;
 use parry2d_f64::shape::Cuboid;
 
 pub const BROAD_PHASE_M: f64 = 30.0;
+/// I_col below this is not computed and counts as 0: a gap of more than 13.8 m, where the
+/// near-crash threshold is a gap of 0.69 m (docs/model.md, "Collision").
+pub const ICOL_FLOOR: f64 = 1e-6;
 /// Near crash: I_col above this (paper IV.D).
 pub const NEAR_CRASH_ICOL: f64 = 0.5;
 /// An event on a pair re-arms only once I_col has fallen below this (docs/model.md, "Collision").
@@ -126,6 +132,24 @@ pub fn collision_index(a: &Rect, b: &Rect) -> PairIndex {
         d_col_v_m: d_col_v,
         d_col_u_m: d_col_u,
     }
+}
+
+/// Whether I_col of the pair is surely below `ICOL_FLOOR`. The gap along A's length axis is one
+/// component of D_col,v (eq. 6, 8), the gap along B's one of D_col,u, so
+/// sqrt((g_A² + g_B²) / 2) is at most eq. 7's exponent; B's half-extent on A's axis is
+/// l_B/2 |cos Δ| + w_B/2 |sin Δ| for the heading difference Δ.
+pub fn beyond_floor(a: &Rect, b: &Rect) -> bool {
+    // -ln(ICOL_FLOOR)², squared so the test needs no square root.
+    const EXPONENT_SQ: f64 = 13.815510557964274 * 13.815510557964274;
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    let cos_d = (a.cos_h * b.cos_h + a.sin_h * b.sin_h).abs();
+    let sin_d = (a.sin_h * b.cos_h - a.cos_h * b.sin_h).abs();
+    let along_a = (dx * a.cos_h + dy * a.sin_h).abs();
+    let along_b = (dx * b.cos_h + dy * b.sin_h).abs();
+    let g_a = along_a - 0.5 * (a.length_m + b.length_m * cos_d + b.width_m * sin_d);
+    let g_b = along_b - 0.5 * (b.length_m + a.length_m * cos_d + a.width_m * sin_d);
+    let (g_a, g_b) = (g_a.max(0.0), g_b.max(0.0));
+    (g_a * g_a + g_b * g_b) * 0.5 > EXPONENT_SQ
 }
 
 /// Exact intersection of two rectangles (parry2d), touching counts.
@@ -300,6 +324,36 @@ mod tests {
             assert!((ab.icol - ba.icol).abs() < 1e-12);
             assert_eq!(ab.icol == 1.0, intersects(&a, &b), "{a:?} {b:?} {ab:?}");
         }
+    }
+
+    /// The bound never skips a pair at or above the floor: random pairs across the broad
+    /// phase's range, at headings a highway sees and beyond.
+    #[test]
+    fn the_floor_bound_never_skips_a_pair_above_the_floor() {
+        let mut seed = 987654321u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut skipped, mut near_floor) = (0, 0);
+        for _ in 0..200_000 {
+            let a = car(0.0, rnd() * 12.0 - 6.0, (rnd() - 0.5) * 1.0);
+            let b = car(rnd() * BROAD_PHASE_M, rnd() * 12.0 - 6.0, (rnd() - 0.5) * 1.0);
+            let icol = collision_index(&a, &b).icol;
+            if beyond_floor(&a, &b) {
+                skipped += 1;
+                assert!(icol < ICOL_FLOOR, "{a:?} {b:?}: I_col {icol} skipped");
+            } else if icol < 10.0 * ICOL_FLOOR {
+                near_floor += 1;
+            }
+        }
+        // It does skip, and the pairs it keeps reach down to the floor.
+        assert!(
+            skipped > 20_000 && near_floor > 100,
+            "{skipped} skipped, {near_floor} near"
+        );
     }
 
     #[test]

@@ -4,7 +4,14 @@
 
 use super::{EventKind, EventRecord, PairRecord, Simulation};
 use crate::metrics;
-use crate::physics::collision::{self, PairEvent, Rect};
+use crate::physics::collision::{self, PairEvent, PairIndex, Rect};
+
+/// The narrow phase's answer for a pair `collision::beyond_floor` skipped.
+const BEYOND_FLOOR: PairIndex = PairIndex {
+    icol: 0.0,
+    d_col_v_m: f64::INFINITY,
+    d_col_u_m: f64::INFINITY,
+};
 
 impl Simulation {
     /// Broad phase, I_col for every pair in range, exact contact for close pairs, events.
@@ -50,6 +57,9 @@ impl Simulation {
                     return None;
                 }
                 let (ra, rb) = (Rect::of(ba), Rect::of(bb));
+                if collision::beyond_floor(&ra, &rb) {
+                    return Some((BEYOND_FLOOR, false));
+                }
                 let idx = collision::collision_index(&ra, &rb);
                 let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
                 Some((idx, contact))
@@ -59,6 +69,7 @@ impl Simulation {
                 continue;
             };
             let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
+            let beyond = idx == BEYOND_FLOOR;
             let icol = if contact { 1.0 } else { idx.icol };
             // A pair counts in the summary where its midpoint is (`[measure]`).
             let counted = self.measure.is_none_or(|m| m.counts(t, (ba.x_m + bb.x_m) / 2.0));
@@ -84,6 +95,13 @@ impl Simulation {
                 if let Some(ttc) = metrics::time_to_collision(gap, bf.speed_x_mps, bl.speed_x_mps) {
                     self.world.vehicles[f as usize].stats.ttc(ttc);
                 }
+            }
+            if beyond {
+                // I_col counts as 0: no peak, no record; the counter still sees the pair, so an
+                // episode it was in ends as it would.
+                let event = self.counter.update_counted(a, b, 0.0, false, counted);
+                debug_assert!(event.is_none());
+                continue;
             }
             for (k, &(pa, pb)) in self.tracked_pairs.iter().enumerate() {
                 if counted && (pa, pb) == (a, b) {
