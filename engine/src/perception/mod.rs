@@ -69,7 +69,9 @@ fn perceived_change(b: &Body, q: f64) -> Option<i8> {
 /// across ticks, so a tick allocates nothing once they have grown.
 #[derive(Debug, Default)]
 pub struct LaneIndex {
-    buckets: Vec<Vec<u32>>,
+    /// Per lane, (x, index) of the bodies centred in it, by x then index: the searches read x
+    /// from here, contiguous, not from the bodies.
+    buckets: Vec<Vec<(f64, u32)>>,
 }
 
 /// Magnification of the other vehicle's rectangle for the recognition test (Figure 4).
@@ -113,16 +115,11 @@ impl LaneIndex {
         for &i in on_road {
             let body = &bodies[i as usize];
             if body.active {
-                self.buckets[(body.lane - 1) as usize].push(i);
+                self.buckets[(body.lane - 1) as usize].push((body.x_m, i));
             }
         }
         for b in &mut self.buckets {
-            b.sort_unstable_by(|&p, &q| {
-                bodies[p as usize]
-                    .x_m
-                    .total_cmp(&bodies[q as usize].x_m)
-                    .then(p.cmp(&q))
-            });
+            b.sort_unstable_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
         }
     }
 
@@ -139,17 +136,16 @@ impl LaneIndex {
     ) -> Option<u32> {
         let x = bodies[me].x_m;
         let bucket = &self.buckets[(lane - 1) as usize];
-        let from = bucket.partition_point(|&j| bodies[j as usize].x_m < x - visibility);
+        let from = bucket.partition_point(|&(xj, _)| xj < x - visibility);
         let mut best: Option<(f64, u32)> = None;
-        for &j in &bucket[from..] {
-            let b = &bodies[j as usize];
-            if b.x_m > x + visibility {
+        for &(xj, j) in &bucket[from..] {
+            if xj > x + visibility {
                 break;
             }
-            if j as usize == me || perceived_change(b, q) != Some(toward) {
+            if j as usize == me || perceived_change(&bodies[j as usize], q) != Some(toward) {
                 continue;
             }
-            let d = (b.x_m - x).abs();
+            let d = (xj - x).abs();
             if best.is_none_or(|(bd, bj)| d < bd || (d == bd && j < bj)) {
                 best = Some((d, j));
             }
@@ -171,10 +167,7 @@ impl LaneIndex {
         model: &PerceptionModel,
     ) -> (Option<u32>, Option<u32>) {
         let x = bodies[me].x_m;
-        let ahead = |j: u32| {
-            let xj = bodies[j as usize].x_m;
-            xj > x || (xj == x && j as usize > me)
-        };
+        let ahead = |&(xj, j): &(f64, u32)| xj > x || (xj == x && j as usize > me);
         let mut leader: Option<u32> = None;
         let mut follower: Option<u32> = None;
         let lanes = [
@@ -188,19 +181,19 @@ impl LaneIndex {
                 break;
             }
             let bucket = &self.buckets[(bucket_lane - 1) as usize];
-            let split = bucket.partition_point(|&j| !ahead(j));
-            let visible = |j: &&u32| (bodies[**j as usize].x_m - x).abs() <= model.visibility_m;
-            let sees = |j: &&u32| {
-                **j as usize != me
-                    && seen_in_lane(road, &bodies[**j as usize], lane, q, model.boundary_recognition)
+            let split = bucket.partition_point(|e| !ahead(e));
+            let visible = |e: &&(f64, u32)| (e.0 - x).abs() <= model.visibility_m;
+            let sees = |e: &&(f64, u32)| {
+                e.1 as usize != me
+                    && seen_in_lane(road, &bodies[e.1 as usize], lane, q, model.boundary_recognition)
             };
-            if let Some(&j) = bucket[split..].iter().take_while(visible).find(sees) {
+            if let Some(&(_, j)) = bucket[split..].iter().take_while(visible).find(sees) {
                 leader = Some(match leader {
                     Some(l) if !closer_ahead(bodies, j, l) => l,
                     _ => j,
                 });
             }
-            if let Some(&j) = bucket[..split].iter().rev().take_while(visible).find(sees) {
+            if let Some(&(_, j)) = bucket[..split].iter().rev().take_while(visible).find(sees) {
                 follower = Some(match follower {
                     Some(f) if !closer_behind(bodies, j, f) => f,
                     _ => j,
