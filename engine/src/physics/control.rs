@@ -88,15 +88,17 @@ pub fn steering_limit_rad(p: &VehicleParams, d: Disposition, speed_mps: f64) -> 
 
 /// Lateral PD with feed-forward (eq. 4): steering angle that tracks the reference (y, ẏ, ÿ).
 /// The lateral acceleration of a steady turn is v² δ / (L + K v²), so scaling the PD output
-/// by (L + K v²)/v² makes the loop ÿ = ÿ_ref + ω² e + 2ζω ė at every speed.
+/// by (L + K v²)/v² makes the loop ÿ = ÿ_ref + ω² e + 2ζω ė at every speed. `heading_sin_cos`
+/// is the sine and cosine of the state's heading (the step has them from the vehicle's body).
 pub fn lateral_steer(
     p: &VehicleParams,
     d: Disposition,
     gains: &LateralGains,
     s: &VehicleState,
+    heading_sin_cos: (f64, f64),
     y_ref: (f64, f64, f64),
 ) -> f64 {
-    let (_, y_dot) = s.world_velocity();
+    let (_, y_dot) = s.world_velocity_from(heading_sin_cos);
     let v = s.speed_mps.max(1.0);
     let e = y_ref.0 - s.y_m;
     let e_dot = y_ref.1 - y_dot;
@@ -119,10 +121,11 @@ pub fn lateral_steer_on_lane(
     d: Disposition,
     gains: &LateralGains,
     s: &VehicleState,
+    heading_sin_cos: (f64, f64),
     place: &Place,
     t_ref: (f64, f64, f64),
 ) -> f64 {
-    let (vx, vy) = s.world_velocity();
+    let (vx, vy) = s.world_velocity_from(heading_sin_cos);
     let (_, t_dot) = place.along_across(vx, vy);
     let v = s.speed_mps.max(1.0);
     let e = t_ref.0 - place.at.t;
@@ -323,7 +326,7 @@ mod tests {
             let target = -3.3;
             let mut min_y: f64 = 0.0;
             for _ in 0..3000 {
-                let delta = lateral_steer(&p, d, &gains, &s, (target, 0.0, 0.0));
+                let delta = lateral_steer(&p, d, &gains, &s, s.heading_rad.sin_cos(), (target, 0.0, 0.0));
                 integrate(&p, &mut s, 0.0, delta, 0.01);
                 min_y = min_y.min(s.y_m);
             }
@@ -348,7 +351,7 @@ mod tests {
             let t = k as f64 * 0.01;
             let r = lane_change_reference(&lc, t);
             worst = worst.max((r.0 - s.y_m).abs());
-            let delta = lateral_steer(&p, d, &LateralGains::default(), &s, r);
+            let delta = lateral_steer(&p, d, &LateralGains::default(), &s, s.heading_rad.sin_cos(), r);
             integrate(&p, &mut s, 0.0, delta, 0.01);
         }
         assert!(worst < 0.05, "tracking error {worst} m");

@@ -34,6 +34,14 @@ impl Simulation {
                 return;
             };
             let i = vi as usize;
+            // The body was made from this state (same heading), so its sine and cosine are the
+            // ones the controller and the step need: bit for bit what computing them again gives.
+            let own = &bodies[i];
+            let sin_cos = if own.heading_rad.to_bits() == v.state.heading_rad.to_bits() {
+                (own.sin_h, own.cos_h)
+            } else {
+                v.state.heading_rad.sin_cos()
+            };
             // On a road network: the road's frame, the lane graph, and the lane's end (sim::network).
             let on_network = network.zip(v.place);
             let steer = match on_network {
@@ -44,6 +52,7 @@ impl Simulation {
                         v.disposition,
                         &lateral,
                         &v.state,
+                        sin_cos,
                         &place,
                         t_ref,
                     )
@@ -53,7 +62,7 @@ impl Simulation {
                         Some(lc) => control::lane_change_reference(lc, t),
                         None => (road.lane_center_y(v.lane), 0.0, 0.0),
                     };
-                    control::lateral_steer(&v.params, v.disposition, &lateral, &v.state, y_ref)
+                    control::lateral_steer(&v.params, v.disposition, &lateral, &v.state, sin_cos, y_ref)
                 }
             };
             let lane_end = on_network.and_then(|(net, place)| super::network::lane_end(net, v, &place));
@@ -100,14 +109,6 @@ impl Simulation {
                     .filter(|_| emergency_braking)
                     .and_then(|l| control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, l));
                 emergency.map_or(comfort, |e| comfort.min(e))
-            };
-            // The body was made from this state (same heading), so its sine and cosine are the
-            // ones the step needs: bit for bit what computing them again gives.
-            let own = &bodies[i];
-            let sin_cos = if own.heading_rad.to_bits() == v.state.heading_rad.to_bits() {
-                (own.sin_h, own.cos_h)
-            } else {
-                v.state.heading_rad.sin_cos()
             };
             integrate_from(&v.params, &mut v.state, accel, steer, dt, sin_cos);
             count_step(v, measure, t, dt);
