@@ -6,15 +6,17 @@
 //! corner, every corner of B (relative to that corner) is projected on each unit v_i; the gap
 //! on axis i is the distance from B's projection interval to [0, |v_i|] (eq. 6). D_col,v is the
 //! norm of the two gaps (eq. 8), D_col,u the same with A and B swapped, and
-//! I_col = exp(-sqrt((D_col,v² + D_col,u²) / 2)) (eq. 7). Two rectangles are disjoint exactly
+//! I_col = exp(-sqrt((D_col,v² + D_col,u²) / 2)) (eq. 7). The projections are taken in closed
+//! form: B's interval on A's axis u is centred at (c_B - c_A)·u with half-width
+//! l_B/2 |u·u_B| + w_B/2 |u·u_B⊥|, so the gap is |(c_B - c_A)·u| - (A's half side) - that
+//! half-width (the corners themselves are the test's reference). Two rectangles are disjoint exactly
 //! when one of their four edge normals separates them, so I_col = 1 exactly on overlap; parry2d
 //! confirms contact independently and the two are tested against each other.
 //!
 //! Broad phase: sort-and-sweep along x. Pairs whose centres are more than `BROAD_PHASE_M`
 //! apart are skipped: their gap exceeds 25 m, so I_col < e^-25 ≈ 1e-11. Of the rest, a pair
-//! whose gaps along the two length axes alone put I_col below `ICOL_FLOOR` (`beyond_floor`,
-//! a few products instead of eight corners, sixteen projections and an exponential) has no
-//! narrow phase: its I_col counts as 0.
+//! whose I_col is below `ICOL_FLOOR` counts as 0 (`index_above_floor`, which then skips the
+//! exponential and the contact test).
 
 use std::collections::BTreeMap;
 
@@ -96,24 +98,6 @@ impl Rect {
     }
 }
 
-/// Gap norm from A's frame (eq. 6, 8): D_col,v.
-fn axis_gap_norm(a: &Rect, b_corners: &[Vector2<f64>; 4]) -> f64 {
-    let (o, e1, e2) = a.corner_and_edges();
-    let mut sum = 0.0;
-    for (edge, len) in [(e1, a.length_m), (e2, a.width_m)] {
-        let unit = edge / len;
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for c in b_corners {
-            let p = (c - o).dot(&unit);
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-        let gap = (lo - len).max(-hi).max(0.0);
-        sum += gap * gap;
-    }
-    sum.sqrt()
-}
-
 /// The collision possibility index of a pair, with its two gap norms.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PairIndex {
@@ -122,34 +106,71 @@ pub struct PairIndex {
     pub d_col_u_m: f64,
 }
 
+/// D_col,v² and D_col,u² of two rectangles (eq. 6, 8), in closed form (the module's header).
+fn gap_norms_sq(a: &Rect, b: &Rect) -> (f64, f64) {
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    // |cos| and |sin| of the heading difference: |u_A·u_B| and |u_A·u_B⊥|.
+    let cos_d = (a.cos_h * b.cos_h + a.sin_h * b.sin_h).abs();
+    let sin_d = (a.sin_h * b.cos_h - a.cos_h * b.sin_h).abs();
+    let gap = |along: f64, own_half: f64, other_long: f64, other_short: f64, lean: (f64, f64)| {
+        let g = along.abs() - own_half - 0.5 * (other_long * lean.0 + other_short * lean.1);
+        g.max(0.0)
+    };
+    // A's axes (cos, sin) and (-sin, cos); B's sides project with (|cos|, |sin|) on A's length
+    // axis and (|sin|, |cos|) on its width axis; the same from B.
+    let a1 = gap(
+        dx * a.cos_h + dy * a.sin_h,
+        0.5 * a.length_m,
+        b.length_m,
+        b.width_m,
+        (cos_d, sin_d),
+    );
+    let a2 = gap(
+        dy * a.cos_h - dx * a.sin_h,
+        0.5 * a.width_m,
+        b.length_m,
+        b.width_m,
+        (sin_d, cos_d),
+    );
+    let b1 = gap(
+        dx * b.cos_h + dy * b.sin_h,
+        0.5 * b.length_m,
+        a.length_m,
+        a.width_m,
+        (cos_d, sin_d),
+    );
+    let b2 = gap(
+        dy * b.cos_h - dx * b.sin_h,
+        0.5 * b.width_m,
+        a.length_m,
+        a.width_m,
+        (sin_d, cos_d),
+    );
+    (a1 * a1 + a2 * a2, b1 * b1 + b2 * b2)
+}
+
 /// I_col of two rectangles (eq. 7); symmetric in A and B.
 pub fn collision_index(a: &Rect, b: &Rect) -> PairIndex {
-    let d_col_v = axis_gap_norm(a, &b.corners());
-    let d_col_u = axis_gap_norm(b, &a.corners());
-    let icol = (-((d_col_v * d_col_v + d_col_u * d_col_u) / 2.0).sqrt()).exp();
+    let (v_sq, u_sq) = gap_norms_sq(a, b);
     PairIndex {
-        icol,
-        d_col_v_m: d_col_v,
-        d_col_u_m: d_col_u,
+        icol: (-((v_sq + u_sq) * 0.5).sqrt()).exp(),
+        d_col_v_m: v_sq.sqrt(),
+        d_col_u_m: u_sq.sqrt(),
     }
 }
 
-/// Whether I_col of the pair is surely below `ICOL_FLOOR`. The gap along A's length axis is one
-/// component of D_col,v (eq. 6, 8), the gap along B's one of D_col,u, so
-/// sqrt((g_A² + g_B²) / 2) is at most eq. 7's exponent; B's half-extent on A's axis is
-/// l_B/2 |cos Δ| + w_B/2 |sin Δ| for the heading difference Δ.
-pub fn beyond_floor(a: &Rect, b: &Rect) -> bool {
-    // -ln(ICOL_FLOOR)², squared so the test needs no square root.
+/// [`collision_index`], or None when I_col is below `ICOL_FLOOR` (decided without the
+/// exponential).
+pub fn index_above_floor(a: &Rect, b: &Rect) -> Option<PairIndex> {
+    // -ln(ICOL_FLOOR)², so the test needs neither the square root nor the exponential.
     const EXPONENT_SQ: f64 = 13.815510557964274 * 13.815510557964274;
-    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    let cos_d = (a.cos_h * b.cos_h + a.sin_h * b.sin_h).abs();
-    let sin_d = (a.sin_h * b.cos_h - a.cos_h * b.sin_h).abs();
-    let along_a = (dx * a.cos_h + dy * a.sin_h).abs();
-    let along_b = (dx * b.cos_h + dy * b.sin_h).abs();
-    let g_a = along_a - 0.5 * (a.length_m + b.length_m * cos_d + b.width_m * sin_d);
-    let g_b = along_b - 0.5 * (b.length_m + a.length_m * cos_d + a.width_m * sin_d);
-    let (g_a, g_b) = (g_a.max(0.0), g_b.max(0.0));
-    (g_a * g_a + g_b * g_b) * 0.5 > EXPONENT_SQ
+    let (v_sq, u_sq) = gap_norms_sq(a, b);
+    let half = (v_sq + u_sq) * 0.5;
+    (half <= EXPONENT_SQ).then(|| PairIndex {
+        icol: (-half.sqrt()).exp(),
+        d_col_v_m: v_sq.sqrt(),
+        d_col_u_m: u_sq.sqrt(),
+    })
 }
 
 /// Exact intersection of two rectangles (parry2d), touching counts.
@@ -326,10 +347,64 @@ mod tests {
         }
     }
 
-    /// The bound never skips a pair at or above the floor: random pairs across the broad
-    /// phase's range, at headings a highway sees and beyond.
+    /// Eq. 6 and 8 as written: every corner of B projected on A's unit edges, relative to A's
+    /// corner; the gap on each axis from B's interval to [0, side].
+    fn gap_norm_by_corners(a: &Rect, b: &Rect) -> f64 {
+        let (o, e1, e2) = a.corner_and_edges();
+        let mut sum = 0.0;
+        for (edge, len) in [(e1, a.length_m), (e2, a.width_m)] {
+            let unit = edge / len;
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for c in &b.corners() {
+                let p = (c - o).dot(&unit);
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+            let gap = (lo - len).max(-hi).max(0.0);
+            sum += gap * gap;
+        }
+        sum.sqrt()
+    }
+
     #[test]
-    fn the_floor_bound_never_skips_a_pair_above_the_floor() {
+    fn the_closed_form_agrees_with_the_corners() {
+        let mut seed = 4242u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..20_000 {
+            let a = Rect::new(
+                rnd() * 10.0,
+                rnd() * 6.0,
+                (rnd() - 0.5) * 7.0,
+                2.0 + rnd() * 10.0,
+                1.0 + rnd(),
+            );
+            let b = Rect::new(
+                rnd() * 30.0,
+                rnd() * 6.0,
+                (rnd() - 0.5) * 7.0,
+                2.0 + rnd() * 10.0,
+                1.0 + rnd(),
+            );
+            let i = collision_index(&a, &b);
+            let (v, u) = (gap_norm_by_corners(&a, &b), gap_norm_by_corners(&b, &a));
+            assert!(
+                (i.d_col_v_m - v).abs() < 1e-9 && (i.d_col_u_m - u).abs() < 1e-9,
+                "{a:?} {b:?}"
+            );
+            let icol = (-((v * v + u * u) / 2.0).sqrt()).exp();
+            assert!((i.icol - icol).abs() < 1e-12, "{a:?} {b:?}");
+        }
+    }
+
+    /// The floor drops exactly the pairs below it: random pairs across the broad phase's range,
+    /// at headings a highway sees and beyond.
+    #[test]
+    fn the_floor_drops_exactly_the_pairs_below_it() {
         let mut seed = 987654321u64;
         let mut rnd = || {
             seed = seed
@@ -342,11 +417,22 @@ mod tests {
             let a = car(0.0, rnd() * 12.0 - 6.0, (rnd() - 0.5) * 1.0);
             let b = car(rnd() * BROAD_PHASE_M, rnd() * 12.0 - 6.0, (rnd() - 0.5) * 1.0);
             let icol = collision_index(&a, &b).icol;
-            if beyond_floor(&a, &b) {
-                skipped += 1;
-                assert!(icol < ICOL_FLOOR, "{a:?} {b:?}: I_col {icol} skipped");
-            } else if icol < 10.0 * ICOL_FLOOR {
-                near_floor += 1;
+            match index_above_floor(&a, &b) {
+                None => {
+                    skipped += 1;
+                    assert!(
+                        icol < ICOL_FLOOR * (1.0 + 1e-12),
+                        "{a:?} {b:?}: I_col {icol} skipped"
+                    );
+                }
+                Some(i) => {
+                    assert_eq!(i, collision_index(&a, &b));
+                    assert!(
+                        icol >= ICOL_FLOOR * (1.0 - 1e-12),
+                        "{a:?} {b:?}: I_col {icol} kept"
+                    );
+                    near_floor += usize::from(icol < 10.0 * ICOL_FLOOR);
+                }
             }
         }
         // It does skip, and the pairs it keeps reach down to the floor.

@@ -6,7 +6,7 @@ use super::{EventKind, EventRecord, PairRecord, Simulation};
 use crate::metrics;
 use crate::physics::collision::{self, PairEvent, PairIndex, Rect};
 
-/// The narrow phase's answer for a pair `collision::beyond_floor` skipped.
+/// The narrow phase's answer for a pair below `collision::ICOL_FLOOR`.
 const BEYOND_FLOOR: PairIndex = PairIndex {
     icol: 0.0,
     d_col_v_m: f64::INFINITY,
@@ -57,10 +57,9 @@ impl Simulation {
                     return None;
                 }
                 let (ra, rb) = (Rect::of(ba), Rect::of(bb));
-                if collision::beyond_floor(&ra, &rb) {
+                let Some(idx) = collision::index_above_floor(&ra, &rb) else {
                     return Some((BEYOND_FLOOR, false));
-                }
-                let idx = collision::collision_index(&ra, &rb);
+                };
                 let contact = idx.icol > collision::REARM_ICOL && collision::intersects(&ra, &rb);
                 Some((idx, contact))
             });
