@@ -50,6 +50,18 @@ fn diff_of_two_seeds_names_the_first_divergence() {
         "perception noise makes seeds decide differently:\n{out}"
     );
     assert!(out.contains("/laneplay/vehicles"), "the per-topic table:\n{out}");
+    // The largest difference of each field that differs, with where: the speed differs by a
+    // number, the run-start sentence's seed is named too.
+    let speed = out
+        .lines()
+        .find(|l| l.starts_with("  /laneplay/vehicles vehicles[].speed: "))
+        .unwrap_or_else(|| panic!("no largest speed difference:\n{out}"));
+    let by: f64 = speed["  /laneplay/vehicles vehicles[].speed: ".len()..]
+        .split(' ')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{speed}"));
+    assert!(by > 0.0 && speed.contains(", vehicle "), "{speed}");
     // A tolerance larger than any value makes every float field agree: the vehicle states then
     // match, while the run-start sentence still names the other seed.
     let o = laneplay(&dir, &["diff", "a.mcap", "b.mcap", "--tolerance", "1e9"]);

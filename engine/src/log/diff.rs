@@ -5,6 +5,10 @@
 //! report names the first field that differs with its time, step and vehicle; every other
 //! topic is compared as bytes.
 //!
+//! `laneplay diff` also gives the largest difference of every field that differs (the field's
+//! path with its indices and labels taken out, `vehicles[].speed`), with where it was: what a
+//! change of arithmetic (docs/performance.md, "The accuracy contract") is summed up by.
+//!
 //! Both sides stream: a recorded log is read and decompressed on its own thread
 //! ([`read_ahead`]) and paired with the other side as that comes ([`StreamCompare`]), so memory
 //! holds what one side is ahead by, not two decoded logs.
@@ -85,6 +89,9 @@ pub struct DiffReport {
     pub first: Option<Divergence>,
     pub first_decision: Option<DecisionDivergence>,
     pub compared: usize,
+    /// Per topic and field (indices and labels taken out), the largest difference; only when
+    /// the differ was asked for it ([`Differ::with_largest`]).
+    pub largest: BTreeMap<(String, String), Largest>,
 }
 
 impl DiffReport {
@@ -153,7 +160,97 @@ impl DiffReport {
         for (topic, n) in &self.only_b {
             let _ = writeln!(s, "only in B: {topic} ({n} messages)");
         }
+        if !self.largest.is_empty() {
+            let _ = writeln!(s, "largest difference per field:");
+            for ((topic, field), l) in &self.largest {
+                let by = l.by.map_or("not a number".to_string(), |d| format!("{d:.3e}"));
+                let vehicle = l
+                    .vehicle
+                    .as_ref()
+                    .map_or(String::new(), |v| format!(", vehicle {v}"));
+                let _ = writeln!(
+                    s,
+                    "  {topic} {field}: {by} ({} (A) vs {} (B), t = {:.3} s{vehicle}; differs in {} messages)",
+                    l.a,
+                    l.b,
+                    l.t_ns as f64 * 1e-9,
+                    l.messages
+                );
+            }
+        }
         s
+    }
+}
+
+/// The largest difference of one field over the messages compared.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Largest {
+    /// |A - B| of a number field; None for a field that is not a number (a lane, a name).
+    pub by: Option<f64>,
+    pub a: String,
+    pub b: String,
+    pub t_ns: u64,
+    pub vehicle: Option<String>,
+    /// Messages in which the field differs.
+    pub messages: usize,
+}
+
+/// `vehicles[3](v2).speed` → `vehicles[].speed`: the field, whichever element it is.
+fn generic_path(path: &str) -> String {
+    let mut out = String::with_capacity(path.len());
+    let mut depth = 0;
+    for ch in path.chars() {
+        match ch {
+            '[' | '(' => {
+                if depth == 0 && ch == '[' {
+                    out.push_str("[]");
+                }
+                depth += 1;
+            }
+            ']' | ')' => depth -= 1,
+            _ if depth == 0 => out.push(ch),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Widen `largest` with the fields of message pair (a, b) of `topic`, while the two messages'
+/// fields stay aligned (their paths the same).
+fn widen_largest(largest: &mut BTreeMap<(String, String), Largest>, topic: &str, a: MsgView, b: MsgView) {
+    let (Some(Ok(fa)), Some(Ok(fb))) = (flatten(topic, a.data), flatten(topic, b.data)) else {
+        return;
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    for (x, y) in fa.fields.iter().zip(&fb.fields) {
+        if x.path != y.path {
+            break;
+        }
+        if x.val == y.val {
+            continue;
+        }
+        let by = match (&x.val, &y.val) {
+            (Val::F(p), Val::F(q)) => Some((p - q).abs()),
+            _ => None,
+        };
+        let key = (topic.to_string(), generic_path(&x.path));
+        let first_here = seen.insert(key.clone());
+        let entry = largest.entry(key).or_insert_with(|| Largest {
+            by: None,
+            a: String::new(),
+            b: String::new(),
+            t_ns: a.log_time,
+            vehicle: None,
+            messages: 0,
+        });
+        if first_here {
+            entry.messages += 1;
+        }
+        let larger = entry.a.is_empty() || matches!((by, entry.by), (Some(n), Some(o)) if n > o);
+        if larger {
+            (entry.by, entry.a, entry.b) = (by, x.val.to_string(), y.val.to_string());
+            (entry.t_ns, entry.vehicle) = (a.log_time, x.vehicle.clone());
+        }
     }
 }
 
@@ -291,6 +388,8 @@ pub struct Differ {
     topics: BTreeMap<String, TopicState>,
     first_decision: Option<DecisionDivergence>,
     compared: usize,
+    /// Some when asked for the largest difference per field.
+    largest: Option<BTreeMap<(String, String), Largest>>,
 }
 
 impl Differ {
@@ -299,6 +398,12 @@ impl Differ {
             tolerance,
             ..Default::default()
         }
+    }
+
+    /// Also gather the largest difference per field (decoding every message that differs).
+    pub fn with_largest(mut self) -> Differ {
+        self.largest = Some(BTreeMap::new());
+        self
     }
 
     /// Message `i` of `topic` from both sides.
@@ -311,6 +416,9 @@ impl Differ {
         if let Some(d) = compare_pair(topic, i, a, b, tolerance) {
             st.differing += 1;
             st.first.get_or_insert(d);
+            if let Some(largest) = &mut self.largest {
+                widen_largest(largest, topic, a, b);
+            }
         }
         self.compared += 1;
         // Equal bytes decide alike; decoding every tick (observations and all) would cost more
@@ -347,6 +455,7 @@ impl Differ {
         let mut report = DiffReport {
             compared: self.compared,
             first_decision: self.first_decision,
+            largest: self.largest.unwrap_or_default(),
             ..Default::default()
         };
         for (topic, st) in self.topics {
@@ -418,6 +527,7 @@ pub fn diff_files(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport, LogE
         let rx_b = read_ahead(scope, &log_b)?;
         // Returning drops both receivers, which ends both readers.
         let mut compare = StreamCompare::new(rx_a, tolerance);
+        compare.differ = std::mem::take(&mut compare.differ).with_largest();
         for batch in rx_b {
             for m in &batch? {
                 compare.push_run(&m.topic, m.msg.view());
