@@ -72,6 +72,10 @@ pub struct LaneIndex {
     /// Per lane, (x, index) of the bodies centred in it, by x then index: the searches read x
     /// from here, contiguous, not from the bodies.
     buckets: Vec<Vec<(f64, u32)>>,
+    /// Per lane, the same for the bodies that might protrude into the lane below it ([0]) or
+    /// above it ([1]) for some observer: the few a search of a neighbouring lane has to try
+    /// (boundary recognition), instead of every body within visibility.
+    edges: Vec<[Vec<(f64, u32)>; 2]>,
 }
 
 /// Magnification of the other vehicle's rectangle for the recognition test (Figure 4).
@@ -88,6 +92,12 @@ pub fn seen_in_lane(road: &Road, b: &Body, lane: u32, q: f64, boundary_recogniti
     if !boundary_recognition || b.lane.abs_diff(lane) != 1 {
         return false;
     }
+    past_boundary(road, b, lane, q) > 0.0
+}
+
+/// How far the recognition point of `b` (centred in a lane beside `lane`) is past the boundary
+/// into `lane`, for an observer with disposition `q`: positive when it is seen there.
+fn past_boundary(road: &Road, b: &Body, lane: u32, q: f64) -> f64 {
     let k = magnification(q);
     let (s, c) = (b.sin_h, b.cos_h);
     // y of the two front corners of the magnified rectangle.
@@ -97,28 +107,47 @@ pub fn seen_in_lane(road: &Road, b: &Body, lane: u32, q: f64, boundary_recogniti
     if lane < b.lane {
         let corner = left_corner_y.max(right_corner_y);
         let point = (1.0 - q) * corner + q * b.y_m;
-        point > road.boundary_y(lane)
+        point - road.boundary_y(lane)
     } else {
         let corner = left_corner_y.min(right_corner_y);
         let point = (1.0 - q) * corner + q * b.y_m;
-        point < road.boundary_y(b.lane)
+        road.boundary_y(b.lane) - point
     }
+}
+
+/// Might some observer see `b` in `lane` (beside its own)? The recognition point is
+/// y + (1 - q) k(q) D with k(q) = 1 + 0.3 (1 - q) and D fixed by the body's pose, so over
+/// q in [0, 1] it lies furthest out at q = 0 (D > 0) or q = 1 (D ≤ 0); a micrometre of margin
+/// keeps rounding on the side of trying.
+fn might_protrude(road: &Road, b: &Body, lane: u32) -> bool {
+    const MARGIN_M: f64 = 1e-6;
+    past_boundary(road, b, lane, 0.0) > -MARGIN_M || past_boundary(road, b, lane, 1.0) > -MARGIN_M
 }
 
 impl LaneIndex {
     /// Bucket the bodies `on_road` names (indices into `bodies`).
     pub fn rebuild(&mut self, road: &Road, bodies: &[Body], on_road: &[u32]) {
         self.buckets.resize_with(road.lanes as usize, Vec::new);
-        for b in &mut self.buckets {
+        self.edges.resize_with(road.lanes as usize, Default::default);
+        for b in self.buckets.iter_mut().chain(self.edges.iter_mut().flatten()) {
             b.clear();
         }
         for &i in on_road {
             let body = &bodies[i as usize];
-            if body.active {
-                self.buckets[(body.lane - 1) as usize].push((body.x_m, i));
+            if !body.active {
+                continue;
+            }
+            let at = (body.lane - 1) as usize;
+            self.buckets[at].push((body.x_m, i));
+            for (side, offset) in [(0, -1), (1, 1)] {
+                if let Some(lane) = road.neighbor_lane(body.lane, offset)
+                    && might_protrude(road, body, lane)
+                {
+                    self.edges[at][side].push((body.x_m, i));
+                }
             }
         }
-        for b in &mut self.buckets {
+        for b in self.buckets.iter_mut().chain(self.edges.iter_mut().flatten()) {
             b.sort_unstable_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
         }
     }
@@ -180,7 +209,13 @@ impl LaneIndex {
             if n > 0 && !model.boundary_recognition {
                 break;
             }
-            let bucket = &self.buckets[(bucket_lane - 1) as usize];
+            // Beside the lane, only the bodies that might protrude into it can be seen there:
+            // the first one seen is the same as in the whole bucket.
+            let at = (bucket_lane - 1) as usize;
+            let bucket = match n {
+                0 => &self.buckets[at],
+                _ => &self.edges[at][usize::from(bucket_lane < lane)],
+            };
             let split = bucket.partition_point(|e| !ahead(e));
             let visible = |e: &&(f64, u32)| (e.0 - x).abs() <= model.visibility_m;
             let sees = |e: &&(f64, u32)| {
