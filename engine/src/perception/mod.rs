@@ -392,6 +392,43 @@ mod tests {
             .then_some(obs.neighbors[s].vehicle_id)
     }
 
+    /// The short lists hold every body some observer sees beside its lane: random poses near
+    /// the boundaries, every q on a fine grid.
+    #[test]
+    fn every_body_seen_beside_its_lane_might_protrude() {
+        let road = road(3);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut seen, mut listed) = (0, 0);
+        for _ in 0..20_000 {
+            let lane = rng.random_range(1..=3u32);
+            let heading: f64 = rng.random_range(-0.4..0.4);
+            let b = Body {
+                y_m: road.lane_center_y(lane) + rng.random_range(-1.6..1.6),
+                heading_rad: heading,
+                sin_h: heading.sin(),
+                cos_h: heading.cos(),
+                length_m: rng.random_range(3.0..12.0),
+                width_m: rng.random_range(1.4..2.6),
+                lane,
+                active: true,
+                ..Default::default()
+            };
+            for offset in [-1, 1] {
+                let Some(other) = road.neighbor_lane(lane, offset) else { continue };
+                let might = might_protrude(&road, &b, other);
+                listed += usize::from(might);
+                for k in 0..=100 {
+                    let q = f64::from(k) / 100.0;
+                    if seen_in_lane(&road, &b, other, q, true) {
+                        seen += 1;
+                        assert!(might, "{b:?} seen in lane {other} at q = {q} but not listed");
+                    }
+                }
+            }
+        }
+        assert!(seen > 1000 && listed > 100, "{seen} seen, {listed} listed");
+    }
+
     #[test]
     fn slots_hold_nearest_leader_and_follower_per_lane() {
         let road = road(3);
