@@ -153,6 +153,17 @@ fn integrate_dynamic(
     (sin0, cos0): (f64, f64),
 ) {
     let v0 = s.speed_mps;
+    let v1 = v0 + accel * dt;
+    if s.lateral_speed_mps == 0.0 && s.yaw_rate_radps == 0.0 && steer == 0.0 {
+        // No lateral motion and none commanded (a car keeping the centre of a straight lane
+        // it started on): the lateral state stays zero and the car runs along its heading.
+        // What the general case below computes for it, term for term, without the series.
+        let half = 0.5 * dt;
+        s.x_m += half * (v0 * cos0 + v1 * cos0) + 0.0;
+        s.y_m += half * (v0 * sin0 + v1 * sin0) + 0.0;
+        s.speed_mps = v1;
+        return;
+    }
     // The mid-point speed, kept away from the singular v = 0 for steps long enough to brake
     // through half the starting speed.
     let v_mid = (v0 + 0.5 * accel * dt).max(0.5 * v0);
@@ -176,7 +187,6 @@ fn integrate_dynamic(
     let z1 = z0 + mf * on_m[0] + f * on_i[0];
     let turned = dt * (z0[1] + mf[1] * on_m[1] + f[1] * on_i[1]);
     let f1 = a_sys * z1 + b_sys * steer;
-    let v1 = v0 + accel * dt;
     // Eq. 2's first two rows: w = R(θ) u with u = (v, v_lat) in the body, and
     // w' = R(θ) (u' + r (-v_lat, v)).
     let rotate = |(sin, cos): (f64, f64), (bx, by): (f64, f64)| (bx * cos - by * sin, bx * sin + by * cos);

@@ -82,7 +82,18 @@ impl Vehicle {
     }
 
     pub fn body(&self) -> Body {
-        let (sin_h, cos_h) = self.state.heading_rad.sin_cos();
+        self.body_after(None)
+    }
+
+    /// [`Self::body`], given the body its slot held before (the step before's, when active):
+    /// when the heading has not changed (to the bit: a car keeping its lane on a straight road),
+    /// its sine and cosine are taken from it, the very values computing them again gives.
+    pub fn body_after(&self, before: Option<&Body>) -> Body {
+        let heading = self.state.heading_rad;
+        let (sin_h, cos_h) = match before {
+            Some(b) if b.active && b.heading_rad.to_bits() == heading.to_bits() => (b.sin_h, b.cos_h),
+            _ => heading.sin_cos(),
+        };
         let (vx, vy) = self.state.world_velocity_from((sin_h, cos_h));
         // On a network, others see the speed along the road and the lateral position in the lane
         // frame; on the straight highway these are the world's.
