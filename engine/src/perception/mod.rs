@@ -414,7 +414,9 @@ mod tests {
                 ..Default::default()
             };
             for offset in [-1, 1] {
-                let Some(other) = road.neighbor_lane(lane, offset) else { continue };
+                let Some(other) = road.neighbor_lane(lane, offset) else {
+                    continue;
+                };
                 let might = might_protrude(&road, &b, other);
                 listed += usize::from(might);
                 for k in 0..=100 {

@@ -104,6 +104,12 @@ pub fn lateral_steer(
     let e_dot = y_ref.1 - y_dot;
     let demand =
         y_ref.2 + gains.omega_radps * gains.omega_radps * e + 2.0 * gains.zeta * gains.omega_radps * e_dot;
+    if demand == 0.0 && p.lr_m * p.cr_npr >= p.lf_m * p.cf_npr {
+        // Nothing to correct (a car on its lane's centre): for a car that does not oversteer the
+        // factor below is positive, so the angle is this zero, its sign and all, and no limit
+        // changes it. Saves the eight divisions of the gain and the limit.
+        return demand;
+    }
     let k = p.understeer_rad_per_mps2();
     let delta = demand * (p.wheelbase_m() + k * v * v) / (v * v);
     let limit = steering_limit_rad(p, d, s.speed_mps);

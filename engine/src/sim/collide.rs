@@ -67,19 +67,11 @@ impl Simulation {
             let Some((idx, contact)) = *narrow else {
                 continue;
             };
-            let (ba, bb) = (self.world.bodies[a as usize], self.world.bodies[b as usize]);
+            let (ba, bb) = (&self.world.bodies[a as usize], &self.world.bodies[b as usize]);
             let beyond = idx == BEYOND_FLOOR;
             let icol = if contact { 1.0 } else { idx.icol };
             // A pair counts in the summary where its midpoint is (`[measure]`).
             let counted = self.measure.is_none_or(|m| m.counts(t, (ba.x_m + bb.x_m) / 2.0));
-            for vi in [a, b] {
-                let v = &mut self.world.vehicles[vi as usize];
-                v.icol = v.icol.max(icol);
-                v.peak_icol = v.peak_icol.max(icol);
-                if counted {
-                    v.stats.peak_icol = v.stats.peak_icol.max(icol);
-                }
-            }
             // Along the road: world x on the straight highway, s on a network's road (a pair on
             // two roads, or two lanes, has no TTC).
             let along = |b: &crate::world::vehicle::Body| b.at.map_or(b.x_m, |at| at.s);
@@ -88,19 +80,30 @@ impl Simulation {
                 _ => ba.lane == bb.lane,
             };
             if counted && same_lane {
-                let (f, l) = if along(&ba) < along(&bb) { (a, b) } else { (b, a) };
-                let (bf, bl) = (self.world.bodies[f as usize], self.world.bodies[l as usize]);
-                let gap = along(&bl) - along(&bf) - (bl.length_m + bf.length_m) / 2.0;
+                let ((f, bf), bl) = if along(ba) < along(bb) {
+                    ((a, ba), bb)
+                } else {
+                    ((b, bb), ba)
+                };
+                let gap = along(bl) - along(bf) - (bl.length_m + bf.length_m) / 2.0;
                 if let Some(ttc) = metrics::time_to_collision(gap, bf.speed_x_mps, bl.speed_x_mps) {
                     self.world.vehicles[f as usize].stats.ttc(ttc);
                 }
             }
             if beyond {
-                // I_col counts as 0: no peak, no record; the counter still sees the pair, so an
-                // episode it was in ends as it would.
+                // I_col counts as 0: no peak (every peak is at least 0), no record; the counter
+                // still sees the pair, so an episode it was in ends as it would.
                 let event = self.counter.update_counted(a, b, 0.0, false, counted);
                 debug_assert!(event.is_none());
                 continue;
+            }
+            for vi in [a, b] {
+                let v = &mut self.world.vehicles[vi as usize];
+                v.icol = v.icol.max(icol);
+                v.peak_icol = v.peak_icol.max(icol);
+                if counted {
+                    v.stats.peak_icol = v.stats.peak_icol.max(icol);
+                }
             }
             for (k, &(pa, pb)) in self.tracked_pairs.iter().enumerate() {
                 if counted && (pa, pb) == (a, b) {
