@@ -262,10 +262,36 @@ impl EventCounter {
     }
 }
 
-/// Sort-and-sweep broad phase over centres along x. `order` is a scratch buffer reused across
-/// steps (nearly sorted already, so the insertion sort is linear in practice and allocates
-/// nothing); when the number of bodies changes it is sorted afresh.
-pub fn sweep_pairs(xs: &[f64], order: &mut Vec<u32>, mut visit: impl FnMut(u32, u32)) {
+/// The broad phase's scratch, reused across steps: the bodies in x order (nearly sorted from the
+/// step before, so the insertion sort is linear in practice and allocates nothing), each
+/// body's rank in it, and one body's partners.
+#[derive(Debug, Default)]
+pub struct Sweep {
+    order: Vec<u32>,
+    rank: Vec<u32>,
+    partners: Vec<u32>,
+}
+
+impl Sweep {
+    pub fn with_capacity(n: usize) -> Sweep {
+        Sweep {
+            order: Vec::with_capacity(n),
+            rank: Vec::with_capacity(n),
+            partners: Vec::new(),
+        }
+    }
+}
+
+/// Sort-and-sweep broad phase over centres along x: every pair (a, b), a < b, whose centres are
+/// at most `BROAD_PHASE_M` apart, visited in ascending (a, b) order (the order the collision
+/// accounting keeps). Each body looks both ways along the x order for its partners with a
+/// larger index, so the order comes from sorting each body's few partners, not the whole list.
+pub fn sweep_pairs(xs: &[f64], sweep: &mut Sweep, mut visit: impl FnMut(u32, u32)) {
+    let Sweep {
+        order,
+        rank,
+        partners,
+    } = sweep;
     if order.len() != xs.len() {
         order.clear();
         order.extend(0..xs.len() as u32);
@@ -278,13 +304,35 @@ pub fn sweep_pairs(xs: &[f64], order: &mut Vec<u32>, mut visit: impl FnMut(u32, 
             j -= 1;
         }
     }
-    for i in 0..order.len() {
-        let a = order[i];
-        for &b in &order[i + 1..] {
-            if xs[b as usize] - xs[a as usize] > BROAD_PHASE_M {
+    rank.resize(order.len(), 0);
+    for (r, &i) in order.iter().enumerate() {
+        rank[i as usize] = r as u32;
+    }
+    for a in 0..xs.len() as u32 {
+        let r = rank[a as usize] as usize;
+        let x = xs[a as usize];
+        partners.clear();
+        // Ahead in x: the gap is the higher x minus the lower, as the sweep from the lower one
+        // computes it; behind, the same subtraction the other way round.
+        for &b in &order[r + 1..] {
+            if xs[b as usize] - x > BROAD_PHASE_M {
                 break;
             }
-            visit(a.min(b), a.max(b));
+            if b > a {
+                partners.push(b);
+            }
+        }
+        for &b in order[..r].iter().rev() {
+            if x - xs[b as usize] > BROAD_PHASE_M {
+                break;
+            }
+            if b > a {
+                partners.push(b);
+            }
+        }
+        partners.sort_unstable();
+        for &b in partners.iter() {
+            visit(a, b);
         }
     }
 }
@@ -465,10 +513,44 @@ mod tests {
     #[test]
     fn sweep_finds_only_nearby_pairs() {
         let xs = [0.0, 100.0, 10.0, 35.0];
-        let mut order = Vec::new();
         let mut pairs = Vec::new();
-        sweep_pairs(&xs, &mut order, |a, b| pairs.push((a, b)));
-        pairs.sort();
+        sweep_pairs(&xs, &mut Sweep::default(), |a, b| pairs.push((a, b)));
         assert_eq!(pairs, vec![(0, 2), (2, 3)]);
+    }
+
+    /// The pairs in (a, b) order, exactly those of every pair within range: random crowds with
+    /// ties, moved between calls so the x order is reused and repaired, as steps do.
+    #[test]
+    fn sweep_gives_every_pair_in_range_in_order() {
+        let mut seed = 99u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut sweep = Sweep::default();
+        let mut xs: Vec<f64> = (0..300).map(|_| (rnd() * 2000.0).round() / 4.0).collect();
+        for _ in 0..20 {
+            for x in xs.iter_mut() {
+                *x += (rnd() * 8.0).round() / 4.0;
+            }
+            let mut pairs = Vec::new();
+            sweep_pairs(&xs, &mut sweep, |a, b| pairs.push((a, b)));
+            let mut expected = Vec::new();
+            for a in 0..xs.len() {
+                for b in a + 1..xs.len() {
+                    let (lo, hi) = if xs[a] <= xs[b] {
+                        (xs[a], xs[b])
+                    } else {
+                        (xs[b], xs[a])
+                    };
+                    if hi - lo <= BROAD_PHASE_M {
+                        expected.push((a as u32, b as u32));
+                    }
+                }
+            }
+            assert_eq!(pairs, expected);
+        }
     }
 }

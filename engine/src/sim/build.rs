@@ -202,7 +202,7 @@ impl Simulation {
             slots,
             lane_index: LaneIndex::default(),
             network_index: Default::default(),
-            sweep_order: Vec::with_capacity(n),
+            sweep: crate::physics::collision::Sweep::with_capacity(n),
             xs: Vec::with_capacity(n),
             candidates: Vec::with_capacity(4 * n),
             narrow: Vec::with_capacity(4 * n),

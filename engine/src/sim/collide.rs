@@ -29,7 +29,7 @@ impl Simulation {
         }
         self.candidates.clear();
         let candidates = &mut self.candidates;
-        collision::sweep_pairs(&self.xs, &mut self.sweep_order, |a, b| {
+        collision::sweep_pairs(&self.xs, &mut self.sweep, |a, b| {
             // `on_road` is ascending, so the pair stays (low, high).
             if everyone {
                 candidates.push((a, b));
@@ -37,10 +37,6 @@ impl Simulation {
                 candidates.push((on_road[a as usize], on_road[b as usize]));
             }
         });
-        // Deterministic pair order, independent of how the sweep visited them. (Sorting in
-        // parallel gave the same order, the pairs being distinct, but cost more than it saved at
-        // 1000 vehicles: docs/performance.md.)
-        self.candidates.sort_unstable();
         self.pairs.clear();
         for &i in &self.world.on_road {
             self.world.vehicles[i as usize].icol = 0.0;

@@ -207,7 +207,7 @@ pub struct Simulation {
     lane_index: LaneIndex,
     /// The same for a run on a road network: vehicles by lane of the network.
     network_index: crate::perception::network::NetworkIndex,
-    sweep_order: Vec<u32>,
+    sweep: crate::physics::collision::Sweep,
     xs: Vec<f64>,
     candidates: Vec<(u32, u32)>,
     /// Per candidate pair, its I_col and contact (None: one of the two is off the road).
