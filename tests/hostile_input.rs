@@ -148,14 +148,22 @@ fn a_run_far_beyond_the_ordinary_needs_allow_large() {
 #[test]
 fn a_long_run_shows_its_progress() {
     let dir = scratch("hostile-progress");
-    // 4e7 vehicle-steps without a log: about 10 s by the estimate, so progress is shown.
-    write(&dir, "long.toml", &fine_steps(4000.0, 1));
+    // 8e7 vehicle-steps without a log: by the estimate long enough that progress is shown, and
+    // several seconds on the build machine (a lane-keeping car is cheap since issue 29), so the
+    // interrupt comes mid-run.
+    write(&dir, "long.toml", &fine_steps(8000.0, 1));
     let (child, mut lines) = spawn(&dir, &["run", "long.toml", "--no-log"]);
     let first = lines.next().unwrap().unwrap();
+    // The first line comes once a tenth is done; how many tenths by then depends on the
+    // machine's speed (it is looked at every 250 ms).
+    let percent: Option<u32> = first
+        .strip_prefix("progress: ")
+        .and_then(|r| r.split(" % ").next())
+        .and_then(|p| p.trim().parse().ok());
     assert!(
-        first.starts_with("progress:  1")
+        percent.is_some_and(|p| (10..100).contains(&p))
             && first.contains(" % (t = ")
-            && first.contains(" of 4000.0 s simulated, "),
+            && first.contains(" of 8000.0 s simulated, "),
         "{first}"
     );
     assert!(
