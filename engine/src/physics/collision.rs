@@ -152,8 +152,13 @@ fn gap_norms_sq(a: &Rect, b: &Rect) -> (f64, f64) {
 /// I_col of two rectangles (eq. 7); symmetric in A and B.
 pub fn collision_index(a: &Rect, b: &Rect) -> PairIndex {
     let (v_sq, u_sq) = gap_norms_sq(a, b);
+    pair_index(v_sq, u_sq, (v_sq + u_sq) * 0.5)
+}
+
+/// Eq. 7 from the squared gap norms and their half sum.
+fn pair_index(v_sq: f64, u_sq: f64, half: f64) -> PairIndex {
     PairIndex {
-        icol: (-((v_sq + u_sq) * 0.5).sqrt()).exp(),
+        icol: (-half.sqrt()).exp(),
         d_col_v_m: v_sq.sqrt(),
         d_col_u_m: u_sq.sqrt(),
     }
@@ -166,11 +171,7 @@ pub fn index_above_floor(a: &Rect, b: &Rect) -> Option<PairIndex> {
     const EXPONENT_SQ: f64 = 13.815510557964274 * 13.815510557964274;
     let (v_sq, u_sq) = gap_norms_sq(a, b);
     let half = (v_sq + u_sq) * 0.5;
-    (half <= EXPONENT_SQ).then(|| PairIndex {
-        icol: (-half.sqrt()).exp(),
-        d_col_v_m: v_sq.sqrt(),
-        d_col_u_m: u_sq.sqrt(),
-    })
+    (half <= EXPONENT_SQ).then(|| pair_index(v_sq, u_sq, half))
 }
 
 /// Exact intersection of two rectangles (parry2d), touching counts.

@@ -102,6 +102,15 @@ fn set_state(s: &mut VehicleState, x: &Vector6<f64>) {
     (s.speed_mps, s.lateral_speed_mps, s.yaw_rate_radps) = (x[3], x[4], x[5]);
 }
 
+/// The acceleration a step applies: a vehicle at rest cannot brake into reverse.
+fn applied_accel(s: &VehicleState, accel_mps2: f64) -> f64 {
+    if s.speed_mps <= 0.0 && accel_mps2 < 0.0 {
+        0.0
+    } else {
+        accel_mps2
+    }
+}
+
 /// Advance one vehicle by `dt_s` with acceleration `accel_mps2` and steering angle `steer_rad`
 /// held constant (zero-order hold): the scheme of the module's header; the kinematic bicycle
 /// below `KINEMATIC_BELOW_MPS`.
@@ -120,12 +129,7 @@ pub fn integrate_from(
     heading_sin_cos: (f64, f64),
 ) {
     let (steer, dt) = (steer_rad, dt_s);
-    // A vehicle at rest cannot brake into reverse.
-    let accel = if s.speed_mps <= 0.0 && accel_mps2 < 0.0 {
-        0.0
-    } else {
-        accel_mps2
-    };
+    let accel = applied_accel(s, accel_mps2);
     if s.speed_mps < KINEMATIC_BELOW_MPS {
         integrate_kinematic(p, s, accel, steer, dt);
     } else {
@@ -234,11 +238,7 @@ pub fn integrate_baseline(
     heading_sin_cos: (f64, f64),
 ) {
     let (steer, dt) = (steer_rad, dt_s);
-    let accel = if s.speed_mps <= 0.0 && accel_mps2 < 0.0 {
-        0.0
-    } else {
-        accel_mps2
-    };
+    let accel = applied_accel(s, accel_mps2);
     if s.speed_mps < KINEMATIC_BELOW_MPS {
         integrate_kinematic(p, s, accel, steer, dt);
     } else {
@@ -270,11 +270,7 @@ pub fn integrate_reference(
     substeps: u32,
 ) {
     let h = dt_s / f64::from(substeps.max(1));
-    let accel = if s.speed_mps <= 0.0 && accel_mps2 < 0.0 {
-        0.0
-    } else {
-        accel_mps2
-    };
+    let accel = applied_accel(s, accel_mps2);
     for _ in 0..substeps.max(1) {
         if s.speed_mps < KINEMATIC_BELOW_MPS {
             integrate_kinematic(p, s, accel, steer_rad, h);
