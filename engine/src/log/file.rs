@@ -394,6 +394,18 @@ impl MessageSink for McapFile {
         self.handle.write_owned(channel, log_time_ns, buf)
     }
 
+    fn write_buffer(
+        &mut self,
+        channel: u16,
+        log_time_ns: u64,
+        data: Vec<u8>,
+    ) -> Result<Vec<u8>, RecordError> {
+        let len = data.len();
+        self.handle.write_owned(channel, log_time_ns, data)?;
+        // A buffer back from the writer thread, else a new one as large as this message.
+        Ok(self.spare.try_recv().unwrap_or_else(|_| Vec::with_capacity(len)))
+    }
+
     fn finish(&mut self) -> Result<Option<PathBuf>, RecordError> {
         self.handle.finish().map(Some)
     }

@@ -1,7 +1,8 @@
 //! The log as a layer: everything that knows the log is MCAP lives here, and the simulation
 //! knows nothing of it. `format` names every topic, schema and metadata key once; `schema` is
-//! the generated protobuf; `viewer` and `write` turn what a run shows into messages, `sink` is
-//! where messages go and `file` the MCAP file that is one;
+//! the generated protobuf; `viewer` and `write` turn what a run shows into messages (`encode`
+//! encodes the long vehicle lists on the run's threads), `sink` is where messages go and `file`
+//! the MCAP file that is one;
 //! `read` is the one reader, which `diff` (with `flat`), `tracks` and `inspect` build on, and
 //! `verify` what it checks a file's bytes against (`inspect` runs all of it: `--verify`);
 //! `layout` makes the Foxglove layout that fits a run; `recover` rebuilds a log from a file its process could not finish; `session` is a run driven
@@ -9,6 +10,7 @@
 //! docs/log-format.md describes the same for people.
 
 pub mod diff;
+mod encode;
 mod event_text;
 pub mod file;
 mod flat;

@@ -37,6 +37,18 @@ pub trait MessageSink {
     fn add_channel(&mut self, spec: &ChannelSpec<'_>) -> Result<u16, RecordError>;
     /// One message: its channel, its log time and its bytes.
     fn write(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<(), RecordError>;
+    /// One message in a buffer the sink may keep, and a buffer for the next one in return: a
+    /// sink that hands messages to another thread (the MCAP file) takes the buffer itself
+    /// instead of a copy. By default, `write` and the same buffer back.
+    fn write_buffer(
+        &mut self,
+        channel: u16,
+        log_time_ns: u64,
+        data: Vec<u8>,
+    ) -> Result<Vec<u8>, RecordError> {
+        self.write(channel, log_time_ns, &data)?;
+        Ok(data)
+    }
     /// A metadata record (name and key-value pairs), e.g. how the run ended.
     fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), RecordError>;
     /// Every message is written: the file they are kept in, if any.

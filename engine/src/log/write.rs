@@ -16,6 +16,7 @@ use laneplay_abi::ffi::{
     LP_OBS_LANE_CHANGE_ACTIVE, LP_OBS_RETURNING, LpDecision, LpNeighbor, LpObservation,
 };
 
+use super::encode::ListEncoder;
 use super::file::McapFile;
 use super::format::{self, schema_name, topic, vehicle_frame};
 use super::schema as pb;
@@ -26,7 +27,7 @@ use crate::plugin::watchdog::HangHandler;
 use crate::scenario::Scenario;
 use crate::sim::{
     DecisionBatch, Ending, EventKind, EventRecord, Frame, Observer, ObserverError, Outcome, PairRecord,
-    RunFailed, RunInfo, SimError, Simulation, Summary,
+    RunFailed, RunInfo, SimError, Simulation, Summary, Threads,
 };
 use crate::world::{Vehicle, World};
 
@@ -87,12 +88,18 @@ pub struct Recorder<S: MessageSink> {
     /// Steps between two flushes of the sink: a simulated second.
     flush_every: u64,
     buf: Vec<u8>,
+    lists: ListEncoder,
     // Messages built once and updated in place every step, so recording a step allocates
     // nothing per vehicle.
     states: pb::VehicleStates,
     transforms: fg::FrameTransforms,
     collision: pb::CollisionPairs,
+    /// This tick's decisions so far, in order, and the vehicle (index) each is about.
     pending_decisions: Vec<pb::Decision>,
+    pending_vehicles: Vec<u32>,
+    /// Per vehicle index, its decision entry between ticks (its strings and neighbour lists
+    /// keep their buffers), so a decision tick allocates nothing in a steady run.
+    decision_pool: Vec<pb::Decision>,
     spare_pairs: Vec<pb::CollisionPair>,
     scene: fg::SceneUpdate,
     road_msg: fg::SceneUpdate,
@@ -126,26 +133,36 @@ fn reroster<T: Default>(list: &mut Vec<T>, pool: &mut [T], old: &[u32], new: &[u
     list.extend(new.iter().map(|&i| std::mem::take(&mut pool[i as usize])));
 }
 
-/// The present slots of `slots` as logged neighbours (slot number, vehicle id, what the driver
-/// perceives of it).
-fn neighbors(slots: &[LpNeighbor], ids: &[String]) -> Vec<pb::Neighbor> {
-    slots
-        .iter()
-        .enumerate()
-        .filter(|(_, n)| n.is_present())
-        .map(|(slot, n)| pb::Neighbor {
-            slot: slot as i32,
-            vehicle: ids.get(n.vehicle_id as usize).cloned().unwrap_or_default(),
-            lane: n.lane,
-            gap: n.gap_m,
-            rel_x: n.rel_x_m,
-            rel_y: n.rel_y_m,
-            speed: n.speed_mps,
-            accel: n.accel_mps2,
-            changing_left: n.flags & LP_NEIGHBOR_CHANGING_LEFT != 0,
-            changing_right: n.flags & LP_NEIGHBOR_CHANGING_RIGHT != 0,
-        })
-        .collect()
+/// `list` becomes the present slots of `slots` as logged neighbours (slot number, vehicle id,
+/// what the driver perceives of it), updated in place so the id strings keep their buffers.
+fn fill_neighbors(list: &mut Vec<pb::Neighbor>, slots: &[LpNeighbor], ids: &[String]) {
+    let mut len = 0;
+    for (slot, n) in slots.iter().enumerate().filter(|(_, n)| n.is_present()) {
+        if len == list.len() {
+            list.push(pb::Neighbor::default());
+        }
+        let m = &mut list[len];
+        m.slot = slot as i32;
+        m.vehicle.clear();
+        m.vehicle
+            .push_str(ids.get(n.vehicle_id as usize).map_or("", String::as_str));
+        m.lane = n.lane;
+        m.gap = n.gap_m;
+        m.rel_x = n.rel_x_m;
+        m.rel_y = n.rel_y_m;
+        m.speed = n.speed_mps;
+        m.accel = n.accel_mps2;
+        m.changing_left = n.flags & LP_NEIGHBOR_CHANGING_LEFT != 0;
+        m.changing_right = n.flags & LP_NEIGHBOR_CHANGING_RIGHT != 0;
+        len += 1;
+    }
+    list.truncate(len);
+}
+
+/// `s` holds `text`, in its own buffer.
+fn set_string(s: &mut String, text: &str) {
+    s.clear();
+    s.push_str(text);
 }
 
 /// The road fields of an observation on a network, for the log (`laneplay.RoadView`).
@@ -279,6 +296,7 @@ impl<S: MessageSink> Recorder<S> {
             dt_s: info.physics_dt_s,
             flush_every: (1.0 / info.physics_dt_s).round().max(1.0) as u64,
             buf: Vec::with_capacity(1 << 16),
+            lists: ListEncoder::default(),
             states,
             transforms,
             roster,
@@ -288,6 +306,8 @@ impl<S: MessageSink> Recorder<S> {
             entity_pool,
             collision: pb::CollisionPairs::default(),
             pending_decisions: Vec::new(),
+            pending_vehicles: Vec::new(),
+            decision_pool: Vec::new(),
             spare_pairs: Vec::new(),
             scene: scene_msg,
             road_msg: match world.network.as_deref() {
@@ -304,24 +324,41 @@ impl<S: MessageSink> Recorder<S> {
     }
 
     fn write(&mut self, channel: u16, log_time: u64, msg: &impl prost::Message) -> Result<(), RecordError> {
+        // Encoded straight into the buffer the sink keeps, with one for the next message back.
         let mut buf = std::mem::take(&mut self.buf);
         buf.clear();
-        let r = match msg.encode(&mut buf) {
-            Ok(()) => self.sink.write(channel, log_time, &buf),
-            Err(e) => Err(err(self.sink.path(), e)),
-        };
-        self.buf = buf;
-        r
+        msg.encode(&mut buf).map_err(|e| err(self.sink.path(), e))?;
+        self.buf = self.sink.write_buffer(channel, log_time, buf)?;
+        Ok(())
+    }
+
+    /// Write a message that is `head` and then `items` as its field `tag`, the last (see
+    /// `log::encode`), encoded on `threads`.
+    fn write_list<M: prost::Message + Sync>(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        threads: Threads,
+        (head, tag, items): (&impl prost::Message, u32, &[M]),
+    ) -> Result<(), RecordError> {
+        let mut buf = std::mem::take(&mut self.buf);
+        self.lists
+            .encode(threads, head, tag, items, &mut buf)
+            .map_err(|e| err(self.sink.path(), e))?;
+        self.buf = self.sink.write_buffer(channel, log_time, buf)?;
+        Ok(())
     }
 
     /// Record the world's state at `step`, with the pairs above the threshold.
-    fn record_step(
-        &mut self,
-        step: u64,
-        world: &World,
-        pairs: &[PairRecord],
-        max_icol: f64,
-    ) -> Result<(), RecordError> {
+    fn record_step(&mut self, frame: &Frame<'_>) -> Result<(), RecordError> {
+        let Frame {
+            step,
+            world,
+            pairs,
+            max_icol,
+            threads,
+            ..
+        } = *frame;
         let ns = step_to_ns(step, self.dt_s);
         let t = ns as f64 * 1e-9;
         let roster_changed = self.sync_roster(world);
@@ -345,9 +382,15 @@ impl<S: MessageSink> Recorder<S> {
             m.icol = v.icol;
             m.peak_icol = v.peak_icol;
         }
-        let states = std::mem::take(&mut self.states);
-        let r = self.write(self.channels.vehicles, ns, &states);
-        self.states = states;
+        // VehicleStates' `vehicles` is its field 3, the last.
+        let head = pb::VehicleStates {
+            t,
+            step,
+            vehicles: Vec::new(),
+        };
+        let list = std::mem::take(&mut self.states.vehicles);
+        let r = self.write_list(self.channels.vehicles, ns, threads, (&head, 3, &list));
+        self.states.vehicles = list;
         r?;
 
         self.fill_collision(t, step, max_icol, pairs);
@@ -368,9 +411,11 @@ impl<S: MessageSink> Recorder<S> {
                 });
                 tf.rotation = Some(viewer::quaternion_z(v.state.heading_rad));
             }
-            let transforms = std::mem::take(&mut self.transforms);
-            let r = self.write(self.channels.tf, ns, &transforms);
-            self.transforms = transforms;
+            // FrameTransforms' only field, 1.
+            let list = std::mem::take(&mut self.transforms.transforms);
+            let head = fg::FrameTransforms::default();
+            let r = self.write_list(self.channels.tf, ns, threads, (&head, 1, &list));
+            self.transforms.transforms = list;
             r?;
         }
         // Once a simulated second (and at t = 0), so every seek position has a road.
@@ -482,49 +527,47 @@ impl<S: MessageSink> Recorder<S> {
         observations: &[LpObservation],
         decisions: &[LpDecision],
     ) {
-        let ids = &self.ids;
-        self.pending_decisions
-            .extend(
-                vehicle_of
-                    .iter()
-                    .zip(observations.iter().zip(decisions))
-                    .map(|(&vi, (o, d))| {
-                        let v = &world.vehicles[vi as usize];
-                        pb::Decision {
-                            vehicle: v.id.clone(),
-                            plugin: v.label.clone(),
-                            target_lane: d.target_lane,
-                            long_mode: if d.long_mode == LP_LONG_SPEED {
-                                pb::decision::LongMode::Speed as i32
-                            } else {
-                                pb::decision::LongMode::Accel as i32
-                            },
-                            long_value: d.long_value,
-                            lane_change_duration: d.lane_change_duration_s,
-                            abort_lane_change: d.flags & LP_DECISION_ABORT_LANE_CHANGE != 0,
-                            observation: Some(pb::Observation {
-                                lane: o.lane,
-                                target_lane: o.target_lane,
-                                lane_change_active: o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0,
-                                returning: o.flags & LP_OBS_RETURNING != 0,
-                                x: o.x_m,
-                                y: o.y_m,
-                                heading: o.heading_rad,
-                                speed: o.speed_mps,
-                                accel: o.accel_mps2,
-                                q: o.disposition_q,
-                                desired_speed: o.desired_speed_mps,
-                                visibility: o.visibility_m,
-                                neighbors: neighbors(&o.neighbors, ids),
-                                merging: neighbors(&o.merging, ids),
-                                road: world.network.is_some().then(|| road_view(o)),
-                            }),
-                        }
-                    }),
-            );
+        if self.decision_pool.len() < world.vehicles.len() {
+            self.decision_pool
+                .resize_with(world.vehicles.len(), Default::default);
+        }
+        for (&vi, (o, d)) in vehicle_of.iter().zip(observations.iter().zip(decisions)) {
+            let v = &world.vehicles[vi as usize];
+            let mut m = std::mem::take(&mut self.decision_pool[vi as usize]);
+            set_string(&mut m.vehicle, &v.id);
+            set_string(&mut m.plugin, &v.label);
+            m.target_lane = d.target_lane;
+            m.long_mode = if d.long_mode == LP_LONG_SPEED {
+                pb::decision::LongMode::Speed as i32
+            } else {
+                pb::decision::LongMode::Accel as i32
+            };
+            m.long_value = d.long_value;
+            m.lane_change_duration = d.lane_change_duration_s;
+            m.abort_lane_change = d.flags & LP_DECISION_ABORT_LANE_CHANGE != 0;
+            let obs = m.observation.get_or_insert_with(Default::default);
+            obs.lane = o.lane;
+            obs.target_lane = o.target_lane;
+            obs.lane_change_active = o.flags & LP_OBS_LANE_CHANGE_ACTIVE != 0;
+            obs.returning = o.flags & LP_OBS_RETURNING != 0;
+            obs.x = o.x_m;
+            obs.y = o.y_m;
+            obs.heading = o.heading_rad;
+            obs.speed = o.speed_mps;
+            obs.accel = o.accel_mps2;
+            obs.q = o.disposition_q;
+            obs.desired_speed = o.desired_speed_mps;
+            obs.visibility = o.visibility_m;
+            fill_neighbors(&mut obs.neighbors, &o.neighbors, &self.ids);
+            fill_neighbors(&mut obs.merging, &o.merging, &self.ids);
+            obs.road = world.network.is_some().then(|| road_view(o));
+            self.pending_decisions.push(m);
+            self.pending_vehicles.push(vi);
+        }
     }
 
-    /// Write the decision tick gathered by `add_decisions`.
+    /// Write the decision tick gathered by `add_decisions`, and give its entries back to the
+    /// pool.
     fn finish_decisions(&mut self, step: u64) -> Result<(), RecordError> {
         let ns = step_to_ns(step, self.dt_s);
         let msg = pb::DecisionTick {
@@ -534,7 +577,13 @@ impl<S: MessageSink> Recorder<S> {
         };
         let r = self.write(self.channels.decisions, ns, &msg);
         self.pending_decisions = msg.decisions;
-        self.pending_decisions.clear();
+        for (m, vi) in self
+            .pending_decisions
+            .drain(..)
+            .zip(self.pending_vehicles.drain(..))
+        {
+            self.decision_pool[vi as usize] = m;
+        }
         r
     }
 
@@ -675,7 +724,7 @@ impl<S: MessageSink> Observer for Recorder<S> {
     }
 
     fn stepped(&mut self, frame: &Frame<'_>) -> Result<(), ObserverError> {
-        self.record_step(frame.step, frame.world, frame.pairs, frame.max_icol)?;
+        self.record_step(frame)?;
         for e in frame.events {
             self.record_event(e)?;
         }
@@ -690,6 +739,7 @@ impl<S: MessageSink> Observer for Recorder<S> {
     fn run_ended(&mut self, ending: &Ending<'_>, text: &str) -> Result<(), ObserverError> {
         // Decisions of a tick that did not finish are dropped: the log holds whole steps.
         self.pending_decisions.clear();
+        self.pending_vehicles.clear();
         let (ns, event, line) = end_messages(ending, text, self.dt_s);
         self.write(self.channels.events, ns, &event)?;
         self.write(self.channels.log, ns, &line)?;

@@ -484,6 +484,7 @@ impl Simulation {
                 pairs: &self.pairs,
                 max_icol: self.step_max_icol,
                 events: &self.events,
+                threads: self.threads,
             };
             o.stepped(&frame).map_err(SimError::Observer)?;
         }

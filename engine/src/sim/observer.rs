@@ -102,6 +102,8 @@ pub struct Frame<'a> {
     /// Highest I_col of any pair this step.
     pub max_icol: f64,
     pub events: &'a [EventRecord],
+    /// The run's threads, for an observer's own work per vehicle (the log's encoding).
+    pub threads: super::Threads,
 }
 
 /// A pair the collision stage measured this step (vehicle indices, low first).
