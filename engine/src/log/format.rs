@@ -14,7 +14,7 @@ pub mod topic {
     pub const COLLISION: &str = "/laneplay/collision";
     /// `laneplay.Event`, on event.
     pub const EVENTS: &str = "/laneplay/events";
-    /// `foxglove.FrameTransforms`, every `viewer_every` steps.
+    /// `foxglove.FrameTransforms`, every `viewer_every` steps (default 20 Hz).
     pub const TF: &str = "/tf";
     /// `foxglove.SceneUpdate`: the vehicles, once a simulated second.
     pub const SCENE: &str = "/scene";

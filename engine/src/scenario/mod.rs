@@ -23,7 +23,7 @@
 //! length = 2000.0            # m, default 1000
 //!
 //! [record]
-//! viewer_every = 1           # physics steps between viewer messages, default 1
+//! viewer_every = 1           # physics steps between /tf messages, default: 20 Hz (5 at 0.01 s)
 //! icol_threshold = 0.01      # log collision-index pairs above this, default 0.01, in [0, 1]
 //! track_pairs = [["v1", "v2"]] # the summary reports these pairs' peak I_col
 //!

@@ -12,7 +12,19 @@ pub const DEFAULT_DECISION_PERIOD_S: f64 = 0.1;
 pub const DEFAULT_LANES: u32 = 3;
 pub const DEFAULT_LANE_WIDTH_M: f64 = 3.3;
 pub const DEFAULT_ROAD_LENGTH_M: f64 = 1000.0;
-pub const DEFAULT_VIEWER_EVERY: u32 = 1;
+/// The default time between two `/tf` messages: 20 Hz. Foxglove's 3D panel interpolates a
+/// frame's pose between its transforms, so the vehicles move as smoothly as at every step, while
+/// the per-vehicle frames, a quarter of a log's bytes at every step, cost a fifth of that (and
+/// the viewer holds a fifth as many transforms). `/laneplay/vehicles` keeps every step.
+pub const DEFAULT_VIEWER_PERIOD_S: f64 = 0.05;
+
+/// `viewer_every` when the scenario does not give it: the steps nearest to
+/// [`DEFAULT_VIEWER_PERIOD_S`], at least one.
+pub fn default_viewer_every(physics_dt_s: f64) -> u32 {
+    (DEFAULT_VIEWER_PERIOD_S / physics_dt_s)
+        .round()
+        .clamp(1.0, f64::from(u32::MAX)) as u32
+}
 pub const DEFAULT_ICOL_LOG_THRESHOLD: f64 = 0.01;
 pub const DEFAULT_Q: f64 = 0.5;
 pub const DEFAULT_LANE_CHANGE_DURATION_S: f64 = 4.0;
@@ -269,7 +281,7 @@ impl Default for PerceptionSpec {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordSpec {
-    /// Physics steps between viewer-topic messages (scene/road); 1 = every step.
+    /// Physics steps between `/tf` messages; 1 = every step.
     pub viewer_every: u32,
     /// Collision-index pairs above this are logged.
     pub icol_log_threshold: f64,

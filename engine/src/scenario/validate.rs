@@ -33,7 +33,7 @@ pub(super) fn resolve(ctx: &Ctx, raw: RawScenario, path: Option<&Path>) -> Resul
         Some(n) => super::road::road_spec_of(&n.network),
         None => super::road::resolve_road(ctx, raw.road.as_ref())?,
     };
-    let mut record = resolve_record(ctx, raw.record.as_ref())?;
+    let mut record = resolve_record(ctx, raw.record.as_ref(), physics_dt_s)?;
     let perception = resolve_perception(ctx, raw.perception.as_ref())?;
     let measure = resolve_measure(ctx, raw.measure.as_ref(), &road)?;
     let control = ControlSpec {
@@ -339,7 +339,7 @@ fn resolve_seed(ctx: &Ctx, raw: &RawScenario) -> Result<u64> {
 }
 
 /// `[record]`, its `track_pairs` still to be checked against the ids (`resolve_track_pairs`).
-fn resolve_record(ctx: &Ctx, raw: Option<&RawRecord>) -> Result<RecordSpec> {
+fn resolve_record(ctx: &Ctx, raw: Option<&RawRecord>, physics_dt_s: f64) -> Result<RecordSpec> {
     let default = RawRecord::default();
     let record_raw = raw.unwrap_or(&default);
     let record = RecordSpec {
@@ -354,7 +354,7 @@ fn resolve_record(ctx: &Ctx, raw: Option<&RawRecord>) -> Result<RecordSpec> {
                     ));
                 }
             },
-            None => DEFAULT_VIEWER_EVERY,
+            None => default_viewer_every(physics_dt_s),
         },
         icol_log_threshold: match &record_raw.icol_threshold {
             Some(v) => {

@@ -189,7 +189,7 @@ fn minimal_file_gets_the_documented_defaults() {
     assert_eq!(
         s.record,
         RecordSpec {
-            viewer_every: 1,
+            viewer_every: 5,
             icol_log_threshold: 0.01,
             track_pairs: vec![]
         }
@@ -205,6 +205,25 @@ fn minimal_file_gets_the_documented_defaults() {
 
     let named = Scenario::from_str("", Some(Path::new("dir/highway.toml")));
     assert_eq!(named.map(|s| s.name).ok().as_deref(), Some("highway"));
+}
+
+#[test]
+fn tf_defaults_to_20_hz_whatever_the_step_and_an_explicit_rate_is_kept() {
+    let vehicle = "[[vehicle]]\nid = \"a\"\nlane = 1\nx = 0\nspeed = 10\nplugin = \"idm\"\n";
+    for (dt, decision, every) in [
+        (0.01, 0.1, 5),
+        (0.005, 0.1, 10),
+        (0.02, 0.1, 3),
+        (0.04, 0.2, 1),
+        (0.1, 0.1, 1),
+    ] {
+        let s = parse(&format!(
+            "[sim]\nphysics_dt = {dt}\ndecision_period = {decision}\n{vehicle}"
+        ));
+        assert_eq!(s.record.viewer_every, every, "physics_dt {dt}");
+    }
+    let s = parse(&format!("[record]\nviewer_every = 1\n{vehicle}"));
+    assert_eq!(s.record.viewer_every, 1);
 }
 
 #[test]
