@@ -163,10 +163,18 @@ impl DriverModel for Stackelberg {
         };
         let mut games = Vec::new();
         for (o, d) in observations.iter().zip(decisions) {
-            let mut o = *o;
-            if o.lane_count == 0 {
-                o.lane_count = self.lane_count;
-            }
+            // A host that leaves the lane count out (before ABI 1.1) gets the configured one;
+            // the observation is copied (it is large) only then.
+            let filled;
+            let o = if o.lane_count == 0 {
+                filled = LpObservation {
+                    lane_count: self.lane_count,
+                    ..*o
+                };
+                &filled
+            } else {
+                o
+            };
             let desired = o.desired_speed_mps;
             if !(desired >= 0.0 && desired.is_finite()) {
                 return Err(format!(
@@ -181,11 +189,11 @@ impl DriverModel for Stackelberg {
             // The merging game, as the merging driver or as the lag driver answering one.
             let merge = (settled && self.config.merging)
                 .then(|| {
-                    merging::decide(&self.config, &o).or_else(|| {
+                    merging::decide(&self.config, o).or_else(|| {
                         let merger =
                             self.memory
                                 .yielding_to(o.vehicle_id, o.t_s, merging::YIELD_COMMITMENT_S)?;
-                        merging::go_on_yielding(&self.config, &o, merger)
+                        merging::go_on_yielding(&self.config, o, merger)
                     })
                 })
                 .flatten();
@@ -199,7 +207,7 @@ impl DriverModel for Stackelberg {
                         .yielding_to(o.vehicle_id, o.t_s, merging::YIELD_COMMITMENT_S);
                     // A fresh yield (the game said so) restarts the commitment; one carried on
                     // by it does not.
-                    if committed.is_none() || merging::decide(&self.config, &o).is_some() {
+                    if committed.is_none() || merging::decide(&self.config, o).is_some() {
                         self.memory.yielded(o.vehicle_id, m.scene.p1.vehicle_id, o.t_s);
                     }
                 }
@@ -210,7 +218,7 @@ impl DriverModel for Stackelberg {
                     .at(o.vehicle_id, o.t_s)
                     .filter(|h| m.target_lane == h.lane && !m.scene.seen_by_p2);
                 if held.is_some() {
-                    m = m.without_merging_now(&self.config, &o);
+                    m = m.without_merging_now(&self.config, o);
                 }
                 d.target_lane = m.target_lane;
                 d.long_mode = m.long_mode;
@@ -233,12 +241,12 @@ impl DriverModel for Stackelberg {
                 continue;
             }
             let age = self.memory.change_age(o.vehicle_id, o.t_s);
-            let mut choice = choose_at(&self.config, &o, age)
+            let mut choice = choose_at(&self.config, o, age)
                 .map_err(|e| format!("vehicle {}: {e}", name(o.vehicle_id)))?;
             // A merge the lag car is seen yielding to goes on, though the gap is still closing.
             if matches!(choice.abort, Some(Infeasible::Closing { .. }))
                 && self.config.merging
-                && merging::lag_is_yielding(&self.config, &o)
+                && merging::lag_is_yielding(&self.config, o)
             {
                 choice.abort = None;
                 choice.target_lane = o.target_lane;
@@ -262,7 +270,7 @@ impl DriverModel for Stackelberg {
                 choice.target_lane = o.lane;
             }
             let dead_end = if settled && self.config.merging {
-                merging::ends_sooner(&o, choice.target_lane)
+                merging::ends_sooner(o, choice.target_lane)
             } else {
                 None
             };
