@@ -7,7 +7,8 @@
 //! the items' records. Every item's record length is taken first, so the output buffer can be
 //! cut into one disjoint slice per chunk of items, and the chunks are encoded at once
 //! (`sim::parallel`'s halving). Nothing depends on which thread encodes what, so the log's bytes
-//! stay those of one thread.
+//! stay those of one thread. A list too short for the stages to run in parallel is encoded on
+//! the calling thread, straight onto the buffer.
 
 use prost::Message;
 use prost::encoding::message;
@@ -37,6 +38,14 @@ impl ListEncoder {
     ) -> Result<(), prost::EncodeError> {
         buf.clear();
         head.encode(buf)?;
+        if !threads.parallel(items.len()) {
+            // One thread: each record straight onto the end, its length taken once (prost's
+            // `encode` of the whole message takes every item's length twice).
+            for m in items {
+                message::encode(tag, m, buf);
+            }
+            return Ok(());
+        }
         let start = buf.len();
         threads.map_into(items, &mut self.lens, &|m| message::encoded_len(tag, m));
         let total: usize = self.lens.iter().sum();

@@ -31,7 +31,8 @@ pub enum Threads {
 }
 
 impl Threads {
-    fn parallel(&self, items: usize) -> bool {
+    /// Whether a stage of `items` runs in parallel chunks.
+    pub fn parallel(&self, items: usize) -> bool {
         !matches!(self, Threads::Serial) && items >= MIN_PARALLEL
     }
 
