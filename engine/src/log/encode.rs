@@ -7,8 +7,9 @@
 //! the items' records. Every item's record length is taken first, so the output buffer can be
 //! cut into one disjoint slice per chunk of items, and the chunks are encoded at once
 //! (`sim::parallel`'s halving). Nothing depends on which thread encodes what, so the log's bytes
-//! stay those of one thread. A list too short for the stages to run in parallel is encoded on
-//! the calling thread, straight onto the buffer.
+//! stay those of one thread. A list too short for the stages to run in parallel, or a run with
+//! no core to spare beside its log's own thread, is encoded on the calling thread, straight onto
+//! the buffer.
 
 use prost::Message;
 use prost::encoding::message;
@@ -17,6 +18,14 @@ use crate::sim::Threads;
 
 /// Items per chunk at the leaves of the halving.
 const CHUNK: usize = 128;
+
+/// The fewest threads in the run's pool for the lists to be encoded in parallel. The log has a
+/// thread of its own beside the run's (the file's writer, compressing; replay's reader), busy
+/// about as long as the run's: on two cores the pool's second thread would take that core, and
+/// the run's thread would wait for the half it stole. Measured on two cores, the bench road
+/// logged at N = 1000 took 2.34-2.85 s encoded in parallel and 1.83-2.42 s on the run's thread
+/// (six alternations; docs/performance.md).
+const MIN_THREADS: usize = 3;
 
 /// Reused between messages: the items' record lengths.
 #[derive(Debug, Default)]
@@ -38,7 +47,7 @@ impl ListEncoder {
     ) -> Result<(), prost::EncodeError> {
         buf.clear();
         head.encode(buf)?;
-        if !threads.parallel(items.len()) {
+        if !threads.parallel(items.len()) || rayon::current_num_threads() < MIN_THREADS {
             // One thread: each record straight onto the end, its length taken once (prost's
             // `encode` of the whole message takes every item's length twice).
             for m in items {
@@ -100,16 +109,22 @@ mod tests {
     fn the_bytes_are_prosts_on_one_thread_and_on_several() {
         let mut enc = ListEncoder::default();
         let mut buf = Vec::new();
-        for n in [0, 1, 127, 128, 129, 1000, 5003] {
-            let msg = states(n);
-            let head = pb::VehicleStates {
-                vehicles: Vec::new(),
-                ..msg.clone()
-            };
-            for threads in [Threads::Serial, Threads::Ambient] {
-                enc.encode(threads, &head, 3, &msg.vehicles, &mut buf).unwrap();
-                assert_eq!(buf, msg.encode_to_vec(), "{n} vehicles on {threads:?}");
-            }
+        // Pools of two threads (the calling thread's path) and of four (the halving).
+        for pool in [2, 4] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(pool).build().unwrap();
+            pool.install(|| {
+                for n in [0, 1, 127, 128, 129, 1000, 5003] {
+                    let msg = states(n);
+                    let head = pb::VehicleStates {
+                        vehicles: Vec::new(),
+                        ..msg.clone()
+                    };
+                    for threads in [Threads::Serial, Threads::Ambient] {
+                        enc.encode(threads, &head, 3, &msg.vehicles, &mut buf).unwrap();
+                        assert_eq!(buf, msg.encode_to_vec(), "{n} vehicles on {threads:?}");
+                    }
+                }
+            });
         }
     }
 }
