@@ -134,7 +134,8 @@ fn reroster<T: Default>(list: &mut Vec<T>, pool: &mut [T], old: &[u32], new: &[u
 }
 
 /// `list` becomes the present slots of `slots` as logged neighbours (slot number, vehicle id,
-/// what the driver perceives of it), updated in place so the id strings keep their buffers.
+/// what the driver perceives of it), updated in place so the id strings keep their buffers
+/// (`clone_from` reuses them).
 fn fill_neighbors(list: &mut Vec<pb::Neighbor>, slots: &[LpNeighbor], ids: &[String]) {
     let mut len = 0;
     for (slot, n) in slots.iter().enumerate().filter(|(_, n)| n.is_present()) {
@@ -143,9 +144,10 @@ fn fill_neighbors(list: &mut Vec<pb::Neighbor>, slots: &[LpNeighbor], ids: &[Str
         }
         let m = &mut list[len];
         m.slot = slot as i32;
-        m.vehicle.clear();
-        m.vehicle
-            .push_str(ids.get(n.vehicle_id as usize).map_or("", String::as_str));
+        match ids.get(n.vehicle_id as usize) {
+            Some(id) => m.vehicle.clone_from(id),
+            None => m.vehicle.clear(),
+        }
         m.lane = n.lane;
         m.gap = n.gap_m;
         m.rel_x = n.rel_x_m;
@@ -157,12 +159,6 @@ fn fill_neighbors(list: &mut Vec<pb::Neighbor>, slots: &[LpNeighbor], ids: &[Str
         len += 1;
     }
     list.truncate(len);
-}
-
-/// `s` holds `text`, in its own buffer.
-fn set_string(s: &mut String, text: &str) {
-    s.clear();
-    s.push_str(text);
 }
 
 /// The road fields of an observation on a network, for the log (`laneplay.RoadView`).
@@ -501,10 +497,8 @@ impl<S: MessageSink> Recorder<S> {
                 c.pairs.push(self.spare_pairs.pop().unwrap_or_default());
             }
             let m = &mut c.pairs[n];
-            m.a.clear();
-            m.a.push_str(&self.ids[p.a as usize]);
-            m.b.clear();
-            m.b.push_str(&self.ids[p.b as usize]);
+            m.a.clone_from(&self.ids[p.a as usize]);
+            m.b.clone_from(&self.ids[p.b as usize]);
             m.icol = p.icol;
             m.d_col_v = p.d_col_v_m;
             m.d_col_u = p.d_col_u_m;
@@ -534,8 +528,8 @@ impl<S: MessageSink> Recorder<S> {
         for (&vi, (o, d)) in vehicle_of.iter().zip(observations.iter().zip(decisions)) {
             let v = &world.vehicles[vi as usize];
             let mut m = std::mem::take(&mut self.decision_pool[vi as usize]);
-            set_string(&mut m.vehicle, &v.id);
-            set_string(&mut m.plugin, &v.label);
+            m.vehicle.clone_from(&v.id);
+            m.plugin.clone_from(&v.label);
             m.target_lane = d.target_lane;
             m.long_mode = if d.long_mode == LP_LONG_SPEED {
                 pb::decision::LongMode::Speed as i32

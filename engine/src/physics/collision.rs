@@ -342,6 +342,17 @@ pub fn sweep_pairs(xs: &[f64], sweep: &mut Sweep, mut visit: impl FnMut(u32, u32
 mod tests {
     use super::*;
 
+    /// A seeded uniform draw in [0, 1) (a 64-bit LCG's top 53 bits), so the random tests need
+    /// no generator of their own.
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     fn car(x: f64, y: f64, heading: f64) -> Rect {
         Rect::new(x, y, heading, 4.5, 1.6)
     }
@@ -379,13 +390,7 @@ mod tests {
 
     #[test]
     fn symmetric_and_agrees_with_parry() {
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(12345);
         for _ in 0..2000 {
             let a = car(rnd() * 10.0, rnd() * 4.0, (rnd() - 0.5) * 0.6);
             let b = car(rnd() * 10.0, rnd() * 4.0, (rnd() - 0.5) * 0.6);
@@ -417,13 +422,7 @@ mod tests {
 
     #[test]
     fn the_closed_form_agrees_with_the_corners() {
-        let mut seed = 4242u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(4242);
         for _ in 0..20_000 {
             let a = Rect::new(
                 rnd() * 10.0,
@@ -454,13 +453,7 @@ mod tests {
     /// at headings a highway sees and beyond.
     #[test]
     fn the_floor_drops_exactly_the_pairs_below_it() {
-        let mut seed = 987654321u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(987654321);
         let (mut skipped, mut near_floor) = (0, 0);
         for _ in 0..200_000 {
             let a = car(0.0, rnd() * 12.0 - 6.0, (rnd() - 0.5) * 1.0);
@@ -523,13 +516,7 @@ mod tests {
     /// ties, moved between calls so the x order is reused and repaired, as steps do.
     #[test]
     fn sweep_gives_every_pair_in_range_in_order() {
-        let mut seed = 99u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(99);
         let mut sweep = Sweep::default();
         let mut xs: Vec<f64> = (0..300).map(|_| (rnd() * 2000.0).round() / 4.0).collect();
         for _ in 0..20 {
