@@ -4,7 +4,8 @@
 //! with geometry (`road`, read from OpenDRIVE by `opendrive`), the physics a
 //! decision goes through (`physics`: control, dynamics, collision), what each driver sees
 //! (`perception`) and the run's figures (`metrics`). Decision models are plugins behind a stable
-//! C ABI (`plugin`, and the `laneplay-abi` crate). `sim` is the step pipeline that ties them
+//! C ABI (`plugin`, and the `laneplay-abi` crate); models exported by FMI tools are FMUs that
+//! `fmi` masters (FMI 2.0 and 3.0 co-simulation). `sim` is the step pipeline that ties them
 //! together, built from a `scenario`; it shows each step to an observer and knows nothing of
 //! logs. `log` is the MCAP log as a layer above it (format, writer, the one reader, diff,
 //! tracks for log-replay agents), `live` serves a run or a log to a viewer as it goes (the
@@ -29,6 +30,7 @@
 pub mod accuracy;
 pub mod clock;
 pub mod files;
+pub mod fmi;
 pub mod import;
 pub mod live;
 pub mod log;

@@ -1,0 +1,20 @@
+//! Where the test FMUs are: built from source by this crate's build script (README.md), so
+//! laneplay's FMI tests run real FMUs without downloading anything.
+//!
+//! `path("BouncingBall", 3)` is the FMI 3.0 BouncingBall `.fmu`; `reference_csv("VanDerPol")`
+//! its published result, to check a master against.
+
+use std::path::PathBuf;
+
+/// The `.fmu` of `model` for FMI `version` (2 or 3).
+pub fn path(model: &str, version: u32) -> PathBuf {
+    PathBuf::from(env!("OUT_DIR")).join(format!("{model}-fmi{version}.fmu"))
+}
+
+/// `<model>_out.csv` as the Reference FMUs publish it: the model's default experiment.
+pub fn reference_csv(model: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("reference")
+        .join(model)
+        .join(format!("{model}_out.csv"))
+}
