@@ -331,3 +331,83 @@ fn the_fmu_is_identified_by_its_file() {
             .contains("its variables are time, x0, der(x0), x1, der(x1), mu")
     );
 }
+
+#[test]
+fn the_vehicle_fmu_steps_as_the_built_in_model_does() {
+    use laneplay::physics::dynamics;
+    use laneplay::world::vehicle::{VehicleParams, VehicleState};
+    // A car from 30 m/s weaving (the dynamic model), then braking through 2 m/s to rest (the
+    // kinematic bicycle, and the at-rest clamp), steered the whole time.
+    let fmu = Fmu::open(&laneplay_test_fmus::single_track()).expect("open");
+    let vr = |name: &str| fmu.variable(name).unwrap().value_reference;
+    let inputs = [vr("accel"), vr("steer")];
+    let outputs = [
+        "x",
+        "y",
+        "heading",
+        "speed",
+        "lateral_speed",
+        "yaw_rate",
+        "applied_accel",
+    ]
+    .map(vr);
+    let mut car = fmu.instantiate("car").unwrap();
+    let start = VehicleState {
+        x_m: 100.0,
+        y_m: -1.65,
+        heading_rad: 0.01,
+        speed_mps: 30.0,
+        ..Default::default()
+    };
+    car.set_f64(
+        &[vr("x0"), vr("y0"), vr("heading0"), vr("speed0")],
+        &[start.x_m, start.y_m, start.heading_rad, start.speed_mps],
+    )
+    .unwrap();
+    car.initialize(0.0, None, None).unwrap();
+    let (p, dt) = (VehicleParams::default(), 0.01);
+    let mut built_in = start;
+    let mut got = [0.0; 7];
+    let mut kinematic_steps = 0;
+    for k in 0..2500 {
+        let t = k as f64 * dt;
+        let accel = if t < 10.0 { 0.5 * (0.3 * t).sin() } else { -6.0 };
+        let steer = 0.02 * (0.8 * t).sin();
+        if built_in.speed_mps < dynamics::KINEMATIC_BELOW_MPS {
+            kinematic_steps += 1;
+        }
+        dynamics::integrate(&p, &mut built_in, accel, steer, dt);
+        car.set_f64(&inputs, &[accel, steer]).unwrap();
+        car.do_step(t, dt).unwrap();
+        car.get_f64(&outputs, &mut got).unwrap();
+        let want = [
+            built_in.x_m,
+            built_in.y_m,
+            built_in.heading_rad,
+            built_in.speed_mps,
+            built_in.lateral_speed_mps,
+            built_in.yaw_rate_radps,
+            built_in.accel_mps2,
+        ];
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-9,
+                "step {k}, {}: FMU {g}, built-in {w}",
+                [
+                    "x",
+                    "y",
+                    "heading",
+                    "speed",
+                    "lateral_speed",
+                    "yaw_rate",
+                    "applied_accel"
+                ][i]
+            );
+        }
+    }
+    assert!(
+        kinematic_steps > 100,
+        "the run reached the kinematic model ({kinematic_steps} steps)"
+    );
+    assert_eq!(built_in.speed_mps, 0.0, "and came to rest");
+}

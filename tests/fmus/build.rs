@@ -1,6 +1,6 @@
 //! Builds the test FMUs from their C sources: each model and FMI version compiled with `cc`,
 //! linked into a shared library, and zipped with its model description into an `.fmu` in
-//! OUT_DIR (README.md).
+//! OUT_DIR (README.md): the Reference FMUs, and laneplay's own vehicle FMU (vehicle/).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -33,6 +33,23 @@ fn main() -> Result<(), Error> {
             pack(&out, model, version, &description, &library)?;
         }
     }
+    // laneplay's own vehicle FMU (vehicle/): the engine's single-track model, FMI 3.0.
+    println!("cargo:rerun-if-changed=vehicle");
+    let vehicle = here.join("vehicle");
+    let library = link(
+        &out,
+        "SingleTrack",
+        3,
+        &[vehicle.join("single_track.c")],
+        &[reference.join("include")],
+    )?;
+    pack(
+        &out,
+        "SingleTrack",
+        3,
+        &vehicle.join("modelDescription.xml"),
+        &library,
+    )?;
     Ok(())
 }
 

@@ -11,6 +11,12 @@ pub fn path(model: &str, version: u32) -> PathBuf {
     PathBuf::from(env!("OUT_DIR")).join(format!("{model}-fmi{version}.fmu"))
 }
 
+/// laneplay's single-track vehicle as an FMI 3.0 FMU (vehicle/single_track.c): the engine's
+/// built-in model, operation for operation.
+pub fn single_track() -> PathBuf {
+    path("SingleTrack", 3)
+}
+
 /// `<model>_out.csv` as the Reference FMUs publish it: the model's default experiment.
 pub fn reference_csv(model: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

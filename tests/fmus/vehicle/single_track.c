@@ -1,0 +1,342 @@
+/* laneplay's single-track vehicle as an FMI 3.0 co-simulation FMU.
+ *
+ * The same model and the same integration scheme as the engine's built-in vehicle
+ * (engine/src/physics/dynamics.rs; docs/model.md, eq. 1-2 and "The integration scheme"),
+ * operation for operation, so a run with this FMU equals a run with the built-in model
+ * (tests/fmi_vehicle.rs). One doStep advances one step of the given size with the inputs held.
+ * It is also the example of docs/fmi.md: an FMU that follows laneplay's naming convention
+ * (inputs accel, steer; outputs x, y, heading, speed, lateral_speed, yaw_rate; initial state
+ * x0, y0, heading0, speed0). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+
+#define TOKEN "{5f0c9a52-2b7e-4c1e-9a3d-1a7e5e0c0f31}"
+
+enum {
+    VR_TIME, VR_ACCEL, VR_STEER, VR_X, VR_Y, VR_HEADING, VR_SPEED, VR_LAT, VR_YAW, VR_APPLIED,
+    VR_X0, VR_Y0, VR_HEADING0, VR_SPEED0, VR_MASS, VR_IZ, VR_LF, VR_LR, VR_CF, VR_CR, VR_COUNT
+};
+
+/* Below this speed the kinematic bicycle replaces the dynamic model (KINEMATIC_BELOW_MPS). */
+#define KINEMATIC_BELOW_MPS 2.0
+#define POWERS 6
+
+typedef enum { INSTANTIATED, INITIALIZATION, STEP, TERMINATED } Phase;
+
+typedef struct {
+    double v[VR_COUNT];
+    Phase phase;
+    char *name;
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+} Car;
+
+static void say(Car *car, fmi3Status status, const char *message) {
+    if (car->log) car->log(car->env, status, status == fmi3Error ? "logStatusError" : "logStatusWarning", message);
+}
+
+/* The dynamic model over one step: dynamics.rs, integrate_dynamic. */
+static void integrate_dynamic(Car *c, double accel, double steer, double dt, double sin0, double cos0) {
+    double *v = c->v;
+    double v0 = v[VR_SPEED];
+    double v1 = v0 + accel * dt;
+    if (v[VR_LAT] == 0.0 && v[VR_YAW] == 0.0 && steer == 0.0) {
+        double half = 0.5 * dt;
+        v[VR_X] += half * (v0 * cos0 + v1 * cos0) + 0.0;
+        v[VR_Y] += half * (v0 * sin0 + v1 * sin0) + 0.0;
+        v[VR_SPEED] = v1;
+        return;
+    }
+    double v_mid = fmax(v0 + 0.5 * accel * dt, 0.5 * v0);
+    /* lateral_system at v_mid: A row-major (a11 a12; a21 a22), B = (b1, b2). */
+    double lf = v[VR_LF], lr = v[VR_LR], cf = v[VR_CF], cr = v[VR_CR];
+    double inv_m = 1.0 / v[VR_MASS], inv_iz = 1.0 / v[VR_IZ], inv_v = 1.0 / v_mid;
+    double per_mv = inv_m * inv_v, per_izv = inv_iz * inv_v;
+    double a11 = -(cf + cr) * per_mv;
+    double a12 = (-lf * cf + lr * cr) * per_mv - v_mid;
+    double a21 = (-lf * cf + lr * cr) * per_izv;
+    double a22 = -(lf * lf * cf + lr * lr * cr) * per_izv;
+    double b1 = cf * inv_m, b2 = lf * cf * inv_iz;
+    double z0a = v[VR_LAT], z0b = v[VR_YAW];
+    double m11 = a11 * dt, m12 = a12 * dt, m21 = a21 * dt, m22 = a22 * dt;
+    double f0a = (a11 * z0a + a12 * z0b) + b1 * steer;
+    double f0b = (a21 * z0a + a22 * z0b) + b2 * steer;
+    double fa = f0a * dt, fb = f0b * dt;
+    double tr = m11 + m22, det = m11 * m22 - m21 * m12;
+    double pk = 0.0, qk = 1.0;
+    double on_m[2] = {0.0, 0.0}, on_i[2] = {0.0, 0.0};
+    double fact1 = 1.0, fact2 = 2.0;
+    for (int k = 0; k < POWERS; k++) {
+        double c0 = 1.0 / fact1, c1 = 1.0 / fact2;
+        on_m[0] += c0 * pk;
+        on_i[0] += c0 * qk;
+        on_m[1] += c1 * pk;
+        on_i[1] += c1 * qk;
+        double p_next = tr * pk + qk, q_next = -det * pk;
+        pk = p_next;
+        qk = q_next;
+        fact1 *= (double)(k + 2);
+        fact2 *= (double)(k + 3);
+    }
+    double mfa = m11 * fa + m12 * fb, mfb = m21 * fa + m22 * fb;
+    double z1a = (z0a + mfa * on_m[0]) + fa * on_i[0];
+    double z1b = (z0b + mfb * on_m[0]) + fb * on_i[0];
+    double turned = dt * ((z0b + mfb * on_m[1]) + fb * on_i[1]);
+    double f1a = (a11 * z1a + a12 * z1b) + b1 * steer;
+    /* rotated(sin0, cos0, turned) */
+    double se, ce;
+    if (fabs(turned) > 0.1) {
+        se = sin(turned);
+        ce = cos(turned);
+    } else {
+        double e2 = turned * turned;
+        se = turned * (1.0 - e2 * (1.0 / 6.0) * (1.0 - e2 * (1.0 / 20.0) * (1.0 - e2 * (1.0 / 42.0))));
+        ce = 1.0 - e2 * 0.5 * (1.0 - e2 * (1.0 / 12.0) * (1.0 - e2 * (1.0 / 30.0) * (1.0 - e2 * (1.0 / 56.0))));
+    }
+    double sin1 = sin0 * ce + cos0 * se, cos1 = cos0 * ce - sin0 * se;
+#define ROT_X(s, c, bx, by) ((bx) * (c) - (by) * (s))
+#define ROT_Y(s, c, bx, by) ((bx) * (s) + (by) * (c))
+    double w0x = ROT_X(sin0, cos0, v0, z0a), w0y = ROT_Y(sin0, cos0, v0, z0a);
+    double w1x = ROT_X(sin1, cos1, v1, z1a), w1y = ROT_Y(sin1, cos1, v1, z1a);
+    double d0x = accel - z0b * z0a, d0y = f0a + z0b * v0;
+    double d1x = accel - z1b * z1a, d1y = f1a + z1b * v1;
+    double dw0x = ROT_X(sin0, cos0, d0x, d0y), dw0y = ROT_Y(sin0, cos0, d0x, d0y);
+    double dw1x = ROT_X(sin1, cos1, d1x, d1y), dw1y = ROT_Y(sin1, cos1, d1x, d1y);
+    double half = 0.5 * dt, twelfth = dt * dt * (1.0 / 12.0);
+    v[VR_X] += half * (w0x + w1x) + twelfth * (dw0x - dw1x);
+    v[VR_Y] += half * (w0y + w1y) + twelfth * (dw0y - dw1y);
+    v[VR_HEADING] += turned;
+    v[VR_SPEED] = v1;
+    v[VR_LAT] = z1a;
+    v[VR_YAW] = z1b;
+}
+
+/* The kinematic bicycle below KINEMATIC_BELOW_MPS: dynamics.rs, integrate_kinematic. */
+static void integrate_kinematic(Car *c, double accel, double steer, double dt) {
+    double *v = c->v;
+    double tan_beta = v[VR_LR] * tan(steer) / (v[VR_LF] + v[VR_LR]);
+    double v0 = v[VR_SPEED];
+    double v1 = fmax(v0 + accel * dt, 0.0);
+    double v_mid = 0.5 * (v0 + v1);
+    double r = v_mid * tan_beta / v[VR_LR];
+    double heading_mid = v[VR_HEADING] + 0.5 * r * dt;
+    double s = sin(heading_mid), co = cos(heading_mid);
+    double v_lat = v_mid * tan_beta;
+    v[VR_X] += (v_mid * co - v_lat * s) * dt;
+    v[VR_Y] += (v_mid * s + v_lat * co) * dt;
+    v[VR_HEADING] += r * dt;
+    v[VR_SPEED] = v1;
+    v[VR_LAT] = v1 * tan_beta;
+    v[VR_YAW] = v1 * tan_beta / v[VR_LR];
+}
+
+/* dynamics.rs, integrate_from. */
+static void step(Car *c, double dt) {
+    double *v = c->v;
+    double accel = v[VR_ACCEL], steer = v[VR_STEER];
+    if (v[VR_SPEED] <= 0.0 && accel < 0.0) accel = 0.0;
+    if (v[VR_SPEED] < KINEMATIC_BELOW_MPS) {
+        integrate_kinematic(c, accel, steer, dt);
+    } else {
+        integrate_dynamic(c, accel, steer, dt, sin(v[VR_HEADING]), cos(v[VR_HEADING]));
+    }
+    if (v[VR_SPEED] < 0.0) v[VR_SPEED] = 0.0;
+    v[VR_APPLIED] = accel;
+}
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean on, size_t n, const fmi3String categories[]) {
+    (void)instance; (void)on; (void)n; (void)categories;
+    return fmi3OK;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible,
+                                          fmi3Boolean logging, fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
+    (void)name; (void)token; (void)resources; (void)visible; (void)logging;
+    if (log) log(env, fmi3Error, "logStatusError", "SingleTrack is a co-simulation FMU only");
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible,
+                                         fmi3Boolean logging, fmi3Boolean event_mode, fmi3Boolean early_return,
+                                         const fmi3ValueReference required[], size_t n_required,
+                                         fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
+                                         fmi3IntermediateUpdateCallback intermediate) {
+    (void)resources; (void)visible; (void)logging; (void)early_return; (void)required; (void)n_required;
+    (void)intermediate;
+    if (!token || strcmp(token, TOKEN) != 0) {
+        if (log) log(env, fmi3Error, "logStatusError", "wrong instantiationToken");
+        return NULL;
+    }
+    if (event_mode) {
+        if (log) log(env, fmi3Error, "logStatusError", "SingleTrack has no event mode");
+        return NULL;
+    }
+    Car *c = calloc(1, sizeof(Car));
+    if (!c) return NULL;
+    c->name = strdup(name ? name : "");
+    c->env = env;
+    c->log = log;
+    c->phase = INSTANTIATED;
+    /* The defaults of the engine's built-in car (VehicleParams::default). */
+    c->v[VR_MASS] = 1093.3;
+    c->v[VR_IZ] = 1791.6;
+    c->v[VR_LF] = 1.156;
+    c->v[VR_LR] = 1.423;
+    c->v[VR_CF] = 129697.0;
+    c->v[VR_CR] = 105400.0;
+    return c;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) {
+    Car *c = instance;
+    if (!c) return;
+    free(c->name);
+    free(c);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tol_on, fmi3Float64 tol, fmi3Float64 start,
+                                       fmi3Boolean stop_on, fmi3Float64 stop) {
+    (void)tol_on; (void)tol; (void)stop_on; (void)stop;
+    Car *c = instance;
+    if (c->phase != INSTANTIATED) {
+        say(c, fmi3Error, "fmi3EnterInitializationMode outside the instantiated state");
+        return fmi3Error;
+    }
+    c->v[VR_TIME] = start;
+    c->phase = INITIALIZATION;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    Car *c = instance;
+    if (c->phase != INITIALIZATION) {
+        say(c, fmi3Error, "fmi3ExitInitializationMode outside initialization mode");
+        return fmi3Error;
+    }
+    double *v = c->v;
+    v[VR_X] = v[VR_X0];
+    v[VR_Y] = v[VR_Y0];
+    v[VR_HEADING] = v[VR_HEADING0];
+    v[VR_SPEED] = v[VR_SPEED0];
+    v[VR_LAT] = 0.0;
+    v[VR_YAW] = 0.0;
+    v[VR_APPLIED] = 0.0;
+    c->phase = STEP;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    say(instance, fmi3Error, "SingleTrack has no event mode");
+    return fmi3Error;
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    ((Car *)instance)->phase = TERMINATED;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    Car *c = instance;
+    c->phase = INSTANTIATED;
+    return fmi3OK;
+}
+
+static int settable(Car *c, fmi3ValueReference vr) {
+    if (vr == VR_ACCEL || vr == VR_STEER) return 1;
+    if (vr >= VR_X0 && vr < VR_COUNT) return c->phase == INSTANTIATED || c->phase == INITIALIZATION;
+    return 0;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, fmi3Float64 values[],
+                          size_t n_values) {
+    Car *c = instance;
+    if (n != n_values) return fmi3Error;
+    for (size_t i = 0; i < n; i++) {
+        if (vrs[i] >= VR_COUNT) {
+            say(c, fmi3Error, "fmi3GetFloat64: no such value reference");
+            return fmi3Error;
+        }
+        values[i] = c->v[vrs[i]];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, const fmi3Float64 values[],
+                          size_t n_values) {
+    Car *c = instance;
+    if (n != n_values) return fmi3Error;
+    for (size_t i = 0; i < n; i++) {
+        if (vrs[i] >= VR_COUNT || !settable(c, vrs[i])) {
+            char message[96];
+            snprintf(message, sizeof message, "fmi3SetFloat64: value reference %u cannot be set now", vrs[i]);
+            say(c, fmi3Error, message);
+            return fmi3Error;
+        }
+        c->v[vrs[i]] = values[i];
+    }
+    return fmi3OK;
+}
+
+/* No Int32 or Boolean variables: any value reference is an error. */
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, fmi3Int32 values[], size_t nv) {
+    (void)vrs; (void)values; (void)nv;
+    if (n == 0) return fmi3OK;
+    say(instance, fmi3Error, "SingleTrack has no Int32 variables");
+    return fmi3Error;
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, const fmi3Int32 values[],
+                        size_t nv) {
+    (void)vrs; (void)values; (void)nv;
+    if (n == 0) return fmi3OK;
+    say(instance, fmi3Error, "SingleTrack has no Int32 variables");
+    return fmi3Error;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, fmi3Boolean values[],
+                          size_t nv) {
+    (void)vrs; (void)values; (void)nv;
+    if (n == 0) return fmi3OK;
+    say(instance, fmi3Error, "SingleTrack has no Boolean variables");
+    return fmi3Error;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, const fmi3Boolean values[],
+                          size_t nv) {
+    (void)vrs; (void)values; (void)nv;
+    if (n == 0) return fmi3OK;
+    say(instance, fmi3Error, "SingleTrack has no Boolean variables");
+    return fmi3Error;
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    (void)instance;
+    return fmi3OK;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean no_set_state,
+                      fmi3Boolean *event, fmi3Boolean *terminate, fmi3Boolean *early, fmi3Float64 *last) {
+    (void)no_set_state;
+    Car *c = instance;
+    *event = fmi3False;
+    *terminate = fmi3False;
+    *early = fmi3False;
+    if (c->phase != STEP) {
+        say(c, fmi3Error, "fmi3DoStep outside step mode");
+        return fmi3Error;
+    }
+    if (!(h > 0.0)) {
+        say(c, fmi3Error, "fmi3DoStep: the step size must be positive");
+        return fmi3Error;
+    }
+    step(c, h);
+    c->v[VR_TIME] = t + h;
+    *last = t + h;
+    return fmi3OK;
+}
