@@ -268,6 +268,40 @@ pub fn replay(
         }
     }
 
+    // The FMUs the vehicles moved by: the run below opens them where the scenario says, from
+    // the current folder; their files are checked against the ones the log recorded.
+    for (record, m) in head.metadata.range(metadata::FMU_PREFIX.to_string()..) {
+        if !record.starts_with(metadata::FMU_PREFIX) {
+            break;
+        }
+        use metadata::fmu as key;
+        let get = |k: &str| m.get(k).map_or("", String::as_str);
+        let (reference, sha) = (get(key::REFERENCE), get(key::SHA256));
+        let path = Path::new(reference);
+        let found = std::fs::read(path).map_err(|e| {
+            ReplayError(format!(
+                "FMU `{reference}` (the scenario's `dynamics.fmu`): looked for {} (replay takes relative paths from the current folder): {e}\n  help: run replay where the run was made (the log recorded the file {}, sha256 {})",
+                shown(path),
+                get(key::FILE),
+                sha
+            ))
+        })?;
+        let found = {
+            use sha2::Digest;
+            format!("{:x}", sha2::Sha256::digest(&found))
+        };
+        if found != sha {
+            let short = |s: &str| s.chars().take(12).collect::<String>();
+            notice(format!(
+                "FMU `{reference}`: the file differs from the recorded one (sha256 {}… vs {}…, {}, instantiation token {}): this replay tests the new file",
+                short(sha),
+                short(&found),
+                shown(path),
+                get(key::TOKEN)
+            ));
+        }
+    }
+
     let sim_options = SimOptions {
         seed: Some(seed),
         duration_s: Some(duration_s),

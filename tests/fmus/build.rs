@@ -28,6 +28,7 @@ fn main() -> Result<(), Error> {
                 version,
                 &sources,
                 &[reference.join("include"), reference.join(model)],
+                &[],
             )?;
             let description = reference.join(model).join(format!("FMI{version}.xml"));
             pack(&out, model, version, &description, &library)?;
@@ -36,12 +37,14 @@ fn main() -> Result<(), Error> {
     // laneplay's own vehicle FMU (vehicle/): the engine's single-track model, FMI 3.0.
     println!("cargo:rerun-if-changed=vehicle");
     let vehicle = here.join("vehicle");
+    let includes = [reference.join("include")];
     let library = link(
         &out,
         "SingleTrack",
         3,
         &[vehicle.join("single_track.c")],
-        &[reference.join("include")],
+        &includes,
+        &[],
     )?;
     pack(
         &out,
@@ -50,6 +53,17 @@ fn main() -> Result<(), Error> {
         &vehicle.join("modelDescription.xml"),
         &library,
     )?;
+    // The same car that fails on demand, for the fault tests (vehicle/faulty.xml).
+    let faults = ["LANEPLAY_FAULTS"];
+    let library = link(
+        &out,
+        "Faulty",
+        3,
+        &[vehicle.join("single_track.c")],
+        &includes,
+        &faults,
+    )?;
+    pack(&out, "Faulty", 3, &vehicle.join("faulty.xml"), &library)?;
     Ok(())
 }
 
@@ -60,6 +74,7 @@ fn link(
     version: u32,
     sources: &[PathBuf],
     includes: &[PathBuf],
+    defines: &[&str],
 ) -> Result<PathBuf, Error> {
     let dir = out.join(format!("{model}-fmi{version}"));
     std::fs::create_dir_all(&dir)?;
@@ -73,6 +88,9 @@ fn link(
         .warnings(false)
         .flag("-fvisibility=hidden")
         .out_dir(&dir);
+    for d in defines {
+        build.define(d, None);
+    }
     let objects = build.try_compile_intermediates()?;
     let library = dir.join(format!("{model}.so"));
     let status = build

@@ -130,6 +130,11 @@ impl Instance {
         })
     }
 
+    /// The FMU file this instance is of, as opened.
+    pub fn fmu(&self) -> &str {
+        &self.fmu
+    }
+
     /// The FMU's messages since the last call (and any warning it returned without one).
     pub fn take_log(&mut self) -> Vec<LogMessage> {
         let (mut messages, dropped) = self.log.take();

@@ -239,6 +239,19 @@ impl McapFile {
             ]);
             records.push((metadata::plugin_record(i), m));
         }
+        for (i, f) in info.fmus.iter().enumerate() {
+            use metadata::fmu as fk;
+            let m = BTreeMap::from([
+                (fk::REFERENCE, f.reference.clone()),
+                (fk::FILE, f.file_name.clone()),
+                (fk::MODEL_NAME, f.model_name.clone()),
+                (fk::TOKEN, f.token.clone()),
+                (fk::FMI_VERSION, f.fmi_version.clone()),
+                (fk::GENERATION_TOOL, f.generation_tool.clone()),
+                (fk::SHA256, f.sha256.clone()),
+            ]);
+            records.push((metadata::fmu_record(i), m));
+        }
         if let Some(a) = &info.replay_agents {
             let mut m = BTreeMap::from([
                 (ak::LOG, a.log.clone()),

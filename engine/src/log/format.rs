@@ -61,6 +61,26 @@ pub mod metadata {
         format!("{PLUGIN_PREFIX}{index}")
     }
 
+    /// One record per FMU file the run's vehicles move by (docs/fmi.md): `laneplay.fmu.0`, ...
+    pub const FMU_PREFIX: &str = "laneplay.fmu.";
+
+    pub fn fmu_record(index: usize) -> String {
+        format!("{FMU_PREFIX}{index}")
+    }
+
+    /// Keys of a `laneplay.fmu.N` record.
+    pub mod fmu {
+        /// The scenario's `fmu = ...` value.
+        pub const REFERENCE: &str = "reference";
+        pub const FILE: &str = "file";
+        pub const MODEL_NAME: &str = "model_name";
+        /// FMI 2.0's guid, FMI 3.0's instantiation token.
+        pub const TOKEN: &str = "instantiation_token";
+        pub const FMI_VERSION: &str = "fmi_version";
+        pub const GENERATION_TOOL: &str = "generation_tool";
+        pub const SHA256: &str = "sha256";
+    }
+
     /// Keys of the `laneplay` record.
     pub mod run {
         pub const ENGINE: &str = "engine";

@@ -157,6 +157,8 @@ pub enum Phase {
     Create = 1,
     Decide = 2,
     Destroy = 3,
+    /// An FMU's step (`sim::fmu`): the same guard and watchdog serve FMUs.
+    Step = 4,
 }
 
 impl Phase {
@@ -165,6 +167,7 @@ impl Phase {
             1 => Some(Phase::Create),
             2 => Some(Phase::Decide),
             3 => Some(Phase::Destroy),
+            4 => Some(Phase::Step),
             _ => None,
         }
     }
@@ -209,8 +212,12 @@ pub(super) fn write_site(buf: &mut [u8], name: &[u8], phase: Phase, step: u64, t
     match phase {
         Phase::Create => w.put(b" in create"),
         Phase::Destroy => w.put(b" in destroy"),
-        Phase::Decide => {
-            w.put(b" in decide at step ");
+        Phase::Decide | Phase::Step => {
+            w.put(if phase == Phase::Step {
+                b" in doStep at step "
+            } else {
+                b" in decide at step "
+            });
             w.num(step);
             w.put(b" (t = ");
             let centis = (t_s.max(0.0) * 100.0).round() as u64;
@@ -395,14 +402,12 @@ fn report(what: &[u8]) -> bool {
     } else {
         b"\n"
     };
-    let parts: [&[u8]; 6] = [
-        b"\nerror: ",
-        &line[..n],
-        b": ",
-        what,
-        b"; the process cannot go on\n  help: run it with isolation = \"process\" (or --isolate) to keep the log and get a clear error",
-        log,
-    ];
+    let help: &[u8] = if site.phase == Phase::Step {
+        b"; the process cannot go on\n  help: an FMU runs in laneplay's process; debug it on its own (fmusim, FMPy) or with gdb"
+    } else {
+        b"; the process cannot go on\n  help: run it with isolation = \"process\" (or --isolate) to keep the log and get a clear error"
+    };
+    let parts: [&[u8]; 6] = [b"\nerror: ", &line[..n], b": ", what, help, log];
     for p in parts {
         // SAFETY: write(2) is async-signal-safe; the buffers are valid.
         unsafe { libc::write(2, p.as_ptr().cast(), p.len()) };

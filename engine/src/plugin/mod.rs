@@ -13,7 +13,7 @@
 
 mod check;
 pub mod child;
-mod guard;
+pub mod guard;
 mod instance;
 mod isolated;
 mod load;

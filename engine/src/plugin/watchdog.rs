@@ -30,7 +30,7 @@ const HUNG: u64 = u64::MAX;
 const HANDLER_DEADLINE: Duration = Duration::from_secs(10);
 
 /// One instance's call under way, as the watchdog sees it.
-pub(super) struct CallSlot {
+pub struct CallSlot {
     /// When the call under way started (ns since the watchdog's epoch, plus 1); 0: none.
     started_ns: AtomicU64,
     timeout: Duration,
@@ -74,7 +74,7 @@ pub fn on_any_hang(handler: HangHandler) {
 
 impl CallSlot {
     /// A slot watched with `timeout`; the watchdog thread starts with the first one.
-    pub(super) fn register(name: &str, timeout: Duration) -> Arc<CallSlot> {
+    pub fn register(name: &str, timeout: Duration) -> Arc<CallSlot> {
         let slot = Arc::new(CallSlot {
             started_ns: AtomicU64::new(0),
             timeout,
@@ -92,12 +92,12 @@ impl CallSlot {
         slot
     }
 
-    pub(super) fn set_on_hang(&self, handler: Option<HangHandler>) {
+    pub fn set_on_hang(&self, handler: Option<HangHandler>) {
         *self.on_hang.lock().unwrap_or_else(|e| e.into_inner()) = handler;
     }
 
     /// A call starts: which, for the message if it hangs (a few stores).
-    pub(super) fn enter(&self, phase: Phase, step: u64, t_s: f64) {
+    pub fn enter(&self, phase: Phase, step: u64, t_s: f64) {
         self.phase.store(phase as u8, Ordering::Relaxed);
         self.step.store(step, Ordering::Relaxed);
         self.t_bits.store(t_s.to_bits(), Ordering::Relaxed);
@@ -106,7 +106,7 @@ impl CallSlot {
 
     /// The call returned. If the watchdog has already claimed it as hung, this thread must not
     /// go on (the watchdog is finishing the run and ends the process): it waits for the end.
-    pub(super) fn leave(&self) {
+    pub fn leave(&self) {
         if self.started_ns.swap(0, Ordering::AcqRel) == HUNG {
             loop {
                 std::thread::park();

@@ -46,6 +46,8 @@
 //! q = 0.5                    # disposition in [0, 1], default 0.5
 //! plugin = "idm"             # required: a bundled plugin name or a path to a .so
 //! config = { T = 1.5 }       # a table, handed to the plugin as a JSON object; default {}
+//! dynamics = { fmu = "car.fmu" } # its motion from an FMU, not the built-in model (docs/fmi.md);
+//!                            # also on [[traffic.population]]
 //!
 //! [[prop]]                   # a vehicle on a set path at a set speed, no plugin
 //! id = "p1"
@@ -78,6 +80,7 @@
 //! messages) do.
 
 mod detectors;
+pub mod dynamics;
 pub mod limits;
 mod located;
 mod raw;

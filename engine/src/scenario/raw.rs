@@ -168,6 +168,8 @@ pub(super) struct RawPopulation {
     pub(super) config: Option<Spanned<toml::Value>>,
     #[serde(rename = "type")]
     pub(super) vehicle_type: Option<Spanned<String>>,
+    /// The population's motion from an FMU (`scenario::dynamics`).
+    pub(super) dynamics: Option<Spanned<RawDynamics>>,
 }
 
 #[derive(Deserialize, Default)]
@@ -217,6 +219,8 @@ pub(super) struct RawVehicle {
     pub(super) q: Option<Spanned<f64>>,
     pub(super) plugin: Spanned<String>,
     pub(super) config: Option<Spanned<toml::Value>>,
+    /// The vehicle's motion from an FMU (`scenario::dynamics`).
+    pub(super) dynamics: Option<Spanned<RawDynamics>>,
 }
 
 #[derive(Deserialize)]
@@ -269,4 +273,19 @@ impl<'de> Deserialize<'de> for Speed {
         }
         deserializer.deserialize_any(SpeedVisitor)
     }
+}
+
+/// `dynamics = { fmu = ... }` as written (`scenario::dynamics` checks it).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDynamics {
+    pub(super) fmu: Spanned<String>,
+    #[serde(default)]
+    pub(super) inputs: BTreeMap<Spanned<String>, Spanned<String>>,
+    #[serde(default)]
+    pub(super) outputs: BTreeMap<Spanned<String>, Spanned<String>>,
+    #[serde(default)]
+    pub(super) initial: BTreeMap<Spanned<String>, Spanned<String>>,
+    #[serde(default)]
+    pub(super) parameters: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
 }

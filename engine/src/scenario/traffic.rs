@@ -180,6 +180,10 @@ pub(super) fn resolve_traffic(
             config_json: config_to_json(ctx, p.config.as_ref(), &who)?,
             vehicle_type,
             params,
+            dynamics: match &p.dynamics {
+                Some(d) => Some(super::dynamics::resolve(ctx, d, &who)?),
+                None => None,
+            },
             span: ctx.source_span(entry.span()),
         });
     }

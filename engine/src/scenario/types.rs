@@ -199,6 +199,8 @@ pub struct PopulationEntry {
     pub config_json: String,
     pub vehicle_type: String,
     pub params: VehicleParams,
+    /// `dynamics = { fmu = ... }`: the population's motion from an FMU.
+    pub dynamics: Option<DynamicsSpec>,
     pub span: SourceSpan,
 }
 
@@ -308,6 +310,8 @@ pub struct VehicleSpec {
     pub plugin: String,
     /// The `config` table as a JSON object string.
     pub config_json: String,
+    /// `dynamics = { fmu = ... }`: its motion from an FMU (None: the built-in model).
+    pub dynamics: Option<DynamicsSpec>,
     /// Where this vehicle's table starts (the `[[vehicle]]` header).
     pub span: SourceSpan,
 }
@@ -346,4 +350,27 @@ pub struct ScenarioSource {
 pub struct SourceSpan {
     pub line: usize,
     pub column: usize,
+}
+
+/// A parameter's value as written.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamValue {
+    Real(f64),
+    Integer(i64),
+    Boolean(bool),
+}
+
+/// A `dynamics = { fmu = ... }` table, checked (`dynamics`): the vehicle's motion from an FMU.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DynamicsSpec {
+    /// The `.fmu` as written (relative paths from the scenario file's folder).
+    pub fmu: String,
+    /// Role -> FMU variable, for the roles the table maps; the others take `default_variable`.
+    pub inputs: BTreeMap<String, String>,
+    pub outputs: BTreeMap<String, String>,
+    pub initial: BTreeMap<String, String>,
+    /// FMU parameter -> value, set before initialization.
+    pub parameters: Vec<(String, ParamValue)>,
+    /// Where the table is, for the errors of checking it against the FMU.
+    pub span: SourceSpan,
 }

@@ -547,6 +547,10 @@ fn resolve_vehicle(
         q,
         plugin: v.plugin.get_ref().clone(),
         config_json,
+        dynamics: match &v.dynamics {
+            Some(d) => Some(super::dynamics::resolve(ctx, d, &who)?),
+            None => None,
+        },
         span: ctx.source_span(table.span()),
     })
 }

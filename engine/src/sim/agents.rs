@@ -428,6 +428,7 @@ impl Simulation {
                     active: true,
                     place: None,
                     route: None,
+                    fmu_dynamics: false,
                 };
                 v.active = set_replay_pose(&mut v, t, 0);
                 v

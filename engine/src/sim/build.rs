@@ -90,7 +90,7 @@ impl Simulation {
             keys: Vec::new(),
             plugins: Vec::new(),
             file: file.clone(),
-            base_dir,
+            base_dir: base_dir.clone(),
             overrides: &options.plugin_overrides,
             runs: &scenario.plugins,
             options,
@@ -107,7 +107,18 @@ impl Simulation {
             .network
             .as_ref()
             .map(|n| std::sync::Arc::clone(&n.network));
+        // An FMU's step is bounded as a plugin's decide is: `--decide-timeout`, else the default.
+        let fmu_timeout = match options.decide_timeout_s {
+            None => crate::plugin::CallOptions::default().decide_timeout,
+            Some(s) if s > 0.0 => std::time::Duration::try_from_secs_f64(s).ok(),
+            Some(_) => None,
+        };
+        let mut fmus = super::fmu::FmuDynamics::new(file.clone(), base_dir.clone(), fmu_timeout);
         for spec in &scenario.vehicles {
+            if let Some(d) = &spec.dynamics {
+                let mapping = fmus.prepare(d, &format!("vehicle `{}`", spec.id))?;
+                fmus.queue(vehicles.len() as u32, mapping);
+            }
             let (instance, label) =
                 builder.slot_for(&spec.plugin, &spec.config_json, &spec.id, &spec.span)?;
             builder.slots[instance].vehicles.push(vehicles.len() as u32);
@@ -136,6 +147,11 @@ impl Simulation {
                 for (i, p) in t.population.iter().enumerate() {
                     let who = format!("traffic population {}", i + 1);
                     entries.push(builder.slot_for(&p.plugin, &p.config_json, &who, &p.span)?);
+                    let mapping = match &p.dynamics {
+                        Some(d) => Some(fmus.prepare(d, &who)?),
+                        None => None,
+                    };
+                    fmus.population.push(mapping);
                 }
                 Some(Traffic {
                     spec: t.clone(),
@@ -189,6 +205,7 @@ impl Simulation {
             physics_dt_s: scenario.physics_dt_s,
             decision_period_s: scenario.decision_period_s,
             plugins,
+            fmus: fmus.infos.clone(),
             replay_agents: None,
             road_file: scenario.network.as_ref().and_then(|n| {
                 n.text
@@ -237,6 +254,8 @@ impl Simulation {
             stop: options.stop.clone(),
             progress: options.progress.clone(),
             warnings: Vec::new(),
+            fmu: fmus,
+            fmu_messages: Vec::new(),
         })
     }
 }

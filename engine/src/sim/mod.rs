@@ -23,6 +23,7 @@ mod collide;
 mod decide;
 mod detectors;
 mod flows;
+mod fmu;
 pub mod merges;
 mod motion;
 mod network;
@@ -53,6 +54,7 @@ use crate::world::{Vehicle, World};
 pub use agents::{AgentTracks, ImportOrigin, Pose, Track};
 pub use detectors::DetectorSummary;
 pub use flows::InflowSummary;
+pub use fmu::FmuInfo;
 pub use observer::{
     DecisionBatch, Ending, EventKind, EventRecord, Frame, MergeFacts, Observer, ObserverError, Outcome,
     PairRecord, PluginInfo, ReplayAgentsInfo, RunInfo,
@@ -134,6 +136,26 @@ pub enum SimError {
     },
     #[error("{0}")]
     ReplayAgents(String),
+    /// A `dynamics = { fmu = ... }` table the FMU does not fit, or an FMU that cannot be opened.
+    #[error("{file}:{line}:{column}: {vehicle}: {message}")]
+    FmuSetup {
+        file: String,
+        line: usize,
+        column: usize,
+        vehicle: String,
+        message: String,
+    },
+    /// A vehicle's FMU failed during the run: the FMU's own messages are in `message`.
+    #[error(
+        "vehicle `{vehicle}`: its dynamics FMU {what} at step {step} (t = {t_s:.2} s): {message}\n  help: the run was stopped there; the log holds every step before it"
+    )]
+    FmuFailed {
+        vehicle: String,
+        step: u64,
+        t_s: f64,
+        what: String,
+        message: String,
+    },
     /// A stop was requested (`SimOptions::stop`), e.g. by SIGINT or SIGTERM.
     #[error("interrupted by {} at step {step} (t = {t_s:.2} s)", signal_name(*signal))]
     Interrupted { signal: usize, step: u64, t_s: f64 },
@@ -252,6 +274,10 @@ pub struct Simulation {
     progress: Option<Arc<AtomicU64>>,
     /// What plugins warned of, for the summary (the first `MAX_WARNINGS`).
     warnings: Vec<String>,
+    /// The vehicles whose motion is an FMU's (`fmu`).
+    fmu: fmu::FmuDynamics,
+    /// What the FMUs logged this step, by vehicle, for the observer.
+    fmu_messages: Vec<(u32, String)>,
 }
 
 /// The summary keeps this many plugin warnings; the log keeps all.
@@ -260,7 +286,56 @@ pub const MAX_WARNINGS: usize = 100;
 impl Simulation {
     /// Build the world and load every plugin the scenario names.
     pub fn new(scenario: &Scenario, options: &SimOptions) -> Result<Simulation, SimError> {
-        Self::build(scenario, options)?.with_initial_traffic()
+        Self::build(scenario, options)?
+            .with_initial_traffic()?
+            .with_fmus_started()
+    }
+
+    /// Starts the FMU instances of the vehicles made so far (the scenario's, the first
+    /// traffic): an instance that cannot be made or initialized is an error of the scenario's
+    /// `dynamics` table.
+    fn with_fmus_started(mut self) -> Result<Simulation, SimError> {
+        if let Err(e) = self.start_fmus() {
+            let SimError::FmuFailed { vehicle, message, .. } = *e else {
+                return Err(*e);
+            };
+            let index = self
+                .world
+                .vehicles
+                .iter()
+                .position(|v| v.id == vehicle)
+                .unwrap_or(0) as u32;
+            let span = self
+                .fmu
+                .span_of(index)
+                .unwrap_or(crate::scenario::SourceSpan { line: 1, column: 1 });
+            return Err(SimError::FmuSetup {
+                file: self.fmu.file().to_string(),
+                line: span.line,
+                column: span.column,
+                vehicle: format!("vehicle `{vehicle}`"),
+                message: format!("its dynamics FMU could not start: {message}"),
+            });
+        }
+        Ok(self)
+    }
+
+    /// Starts the queued FMU instances at the present time.
+    fn start_fmus(&mut self) -> Result<(), Box<SimError>> {
+        let t = self.clock.t_s();
+        self.fmu
+            .start_queued(&mut self.world.vehicles, t)
+            .map_err(|(vi, e)| Box::new(self.fmu_failed(vi, "could not start", e)))
+    }
+
+    fn fmu_failed(&self, vehicle: u32, what: &str, e: crate::fmi::FmiError) -> SimError {
+        SimError::FmuFailed {
+            vehicle: self.world.vehicles[vehicle as usize].id.clone(),
+            step: self.clock.step,
+            t_s: self.clock.t_s(),
+            what: what.to_string(),
+            message: e.to_string(),
+        }
     }
 
     fn finished(&self) -> bool {
@@ -431,6 +506,7 @@ impl Simulation {
         for slot in &mut self.slots {
             slot.instance.set_on_hang(on_hang.clone());
         }
+        self.fmu.set_on_hang(on_hang);
         self.collide();
         if let Some(o) = observer.as_deref_mut() {
             let count = |f: fn(&Vehicle) -> bool| self.world.vehicles.iter().filter(|v| f(v)).count();
@@ -460,7 +536,7 @@ impl Simulation {
         }
         let t = self.clock.t_s();
         let dt = self.clock.dt_s;
-        self.control_and_integrate(t, dt);
+        self.control_and_integrate(t, dt)?;
         self.clock.advance();
         self.agents_step();
         self.update_lanes();
@@ -468,6 +544,9 @@ impl Simulation {
         self.agents_lane_change_ends();
         self.refresh_bodies();
         self.traffic_step();
+        if !self.fmu.is_empty() {
+            self.start_fmus().map_err(|e| *e)?;
+        }
         self.agents_leave_and_enter();
         self.detectors.step(&self.world, self.clock.t_s(), dt);
         self.collide();
@@ -478,6 +557,15 @@ impl Simulation {
     /// Show the step to the observer, and start the next step's events afresh.
     fn flush<'o>(&mut self, observer: Option<&mut (dyn Observer + 'o)>) -> Result<(), SimError> {
         if let Some(o) = observer {
+            for (vi, text) in std::mem::take(&mut self.fmu_messages) {
+                let v = &self.world.vehicles[vi as usize];
+                o.plugin_warned(
+                    self.clock.step,
+                    Some(&v.id),
+                    &format!("FMU of vehicle {}: {text}", v.id),
+                )
+                .map_err(SimError::Observer)?;
+            }
             let frame = Frame {
                 step: self.clock.step,
                 world: &self.world,

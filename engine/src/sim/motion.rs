@@ -14,7 +14,7 @@ use crate::world::vehicle::VehicleState;
 use crate::world::{Vehicle, World};
 
 impl Simulation {
-    pub(super) fn control_and_integrate(&mut self, t: f64, dt: f64) {
+    pub(super) fn control_and_integrate(&mut self, t: f64, dt: f64) -> Result<(), super::SimError> {
         let measure = self.measure;
         let emergency_braking = self.control.emergency_braking;
         let (lateral, longitudinal) = (self.lateral, self.longitudinal);
@@ -110,6 +110,11 @@ impl Simulation {
                     .and_then(|l| control::emergency_accel(&v.params, v.disposition, v.state.speed_mps, l));
                 emergency.map_or(comfort, |e| comfort.min(e))
             };
+            if v.fmu_dynamics {
+                // Its FMU integrates it below, with these commands (`sim::fmu`).
+                (v.state.accel_mps2, v.state.steer_rad) = (accel, steer);
+                return;
+            }
             integrate_from(&v.params, &mut v.state, accel, steer, dt, sin_cos);
             count_step(v, measure, t, dt);
         });
@@ -128,8 +133,27 @@ impl Simulation {
             }
             count_step(v, measure, t, dt);
         }
+        // FMU vehicles serially, in vehicle order: an FMU instance is called by one thread.
+        if !self.fmu.is_empty() {
+            let mut messages = std::mem::take(&mut self.fmu_messages);
+            let step = self.clock.step;
+            let stepped = self
+                .fmu
+                .step(&mut self.world.vehicles, step, t, dt, &mut messages);
+            for (_, text) in &messages {
+                if self.warnings.len() < super::MAX_WARNINGS {
+                    self.warnings.push(text.clone());
+                }
+            }
+            self.fmu_messages = messages;
+            stepped.map_err(|(vi, e)| self.fmu_failed(vi, "failed", e))?;
+            for vi in self.fmu.vehicle_indices() {
+                count_step(&mut self.world.vehicles[vi as usize], self.measure, t, dt);
+            }
+        }
         // Replayed agents are moved to their logged pose after the clock advances
         // (`agents_step`).
+        Ok(())
     }
 
     /// Every body on the road from its vehicle, in parallel chunks.

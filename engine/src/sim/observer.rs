@@ -194,6 +194,8 @@ pub struct RunInfo {
     pub physics_dt_s: f64,
     pub decision_period_s: f64,
     pub plugins: Vec<PluginInfo>,
+    /// The FMUs the run's vehicles move by (`dynamics = { fmu = ... }`), one per file.
+    pub fmus: Vec<super::FmuInfo>,
     /// The log the agents of a `--replay-agents` run came from.
     pub replay_agents: Option<ReplayAgentsInfo>,
     /// The OpenDRIVE file the scenario's road is read from: (its path as the scenario writes

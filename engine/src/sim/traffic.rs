@@ -99,6 +99,10 @@ impl Simulation {
             slot,
         ));
         self.slots[slot].add(index);
+        if let Some(&Some(mapping)) = self.fmu.population.get(entry) {
+            // Started after the step's traffic, once the vehicle is where it starts.
+            self.fmu.queue(index, mapping);
+        }
         self.perception_rngs
             .push(perception_rng(self.run_info.seed, index as usize));
         let names: Vec<String> = self.world.vehicles.iter().map(|v| v.id.clone()).collect();

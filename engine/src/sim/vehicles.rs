@@ -54,6 +54,7 @@ pub(super) fn plugin_vehicle(
         active: true,
         place: None,
         route: None,
+        fmu_dynamics: false,
     }
 }
 
@@ -129,5 +130,6 @@ pub(super) fn prop_vehicle(spec: &PropSpec, road: &Road) -> Vehicle {
         active: true,
         place: None,
         route: None,
+        fmu_dynamics: false,
     }
 }

@@ -48,6 +48,9 @@ pub struct Vehicle {
     /// On a network: a road its route passes through, until it is on it (ABI 1.3 tells the
     /// driver the lane change the route demands).
     pub route: Option<usize>,
+    /// Its motion is an FMU's (`dynamics = { fmu = ... }`, docs/fmi.md): the controllers still
+    /// command it, the FMU integrates it instead of the built-in model.
+    pub fmu_dynamics: bool,
 }
 
 impl Vehicle {
@@ -265,6 +268,7 @@ mod tests {
             active,
             place: None,
             route: None,
+            fmu_dynamics: false,
         }
     }
 

@@ -17,6 +17,13 @@ pub fn single_track() -> PathBuf {
     path("SingleTrack", 3)
 }
 
+/// The same car built with `LANEPLAY_FAULTS` (vehicle/faulty.xml): from its parameter
+/// `fault_at` on it does what its parameter `fault` says (1 one Warning, 2 Discard, 3 Error,
+/// 4 Fatal, 5 SIGSEGV, 6 hang, 7 exit(3)).
+pub fn faulty() -> PathBuf {
+    path("Faulty", 3)
+}
+
 /// `<model>_out.csv` as the Reference FMUs publish it: the model's default experiment.
 pub fn reference_csv(model: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

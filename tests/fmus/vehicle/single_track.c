@@ -14,12 +14,25 @@
 
 #include "fmi3Functions.h"
 
+#ifdef LANEPLAY_FAULTS
+/* Built a second time as Faulty.fmu (faulty.xml) for laneplay's fault tests: the same car,
+ * which from `fault_at` on does what `fault` says (see FAULTS below). */
+#include <signal.h>
+#include <unistd.h>
+#define TOKEN "{9d2b7c41-6e0a-4f53-8b1d-3c5e7a9f0b12}"
+#else
 #define TOKEN "{5f0c9a52-2b7e-4c1e-9a3d-1a7e5e0c0f31}"
+#endif
 
 enum {
     VR_TIME, VR_ACCEL, VR_STEER, VR_X, VR_Y, VR_HEADING, VR_SPEED, VR_LAT, VR_YAW, VR_APPLIED,
-    VR_X0, VR_Y0, VR_HEADING0, VR_SPEED0, VR_MASS, VR_IZ, VR_LF, VR_LR, VR_CF, VR_CR, VR_COUNT
+    VR_X0, VR_Y0, VR_HEADING0, VR_SPEED0, VR_MASS, VR_IZ, VR_LF, VR_LR, VR_CF, VR_CR, VR_COUNT,
+    /* Faulty.fmu only: Int32 `fault` and Float64 `fault_at` (value references 20, 21). */
+    VR_FAULT = VR_COUNT, VR_FAULT_AT
 };
+
+/* What Faulty.fmu does from fault_at on. */
+enum { FAULT_NONE, FAULT_WARNING, FAULT_DISCARD, FAULT_ERROR, FAULT_FATAL, FAULT_CRASH, FAULT_HANG, FAULT_EXIT };
 
 /* Below this speed the kinematic bicycle replaces the dynamic model (KINEMATIC_BELOW_MPS). */
 #define KINEMATIC_BELOW_MPS 2.0
@@ -29,6 +42,9 @@ typedef enum { INSTANTIATED, INITIALIZATION, STEP, TERMINATED } Phase;
 
 typedef struct {
     double v[VR_COUNT];
+    int fault;
+    double fault_at;
+    int warned;
     Phase phase;
     char *name;
     fmi3InstanceEnvironment env;
@@ -258,6 +274,12 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vrs[],
     Car *c = instance;
     if (n != n_values) return fmi3Error;
     for (size_t i = 0; i < n; i++) {
+#ifdef LANEPLAY_FAULTS
+        if (vrs[i] == VR_FAULT_AT) {
+            values[i] = c->fault_at;
+            continue;
+        }
+#endif
         if (vrs[i] >= VR_COUNT) {
             say(c, fmi3Error, "fmi3GetFloat64: no such value reference");
             return fmi3Error;
@@ -272,6 +294,12 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vrs[],
     Car *c = instance;
     if (n != n_values) return fmi3Error;
     for (size_t i = 0; i < n; i++) {
+#ifdef LANEPLAY_FAULTS
+        if (vrs[i] == VR_FAULT_AT && c->phase == INSTANTIATED) {
+            c->fault_at = values[i];
+            continue;
+        }
+#endif
         if (vrs[i] >= VR_COUNT || !settable(c, vrs[i])) {
             char message[96];
             snprintf(message, sizeof message, "fmi3SetFloat64: value reference %u cannot be set now", vrs[i]);
@@ -283,20 +311,38 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vrs[],
     return fmi3OK;
 }
 
-/* No Int32 or Boolean variables: any value reference is an error. */
+/* No Int32 variables but Faulty.fmu's `fault`. */
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, fmi3Int32 values[], size_t nv) {
-    (void)vrs; (void)values; (void)nv;
-    if (n == 0) return fmi3OK;
-    say(instance, fmi3Error, "SingleTrack has no Int32 variables");
-    return fmi3Error;
+    Car *c = instance;
+    if (n != nv) return fmi3Error;
+    for (size_t i = 0; i < n; i++) {
+#ifdef LANEPLAY_FAULTS
+        if (vrs[i] == VR_FAULT) {
+            values[i] = c->fault;
+            continue;
+        }
+#endif
+        say(c, fmi3Error, "fmi3GetInt32: no such Int32 variable");
+        return fmi3Error;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, const fmi3Int32 values[],
                         size_t nv) {
-    (void)vrs; (void)values; (void)nv;
-    if (n == 0) return fmi3OK;
-    say(instance, fmi3Error, "SingleTrack has no Int32 variables");
-    return fmi3Error;
+    Car *c = instance;
+    if (n != nv) return fmi3Error;
+    for (size_t i = 0; i < n; i++) {
+#ifdef LANEPLAY_FAULTS
+        if (vrs[i] == VR_FAULT && c->phase == INSTANTIATED) {
+            c->fault = values[i];
+            continue;
+        }
+#endif
+        say(c, fmi3Error, "fmi3SetInt32: no such Int32 variable, or not now");
+        return fmi3Error;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n, fmi3Boolean values[],
@@ -335,6 +381,42 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
         say(c, fmi3Error, "fmi3DoStep: the step size must be positive");
         return fmi3Error;
     }
+#ifdef LANEPLAY_FAULTS
+    /* FAULTS: each what a real FMU may do. */
+    if (t >= c->fault_at) {
+        switch (c->fault) {
+        case FAULT_WARNING:
+            if (!c->warned) {
+                c->warned = 1;
+                step(c, h);
+                c->v[VR_TIME] = t + h;
+                *last = t + h;
+                say(c, fmi3Warning, "tyre temperature above its model's range (a test warning)");
+                return fmi3Warning;
+            }
+            break;
+        case FAULT_DISCARD:
+            say(c, fmi3Warning, "the step did not converge; it was discarded (a test fault)");
+            *last = t;
+            return fmi3Discard;
+        case FAULT_ERROR:
+            say(c, fmi3Error, "the tyre model failed: slip out of range (a test fault)");
+            return fmi3Error;
+        case FAULT_FATAL:
+            say(c, fmi3Fatal, "memory of the model corrupted (a test fault)");
+            return fmi3Fatal;
+        case FAULT_CRASH:
+            raise(SIGSEGV);
+            break;
+        case FAULT_HANG:
+            for (;;) sleep(1);
+        case FAULT_EXIT:
+            exit(3);
+        default:
+            break;
+        }
+    }
+#endif
     step(c, h);
     c->v[VR_TIME] = t + h;
     *last = t + h;
