@@ -137,6 +137,9 @@ impl Instance {
 
     /// The FMU's messages since the last call (and any warning it returned without one).
     pub fn take_log(&mut self) -> Vec<LogMessage> {
+        if self.warnings.is_empty() && self.log.is_empty() {
+            return Vec::new();
+        }
         let (mut messages, dropped) = self.log.take();
         if dropped > 0 {
             messages.insert(

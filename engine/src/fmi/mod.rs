@@ -87,6 +87,9 @@ pub const MAX_LOG_MESSAGES: usize = 200;
 #[derive(Debug, Default)]
 pub struct LogBuffer {
     inner: Mutex<(Vec<LogMessage>, u64)>,
+    /// Messages pushed and not yet taken: read without the lock, so an instance that logs
+    /// nothing (the usual case, every step) costs one load.
+    pending: std::sync::atomic::AtomicUsize,
 }
 
 impl LogBuffer {
@@ -103,15 +106,21 @@ impl LogBuffer {
             category,
             message,
         });
+        self.pending
+            .store(g.0.len(), std::sync::atomic::Ordering::Release);
     }
 
     fn is_empty(&self) -> bool {
-        self.inner.lock().unwrap_or_else(|e| e.into_inner()).0.is_empty()
+        self.pending.load(std::sync::atomic::Ordering::Acquire) == 0
     }
 
     /// The messages since the last take, and how many were dropped before them.
     fn take(&self) -> (Vec<LogMessage>, u64) {
+        if self.is_empty() {
+            return (Vec::new(), 0);
+        }
         let mut g = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        self.pending.store(0, std::sync::atomic::Ordering::Release);
         (std::mem::take(&mut g.0), std::mem::take(&mut g.1))
     }
 }

@@ -49,8 +49,23 @@ fn epoch() -> Instant {
     *EPOCH.get_or_init(Instant::now)
 }
 
+/// Nanoseconds on the coarse monotonic clock (plus 1, so 0 means "no call"). A timeout is
+/// seconds, so the coarse clock's few milliseconds of resolution are plenty, and it costs a
+/// fraction of the precise one: an FMU vehicle marks a call every physics step, where the
+/// precise clock was a tenth of a 1000-vehicle run (docs/performance.md, "FMU vehicles").
 fn now_ns() -> u64 {
-    epoch().elapsed().as_nanos() as u64 + 1
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime fills the timespec it is given.
+    if unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC_COARSE, &mut ts) } != 0 {
+        return epoch().elapsed().as_nanos() as u64 + 1;
+    }
+    (ts.tv_sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(ts.tv_nsec as u64)
+        + 1
 }
 
 fn slots() -> &'static Mutex<Vec<Weak<CallSlot>>> {

@@ -45,6 +45,11 @@ typedef struct {
     int fault;
     double fault_at;
     int warned;
+    /* The sine and cosine of the heading they were taken of, kept while it does not change
+     * (the built-in model keeps them with the vehicle's body the same way, comparing bits:
+     * -0 and 0 have sines of different signs). */
+    double trig_heading, sin_h, cos_h;
+    int trig_valid;
     Phase phase;
     char *name;
     fmi3InstanceEnvironment env;
@@ -158,7 +163,13 @@ static void step(Car *c, double dt) {
     if (v[VR_SPEED] < KINEMATIC_BELOW_MPS) {
         integrate_kinematic(c, accel, steer, dt);
     } else {
-        integrate_dynamic(c, accel, steer, dt, sin(v[VR_HEADING]), cos(v[VR_HEADING]));
+        if (!c->trig_valid || memcmp(&c->trig_heading, &v[VR_HEADING], sizeof(double)) != 0) {
+            c->trig_heading = v[VR_HEADING];
+            c->sin_h = sin(v[VR_HEADING]);
+            c->cos_h = cos(v[VR_HEADING]);
+            c->trig_valid = 1;
+        }
+        integrate_dynamic(c, accel, steer, dt, c->sin_h, c->cos_h);
     }
     if (v[VR_SPEED] < 0.0) v[VR_SPEED] = 0.0;
     v[VR_APPLIED] = accel;
