@@ -50,8 +50,9 @@ fn the_demo_with_fmu_vehicles_is_the_run_of_the_built_in_model() {
     run_ok(&dir, "fmu.toml", "fmu.mcap");
     agree(&dir, "builtin.mcap", "fmu.mcap");
 
-    // The FMU really moves them: a heavier car (its own parameter) drives otherwise.
-    let heavy = format!("{{ fmu = \"{}\", parameters = {{ mass = 2000.0 }} }}", fmu());
+    // The FMU really moves them: a heavier car (its own parameter; a whole number for a
+    // Float64) drives otherwise.
+    let heavy = format!("{{ fmu = \"{}\", parameters = {{ mass = 2000 }} }}", fmu());
     std::fs::write(dir.join("heavy.toml"), demo_with(&["v1"], &heavy)).unwrap();
     run_ok(&dir, "heavy.toml", "heavy.mcap");
     let out = laneplay(&dir, &["diff", "builtin.mcap", "heavy.mcap"]);

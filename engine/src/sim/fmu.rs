@@ -310,7 +310,12 @@ impl FmuDynamics {
             {
                 return Err(fail(format!("{i} does not fit its 32-bit integer")));
             }
-            parameters.push((v.value_reference, *value));
+            // A whole number for a Float64 is that number: converted once, here.
+            let value = match (v.kind, *value) {
+                (VarType::Float64, ParamValue::Integer(i)) => ParamValue::Real(i as f64),
+                (_, other) => other,
+            };
+            parameters.push((v.value_reference, value));
         }
         Ok(Mapping {
             fmu,
@@ -375,17 +380,9 @@ impl FmuDynamics {
         let mut instance = fmu.instantiate(&v.id)?;
         for &(vr, value) in &m.parameters {
             match value {
+                // Each matches its variable's type, and an Int32's value fits it (`check`).
                 ParamValue::Real(x) => instance.set_f64(&[vr], &[x])?,
-                // Checked against the variable's type when the mapping was made.
-                ParamValue::Integer(i) => match fmu
-                    .description()
-                    .variables
-                    .iter()
-                    .find(|var| var.value_reference == vr)
-                {
-                    Some(var) if var.kind == VarType::Float64 => instance.set_f64(&[vr], &[i as f64])?,
-                    _ => instance.set_i32(&[vr], &[i32::try_from(i).unwrap_or(i32::MAX)])?,
-                },
+                ParamValue::Integer(i) => instance.set_i32(&[vr], &[i32::try_from(i).unwrap_or(i32::MAX)])?,
                 ParamValue::Boolean(b) => instance.set_bool(&[vr], &[b])?,
             }
         }
