@@ -7,6 +7,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use laneplay::fmi::{Causality, FmiError, Fmu};
+use laneplay_tests::scratch;
 
 /// The published result of `model`: its header and rows.
 fn reference(model: &str) -> (Vec<String>, Vec<Vec<f64>>) {
@@ -141,13 +142,6 @@ fn a_parameter_set_before_initialization_changes_the_run() {
     }
 }
 
-/// A folder of the test's own for the FMUs it makes.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("laneplay-fmi-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 /// An .fmu holding `files` (name, bytes).
 fn make_fmu(dir: &Path, name: &str, files: &[(&str, &[u8])]) -> PathBuf {
     let path = dir.join(name);
@@ -173,7 +167,7 @@ fn refusal(path: &Path) -> String {
 
 #[test]
 fn what_cannot_run_is_refused_saying_what_it_has() {
-    let dir = scratch("refusals");
+    let dir = scratch("fmi-refusals-made");
     let me_only = make_fmu(
         &dir,
         "me.fmu",
@@ -276,7 +270,7 @@ fn what_cannot_run_is_refused_saying_what_it_has() {
 #[test]
 fn a_refused_instantiation_carries_the_fmus_own_messages() {
     // The Reference FMU's binary with a description whose token is not the binary's.
-    let dir = scratch("token");
+    let dir = scratch("fmi-token");
     for version in [2, 3] {
         let built = laneplay_test_fmus::path("BouncingBall", version);
         let mut archive = zip::ZipArchive::new(std::fs::File::open(&built).unwrap()).unwrap();

@@ -278,18 +278,18 @@ pub fn replay(
         let get = |k: &str| m.get(k).map_or("", String::as_str);
         let (reference, sha) = (get(key::REFERENCE), get(key::SHA256));
         let path = Path::new(reference);
-        let found = std::fs::read(path).map_err(|e| {
+        let found = crate::plugin::file_sha256(path).map_err(|e| {
+            let cause = match e {
+                crate::plugin::PluginError::FileNotFound { .. } => "there is no such file".to_string(),
+                other => other.to_string(),
+            };
             ReplayError(format!(
-                "FMU `{reference}` (the scenario's `dynamics.fmu`): looked for {} (replay takes relative paths from the current folder): {e}\n  help: run replay where the run was made (the log recorded the file {}, sha256 {})",
+                "FMU `{reference}` (the scenario's `dynamics.fmu`): looked for {} (replay takes relative paths from the current folder): {cause}\n  help: run replay where the run was made (the log recorded the file {}, sha256 {})",
                 shown(path),
                 get(key::FILE),
                 sha
             ))
         })?;
-        let found = {
-            use sha2::Digest;
-            format!("{:x}", sha2::Sha256::digest(&found))
-        };
         if found != sha {
             let short = |s: &str| s.chars().take(12).collect::<String>();
             notice(format!(

@@ -3,11 +3,11 @@
 //! Association), and the callbacks an FMI 2.0 instance is given. Its logger is variadic, so a
 //! few lines of C (`fmi2_logger.c`) format the message and call `laneplay_fmi2_log` here.
 
-use std::ffi::{CStr, c_char, c_void};
+use std::ffi::{c_char, c_void};
 
 use libloading::Library;
 
-use super::{LogBuffer, Status};
+use super::{LogBuffer, symbol};
 
 pub type Component = *mut c_void;
 type Env = *mut c_void;
@@ -96,36 +96,29 @@ pub struct Api {
     pub get_real_status: Option<GetRealStatus>,
 }
 
-fn symbol<T: Copy>(library: &Library, name: &'static [u8]) -> Result<T, String> {
-    // SAFETY: the type is the one the FMI 2.0 header gives this name.
-    unsafe { library.get::<T>(name) }.map(|s| *s).map_err(|e| {
-        format!(
-            "it does not export {}: {e}",
-            String::from_utf8_lossy(&name[..name.len().saturating_sub(1)])
-        )
-    })
-}
-
 impl Api {
     pub fn load(library: &Library) -> Result<Api, String> {
-        Ok(Api {
-            instantiate: symbol(library, b"fmi2Instantiate\0")?,
-            free_instance: symbol(library, b"fmi2FreeInstance\0")?,
-            setup_experiment: symbol(library, b"fmi2SetupExperiment\0")?,
-            enter_initialization_mode: symbol(library, b"fmi2EnterInitializationMode\0")?,
-            exit_initialization_mode: symbol(library, b"fmi2ExitInitializationMode\0")?,
-            terminate: symbol(library, b"fmi2Terminate\0")?,
-            get_real: symbol(library, b"fmi2GetReal\0")?,
-            set_real: symbol(library, b"fmi2SetReal\0")?,
-            get_integer: symbol(library, b"fmi2GetInteger\0")?,
-            set_integer: symbol(library, b"fmi2SetInteger\0")?,
-            get_boolean: symbol(library, b"fmi2GetBoolean\0")?,
-            set_boolean: symbol(library, b"fmi2SetBoolean\0")?,
-            do_step: symbol(library, b"fmi2DoStep\0")?,
-            // Only asked after a discarded step, to say whether the FMU ended and when.
-            get_boolean_status: symbol(library, b"fmi2GetBooleanStatus\0").ok(),
-            get_real_status: symbol(library, b"fmi2GetRealStatus\0").ok(),
-        })
+        // SAFETY: every type is the one the FMI 2.0 header gives its name.
+        unsafe {
+            Ok(Api {
+                instantiate: symbol(library, b"fmi2Instantiate\0")?,
+                free_instance: symbol(library, b"fmi2FreeInstance\0")?,
+                setup_experiment: symbol(library, b"fmi2SetupExperiment\0")?,
+                enter_initialization_mode: symbol(library, b"fmi2EnterInitializationMode\0")?,
+                exit_initialization_mode: symbol(library, b"fmi2ExitInitializationMode\0")?,
+                terminate: symbol(library, b"fmi2Terminate\0")?,
+                get_real: symbol(library, b"fmi2GetReal\0")?,
+                set_real: symbol(library, b"fmi2SetReal\0")?,
+                get_integer: symbol(library, b"fmi2GetInteger\0")?,
+                set_integer: symbol(library, b"fmi2SetInteger\0")?,
+                get_boolean: symbol(library, b"fmi2GetBoolean\0")?,
+                set_boolean: symbol(library, b"fmi2SetBoolean\0")?,
+                do_step: symbol(library, b"fmi2DoStep\0")?,
+                // Only asked after a discarded step, to say whether the FMU ended and when.
+                get_boolean_status: symbol(library, b"fmi2GetBooleanStatus\0").ok(),
+                get_real_status: symbol(library, b"fmi2GetRealStatus\0").ok(),
+            })
+        }
     }
 }
 
@@ -137,20 +130,8 @@ pub unsafe extern "C" fn laneplay_fmi2_log(
     category: *const c_char,
     message: *const c_char,
 ) {
-    if env.is_null() {
-        return;
-    }
-    let text = |p: *const c_char| {
-        if p.is_null() {
-            String::new()
-        } else {
-            // SAFETY: NUL-terminated strings that live for the call.
-            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
-        }
-    };
-    // SAFETY: `env` is the `LogBuffer` the instance was created with; it outlives the instance.
-    let buffer = unsafe { &*(env as *const LogBuffer) };
-    buffer.push(Status::from_code(status), text(category), text(message));
+    // SAFETY: fmi2_logger.c passes the instance's environment and strings that live for the call.
+    unsafe { super::log_to(env, status, category, message) }
 }
 
 /// A file URI for FMI 2.0's `fmuResourceLocation` (RFC 8089; bytes outside the unreserved set

@@ -2,11 +2,11 @@
 //! FMU's library (their C types are `fmi3FunctionTypes.h`'s, BSD-2-Clause, Modelica
 //! Association), and the logger callback that gathers the FMU's messages.
 
-use std::ffi::{CStr, c_char, c_void};
+use std::ffi::{c_char, c_void};
 
 use libloading::Library;
 
-use super::{LogBuffer, Status};
+use super::symbol;
 
 pub type Instance = *mut c_void;
 type Env = *mut c_void;
@@ -57,49 +57,31 @@ pub struct Api {
 }
 
 /// Looks up one function; `name` ends in NUL.
-fn symbol<T: Copy>(library: &Library, name: &'static [u8]) -> Result<T, String> {
-    // SAFETY: the type is the one the FMI 3.0 header gives this name.
-    unsafe { library.get::<T>(name) }.map(|s| *s).map_err(|e| {
-        format!(
-            "it does not export {}: {e}",
-            String::from_utf8_lossy(&name[..name.len().saturating_sub(1)])
-        )
-    })
-}
-
 impl Api {
     pub fn load(library: &Library) -> Result<Api, String> {
-        Ok(Api {
-            instantiate: symbol(library, b"fmi3InstantiateCoSimulation\0")?,
-            free_instance: symbol(library, b"fmi3FreeInstance\0")?,
-            enter_initialization_mode: symbol(library, b"fmi3EnterInitializationMode\0")?,
-            exit_initialization_mode: symbol(library, b"fmi3ExitInitializationMode\0")?,
-            terminate: symbol(library, b"fmi3Terminate\0")?,
-            get_float64: symbol(library, b"fmi3GetFloat64\0")?,
-            set_float64: symbol(library, b"fmi3SetFloat64\0")?,
-            get_int32: symbol(library, b"fmi3GetInt32\0")?,
-            set_int32: symbol(library, b"fmi3SetInt32\0")?,
-            get_boolean: symbol(library, b"fmi3GetBoolean\0")?,
-            set_boolean: symbol(library, b"fmi3SetBoolean\0")?,
-            do_step: symbol(library, b"fmi3DoStep\0")?,
-        })
+        // SAFETY: every type is the one the FMI 3.0 header gives its name.
+        unsafe {
+            Ok(Api {
+                instantiate: symbol(library, b"fmi3InstantiateCoSimulation\0")?,
+                free_instance: symbol(library, b"fmi3FreeInstance\0")?,
+                enter_initialization_mode: symbol(library, b"fmi3EnterInitializationMode\0")?,
+                exit_initialization_mode: symbol(library, b"fmi3ExitInitializationMode\0")?,
+                terminate: symbol(library, b"fmi3Terminate\0")?,
+                get_float64: symbol(library, b"fmi3GetFloat64\0")?,
+                set_float64: symbol(library, b"fmi3SetFloat64\0")?,
+                get_int32: symbol(library, b"fmi3GetInt32\0")?,
+                set_int32: symbol(library, b"fmi3SetInt32\0")?,
+                get_boolean: symbol(library, b"fmi3GetBoolean\0")?,
+                set_boolean: symbol(library, b"fmi3SetBoolean\0")?,
+                do_step: symbol(library, b"fmi3DoStep\0")?,
+            })
+        }
     }
 }
 
 /// `fmi3LogMessageCallback`: `env` is the instance's `LogBuffer`.
 pub unsafe extern "C" fn log_message(env: Env, status: i32, category: *const c_char, message: *const c_char) {
-    if env.is_null() {
-        return;
-    }
-    let text = |p: *const c_char| {
-        if p.is_null() {
-            String::new()
-        } else {
-            // SAFETY: FMI strings are NUL-terminated and live for the call.
-            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
-        }
-    };
-    // SAFETY: `env` is the `LogBuffer` the instance was created with; it outlives the instance.
-    let buffer = unsafe { &*(env as *const LogBuffer) };
-    buffer.push(Status::from_code(status), text(category), text(message));
+    // SAFETY: FMI 3.0 §2.3.1: the strings live for the call; `env` is what the instance was
+    // created with.
+    unsafe { super::log_to(env, status, category, message) }
 }

@@ -125,6 +125,49 @@ impl LogBuffer {
     }
 }
 
+/// Looks up the FMI function `name` (ending in NUL) as type `T` in `library`.
+///
+/// # Safety
+/// `T` must be the function type the FMI header gives `name`.
+unsafe fn symbol<T: Copy>(library: &libloading::Library, name: &'static [u8]) -> Result<T, String> {
+    // SAFETY: the caller's: `T` is the header's type for `name`.
+    unsafe { library.get::<T>(name) }.map(|s| *s).map_err(|e| {
+        format!(
+            "it does not export {}: {e}",
+            String::from_utf8_lossy(&name[..name.len().saturating_sub(1)])
+        )
+    })
+}
+
+/// What both versions' logger callbacks do with a message: `env` is the instance's
+/// `LogBuffer`, the strings NUL-terminated C strings that live for the call (or null).
+///
+/// # Safety
+/// `env` is null or the `LogBuffer` the instance was created with; the strings are as said.
+unsafe fn log_to(
+    env: *mut std::ffi::c_void,
+    status: i32,
+    category: *const std::ffi::c_char,
+    message: *const std::ffi::c_char,
+) {
+    if env.is_null() {
+        return;
+    }
+    let text = |p: *const std::ffi::c_char| {
+        if p.is_null() {
+            String::new()
+        } else {
+            // SAFETY: the caller's: a NUL-terminated string that lives for the call.
+            unsafe { std::ffi::CStr::from_ptr(p) }
+                .to_string_lossy()
+                .into_owned()
+        }
+    };
+    // SAFETY: the caller's: the instance's buffer, which outlives the instance.
+    let buffer = unsafe { &*(env as *const LogBuffer) };
+    buffer.push(Status::from_code(status), text(category), text(message));
+}
+
 fn join_log(log: &[LogMessage]) -> String {
     if log.is_empty() {
         return " (it logged nothing)".into();

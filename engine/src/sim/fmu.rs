@@ -84,8 +84,6 @@ pub(super) struct FmuDynamics {
     pub(super) population: Vec<Option<usize>>,
     /// Vehicles to start, with their mappings (`queue`).
     queued: Vec<(u32, usize)>,
-    /// The last vehicle whose start failed, and its mapping.
-    failed_start: Option<(u32, usize)>,
     /// How long one FMU call may take (the plugins' `decide_timeout`); None: forever.
     timeout: Option<std::time::Duration>,
     /// What the watchdog calls when a call hangs: the run's log finisher.
@@ -336,31 +334,20 @@ impl FmuDynamics {
     }
 
     /// Makes the queued vehicles' instances and initializes each at `t_s` from the vehicle's
-    /// present state. `Err`: the vehicle, and the FMU's own account of what failed.
+    /// present state. `Err`: the vehicle, where its `dynamics` table is, and the FMU's own
+    /// account of what failed.
     pub(super) fn start_queued(
         &mut self,
         vehicles: &mut [Vehicle],
         t_s: f64,
-    ) -> Result<(), (u32, crate::fmi::FmiError)> {
+    ) -> Result<(), (u32, SourceSpan, Box<crate::fmi::FmiError>)> {
         for (index, mapping) in std::mem::take(&mut self.queued) {
             let v = &mut vehicles[index as usize];
             if let Err(e) = self.start(index, v, mapping, t_s) {
-                self.failed_start = Some((index, mapping));
-                return Err((index, e));
+                return Err((index, self.mappings[mapping].span, Box::new(e)));
             }
         }
         Ok(())
-    }
-
-    /// Where the `dynamics` table of vehicle `index` is (for a vehicle started, or failing to).
-    pub(super) fn span_of(&self, index: u32) -> Option<SourceSpan> {
-        let mapping = self
-            .vehicles
-            .iter()
-            .find(|f| f.vehicle == index)
-            .map(|f| f.mapping)
-            .or_else(|| self.failed_start.map(|(_, m)| m))?;
-        Some(self.mappings[mapping].span)
     }
 
     /// The file the scenario's spans are in.

@@ -295,37 +295,25 @@ impl Simulation {
     /// traffic): an instance that cannot be made or initialized is an error of the scenario's
     /// `dynamics` table.
     fn with_fmus_started(mut self) -> Result<Simulation, SimError> {
-        if let Err(e) = self.start_fmus() {
-            let SimError::FmuFailed { vehicle, message, .. } = *e else {
-                return Err(*e);
-            };
-            let index = self
-                .world
-                .vehicles
-                .iter()
-                .position(|v| v.id == vehicle)
-                .unwrap_or(0) as u32;
-            let span = self
-                .fmu
-                .span_of(index)
-                .unwrap_or(crate::scenario::SourceSpan { line: 1, column: 1 });
+        let t = self.clock.t_s();
+        if let Err((vi, span, e)) = self.fmu.start_queued(&mut self.world.vehicles, t) {
             return Err(SimError::FmuSetup {
                 file: self.fmu.file().to_string(),
                 line: span.line,
                 column: span.column,
-                vehicle: format!("vehicle `{vehicle}`"),
-                message: format!("its dynamics FMU could not start: {message}"),
+                vehicle: format!("vehicle `{}`", self.world.vehicles[vi as usize].id),
+                message: format!("its dynamics FMU could not start: {e}"),
             });
         }
         Ok(self)
     }
 
-    /// Starts the queued FMU instances at the present time.
-    fn start_fmus(&mut self) -> Result<(), Box<SimError>> {
+    /// Starts the FMU instances of the vehicles traffic brought this step.
+    fn start_fmus(&mut self) -> Result<(), SimError> {
         let t = self.clock.t_s();
         self.fmu
             .start_queued(&mut self.world.vehicles, t)
-            .map_err(|(vi, e)| Box::new(self.fmu_failed(vi, "could not start", e)))
+            .map_err(|(vi, _, e)| self.fmu_failed(vi, "could not start", *e))
     }
 
     fn fmu_failed(&self, vehicle: u32, what: &str, e: crate::fmi::FmiError) -> SimError {
@@ -545,7 +533,7 @@ impl Simulation {
         self.refresh_bodies();
         self.traffic_step();
         if !self.fmu.is_empty() {
-            self.start_fmus().map_err(|e| *e)?;
+            self.start_fmus()?;
         }
         self.agents_leave_and_enter();
         self.detectors.step(&self.world, self.clock.t_s(), dt);
